@@ -1,0 +1,1 @@
+"""Experiment framework: YAML configs, the command line, Rerun recordings, figures."""

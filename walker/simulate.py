@@ -1,0 +1,396 @@
+"""Hybrid forward integration of the compass gait (paper: Forward-Integration Model).
+
+A step is a swing phase (the ODE of walker.model, integrated from the post-impact
+state) that ends at foot strike, followed by the impact map. Foot strike is the
+first moment the swing foot, ahead of the stance foot, is at the level of the slope
+(model.strike_function crosses zero, in either direction): for equal legs,
+theta_N = -theta_S with theta_N > 0 (DESIGN.md). Crossings of the ground behind the
+stance foot and the mid-swing scuff theta_N = theta_S, where the feet pass each
+other (a real walker clears it with a little knee or foot lift), are ignored, as
+in the paper. A swing foot that passes the stance foot and is below the ground
+when it emerges ahead has struck; this rules out the invalid early-strike orbit of
+DESIGN.md's Known pitfalls.
+
+Two integration engines share that event logic:
+
+* ``engine="casadi"`` (default without torque): CVODES (Adams, rtol = atol = 1e-12)
+  on a time-scaled ODE, through low-overhead buffers. The strike function is
+  scanned on a dense output grid and the strike time is refined by Newton steps on
+  short re-integrations from the last grid point before the crossing.
+* ``engine="scipy"``: ``scipy.integrate.solve_ivp`` (DOP853) with event location.
+  It takes any torque law ``u(t, x)`` and serves as an independent integrator in the
+  tests. It is about 50x slower.
+
+The torque law ``u(t, x)`` receives the time since the last foot strike [s] and the
+state (4,), and returns (tau_A, tau_H) [N m]; it is applied afresh on every step
+(the legs swap roles at each strike, so a one-step torque profile repeats).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from walker.model import RATE_S, THETA_N, THETA_S, NumericFunction, model
+from walker.params import N_PARAMS, WalkerParams
+
+TorqueLaw = Callable[[float, np.ndarray], np.ndarray]
+
+_GRID_POINTS = 24  # dense-output points per integration chunk
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """Options of ``simulate``.
+
+    Attributes:
+        max_step_time: a step with no foot strike within this time is a fall [s];
+            None means 6 sqrt(L/g), about 2.6 passive step periods.
+        rtol, atol: integrator tolerances (CVODES or DOP853).
+        engine: "casadi" or "scipy"; None picks casadi without torque, scipy with.
+    """
+
+    max_step_time: float | None = None
+    rtol: float = 1e-12
+    atol: float = 1e-12
+    engine: str | None = None
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Result of ``simulate``; arrays only. n = steps completed.
+
+    Attributes:
+        t: (K,) time of each dense sample [s], absolute.
+        x: (K, 4) state in stance/swing roles at each sample [rad, rad, rad/s, rad/s].
+        stance_leg: (K,) int, which physical leg (0 or 1) is the stance leg.
+        step_index: (K,) int, step number of each sample.
+        post_impact_states: (n + 1, 4), the initial state then each post-impact state.
+        pre_impact_states: (n, 4), the state just before each strike.
+        strike_times: (n,) absolute time of each strike [s].
+        step_lengths: (n,) distance between the feet at each strike, along the
+            slope [m]; 2 L sin(theta_S+) for the symmetric walker (paper eq. 15,
+            its "stride length").
+        status: "completed", "fell" or "stopped".
+        reason: human-readable reason when status is not "completed".
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    stance_leg: np.ndarray
+    step_index: np.ndarray
+    post_impact_states: np.ndarray
+    pre_impact_states: np.ndarray
+    strike_times: np.ndarray
+    step_lengths: np.ndarray
+    status: str
+    reason: str
+
+    @property
+    def steps_completed(self) -> int:
+        return len(self.strike_times)
+
+    @property
+    def step_periods(self) -> np.ndarray:
+        """(n,) time between consecutive strikes (the paper's "stride period") [s]."""
+        return np.diff(np.concatenate([[self.t[0]], self.strike_times]))
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "completed"
+
+
+@cache
+def _casadi_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFunction, NumericFunction]:
+    """(grid flow, end flow) of the passive swing phase, built once.
+
+    grid flow: (x0 (4,), duration [s], p) -> X (4, _GRID_POINTS) at
+    duration * k / _GRID_POINTS, k = 1.._GRID_POINTS. end flow: (x0, duration, p) -> x (4,).
+    """
+    m = model()
+    x = ca.SX.sym("x", 4)
+    T = ca.SX.sym("T")
+    p = ca.SX.sym("p", N_PARAMS)
+    dae = {"x": x, "p": ca.vertcat(T, p), "ode": T * m.dynamics(x, ca.DM.zeros(2), p)}
+    opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams"}
+    grid = np.linspace(0.0, 1.0, _GRID_POINTS + 1)[1:]
+    G = ca.integrator("swing_grid", "cvodes", dae, 0.0, grid, opts)
+    F = ca.integrator("swing_end", "cvodes", dae, 0.0, 1.0, opts)
+    xs, Ts, ps = ca.MX.sym("x0", 4), ca.MX.sym("T"), ca.MX.sym("p", N_PARAMS)
+    grid_fn = ca.Function("grid", [xs, Ts, ps], [G(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
+    end_fn = ca.Function("end", [xs, Ts, ps], [F(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
+    return NumericFunction(grid_fn), NumericFunction(end_fn)
+
+
+@cache
+def _numeric(name: str) -> NumericFunction:
+    return NumericFunction(getattr(model(), name))
+
+
+def _abnormal(x: np.ndarray, theta_s0: float) -> tuple[str, str] | None:
+    """(status, reason) if the walker has fallen or stopped at state x, else None.
+
+    theta_s0 is the stance angle at the start of the step [rad]. A stance leg that
+    rotates back beyond it has given up the step (the walker rocks back onto the
+    slope); a momentary backward rotation, which heavy swinging legs can cause, is
+    not a stop.
+    """
+    if not np.all(np.isfinite(x)):
+        return "fell", "state is not finite"
+    if abs(x[THETA_S]) >= np.pi / 2:
+        return "fell", f"stance leg reached {np.rad2deg(x[THETA_S]):.1f} deg: the hip is on the ground"
+    if abs(x[THETA_N]) >= np.pi / 2:
+        return "fell", f"swing leg reached {np.rad2deg(x[THETA_N]):.1f} deg from the slope normal"
+    if x[RATE_S] > 0.0 and x[THETA_S] > theta_s0 + 1e-3:
+        return "stopped", "the stance leg rotated back past its starting angle: the walker fell back"
+    return None
+
+
+Flow = Callable[[float], np.ndarray]  # tau [s] after a sample -> state (4,)
+
+
+def _root(
+    fun: Callable[[float], float],
+    lo: float,
+    hi: float,
+    f_lo: float,
+    f_hi: float,
+    with_rate: Callable[[float], tuple[float, float]] | None,
+) -> float:
+    """Zero of fun on [lo, hi], where it changes sign (f_lo, f_hi the end values).
+
+    With ``with_rate`` (value and exact time derivative from one integration),
+    Newton steps from the linear interpolant converge in two or three integrations;
+    Brent's method is the fallback and the method without it.
+    """
+    if f_hi == 0.0:
+        return hi
+    if with_rate is not None:
+        tau = lo + (hi - lo) * f_lo / (f_lo - f_hi)
+        for _ in range(8):
+            value, rate = with_rate(tau)
+            step = value / rate
+            if not np.isfinite(step) or not lo <= tau - step <= hi:
+                break
+            tau -= step
+            if abs(step) < 1e-14:
+                return tau
+    return brentq(fun, lo, hi, xtol=1e-14, rtol=1e-15, maxiter=200)
+
+
+def _strike_in_interval(
+    x_a: np.ndarray, x_b: np.ndarray, span: float, flow: Flow, p: np.ndarray, passive: bool
+) -> float | None:
+    """Time tau in (0, span] after sample x_a of the first foot strike, or None.
+
+    A strike is a zero of the strike function (the swing foot's elevation) with
+    the swing foot ahead of the stance foot, in either direction. If the foot
+    passes the stance foot inside the interval, the elevation is taken from just
+    after the passing, so that a foot that passes below the ground and emerges
+    ahead in the same interval is still caught.
+    """
+    ahead, strike = _numeric("swing_foot_ahead"), _numeric("strike_function")
+    if ahead(x_b, p) <= 0.0:
+        return None
+    lo = 0.0
+    lead_a = ahead(x_a, p)
+    if lead_a <= 0.0:
+        # Shortcut for the common case: for equal legs the elevation just after the
+        # feet pass is theta_S at that moment; when theta_S is clearly of the same
+        # sign as the elevation at x_b, there is no strike in this interval.
+        frac = lead_a / (lead_a - ahead(x_b, p))
+        theta_s_pass = (1.0 - frac) * x_a[THETA_S] + frac * x_b[THETA_S]
+        e_b = strike(x_b, p)
+        if p[4] == p[7] and abs(theta_s_pass) > 0.03 and (theta_s_pass > 0.0) == (e_b > 0.0):
+            return None
+        passing = brentq(lambda tau: ahead(flow(tau), p), 0.0, span, xtol=1e-13, maxiter=200)
+        lo = passing + min(1e-9 * span + 1e-12, 0.5 * (span - passing))
+        e_lo = strike(flow(lo), p)
+    else:
+        e_lo = strike(x_a, p)
+    e_b = strike(x_b, p)
+    if (e_lo > 0.0) == (e_b > 0.0) and e_b != 0.0:
+        return None
+
+    def elevation(tau: float) -> float:
+        return strike(flow(tau), p)
+
+    with_rate = None
+    if passive:  # the exact time derivative along the passive dynamics
+
+        def with_rate(tau: float) -> tuple[float, float]:
+            x = flow(tau)
+            return strike(x, p), _numeric("strike_rate")(x, np.zeros(2), p)
+
+    return _root(elevation, lo, span, e_lo, e_b, with_rate)
+
+
+def _scan(times: np.ndarray, states: np.ndarray, flow_from, p: np.ndarray, passive: bool, theta_s0: float):
+    """First strike on consecutive samples (times (K,), states (K, 4)).
+
+    flow_from(k) gives the flow from sample k. Returns (index k of the sample
+    before the strike, tau, x_minus) or (k, None, bad) at the first abnormal
+    sample, or None if nothing happens.
+    """
+    for k in range(1, len(times)):
+        span = times[k] - times[k - 1]
+        flow = flow_from(k - 1)
+        tau = _strike_in_interval(states[k - 1], states[k], span, flow, p, passive)
+        if tau is not None:
+            return k - 1, tau, flow(tau) if tau > 0 else states[k - 1].copy()
+        bad = _abnormal(states[k], theta_s0)
+        if bad:
+            return k, None, bad
+    return None
+
+
+def _step_casadi(x0: np.ndarray, p: np.ndarray, max_time: float, chunk: float, opts: SimulationOptions):
+    """One swing phase with CVODES. Returns (times, states, strike_time, x_minus, bad)."""
+    grid_flow, end_flow = _casadi_flows(opts.rtol, opts.atol)
+    ts, xs = [np.zeros(1)], [x0[None, :]]
+    t_start, x_start = 0.0, x0.copy()
+    while t_start < max_time:
+        duration = min(chunk, max_time - t_start)
+        X = grid_flow(x_start, duration, p).T  # (G, 4)
+        times = np.r_[t_start, t_start + duration * np.arange(1, _GRID_POINTS + 1) / _GRID_POINTS]
+        states = np.vstack([x_start, X])
+        hit = _scan(times, states, lambda k, states=states: lambda dt: end_flow(states[k], dt, p), p, True, x0[THETA_S])
+        if hit is not None:
+            k, tau, out = hit
+            if tau is None:
+                ts.append(times[1 : k + 1])
+                xs.append(states[1 : k + 1])
+                return np.concatenate(ts), np.vstack(xs), None, None, out
+            ts.append(np.r_[times[1 : k + 1], times[k] + tau])
+            xs.append(np.vstack([states[1 : k + 1], out]))
+            return np.concatenate(ts), np.vstack(xs), times[k] + tau, out, None
+        ts.append(times[1:])
+        xs.append(states[1:])
+        t_start, x_start = times[-1], states[-1].copy()
+    return np.concatenate(ts), np.vstack(xs), None, None, ("fell", f"no foot strike within {max_time:.3g} s")
+
+
+def _step_scipy(
+    x0: np.ndarray, p: np.ndarray, max_time: float, chunk: float, torque: TorqueLaw | None, opts: SimulationOptions
+):
+    """One swing phase with DOP853, in chunks; the same scan runs on its dense output."""
+    dyn = _numeric("dynamics")
+    zero = np.zeros(2)
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        u = zero if torque is None else np.asarray(torque(t, x), dtype=float)
+        return dyn(x, u, p)
+
+    spacing = chunk / _GRID_POINTS
+    ts, xs = [np.zeros(1)], [x0[None, :]]
+    t_start, x_start = 0.0, x0.copy()
+    while t_start < max_time:
+        t_end = min(t_start + chunk, max_time)
+        sol = solve_ivp(
+            rhs, (t_start, t_end), x_start, method="DOP853", rtol=opts.rtol, atol=opts.atol, dense_output=True
+        )
+        if sol.status < 0:
+            return np.concatenate(ts), np.vstack(xs), None, None, ("fell", f"integrator failed: {sol.message}")
+        # Sample at least as finely as the CVODES path, and at every solver step.
+        n = max(math.ceil((t_end - t_start) / spacing), 1)
+        times = np.union1d(sol.t, np.linspace(t_start, t_end, n + 1))
+        states = sol.sol(times).T
+        states[0] = x_start
+        hit = _scan(
+            times, states, lambda k, times=times, sol=sol: lambda dt: sol.sol(times[k] + dt), p, False, x0[THETA_S]
+        )
+        if hit is not None:
+            k, tau, out = hit
+            if tau is None:
+                ts.append(times[1 : k + 1])
+                xs.append(states[1 : k + 1])
+                return np.concatenate(ts), np.vstack(xs), None, None, out
+            ts.append(np.r_[times[1 : k + 1], times[k] + tau])
+            xs.append(np.vstack([states[1 : k + 1], out]))
+            return np.concatenate(ts), np.vstack(xs), times[k] + tau, out, None
+        ts.append(times[1:])
+        xs.append(states[1:])
+        t_start, x_start = t_end, states[-1].copy()
+    return np.concatenate(ts), np.vstack(xs), None, None, ("fell", f"no foot strike within {max_time:.3g} s")
+
+
+def simulate(
+    params: WalkerParams,
+    slope: float,
+    x0: np.ndarray,
+    n_steps: int,
+    torque: TorqueLaw | None = None,
+    options: SimulationOptions | None = None,
+) -> SimulationResult:
+    """Integrate the hybrid compass gait for up to n_steps foot strikes.
+
+    Args:
+        params: walker parameters.
+        slope: gamma [rad], > 0 downhill.
+        x0: (4,) initial state (theta_S, theta_N, rate_S, rate_N) [rad, rad/s].
+        n_steps: number of foot strikes to simulate (>= 1).
+        torque: optional law u(t_since_strike [s], x (4,)) -> (tau_A, tau_H) [N m].
+        options: SimulationOptions.
+
+    Returns:
+        SimulationResult. A fall or stop ends the run early with status "fell" or
+        "stopped" and a reason; it never raises for a fall and never hangs.
+    """
+    opts = options or SimulationOptions()
+    if n_steps < 1:
+        raise ValueError(f"n_steps must be >= 1, got {n_steps}")
+    x0 = np.asarray(x0, dtype=float).reshape(4)
+    p = params.vector(slope)
+    engine = opts.engine or ("casadi" if torque is None else "scipy")
+    if engine not in ("casadi", "scipy"):
+        raise ValueError(f"engine must be 'casadi' or 'scipy', got {engine!r}")
+    if engine == "casadi" and torque is not None:
+        raise ValueError("engine='casadi' integrates the passive walker only; use engine='scipy' with a torque")
+    max_time = opts.max_step_time or 6.0 * params.time_scale
+    impact = _numeric("impact")
+    ts, xs, legs, idx = [], [], [], []
+    post, pre, strikes = [x0.copy()], [], []
+    status, reason = "completed", ""
+    t_abs, x, leg = 0.0, x0.copy(), 0
+    chunk = 2.5 * params.time_scale
+    for k in range(n_steps):
+        if engine == "casadi":
+            st, sx, t_strike, x_minus, bad = _step_casadi(x, p, max_time, chunk, opts)
+        else:
+            st, sx, t_strike, x_minus, bad = _step_scipy(x, p, max_time, chunk, torque, opts)
+        ts.append(st + t_abs)
+        xs.append(sx)
+        legs.append(np.full(len(st), leg))
+        idx.append(np.full(len(st), k))
+        if bad is not None:
+            status, reason = bad
+            break
+        t_abs += t_strike
+        strikes.append(t_abs)
+        pre.append(x_minus)
+        x = impact(x_minus, p)
+        post.append(x)
+        leg = 1 - leg
+        chunk = 1.15 * t_strike
+    points = _numeric("points")
+    pre_states = np.array(pre).reshape(-1, 4)
+    step_lengths = np.array([points(xm[:2], p)[3][0] for xm in pre_states])
+    return SimulationResult(
+        t=np.concatenate(ts),
+        x=np.concatenate(xs),
+        stance_leg=np.concatenate(legs),
+        step_index=np.concatenate(idx),
+        post_impact_states=np.array(post),
+        pre_impact_states=pre_states,
+        strike_times=np.array(strikes),
+        step_lengths=step_lengths,
+        status=status,
+        reason=reason,
+    )
