@@ -1,0 +1,623 @@
+# ruff: noqa: RUF009  (schema fields are built by _key, a thin wrapper of dataclasses.field)
+"""Strict YAML schema of an experiment: a typed, frozen tree of dataclasses.
+
+Every key is a dataclass field whose metadata carries its documentation, unit and
+bounds (``_key``). The loader walks the YAML mapping against the tree and rejects,
+with the full dotted path:
+
+* an unknown key, with the closest valid name
+  (``optimizer.intervls: unknown key; did you mean intervals?``);
+* a wrong type (``walker.hip_mass: expected a number [kg], received 'heavy' (str)``);
+* an out-of-range value (``walker.hip_mass: expected a number > 0 [kg], received -1.0``).
+
+Degrees appear only here, at the boundary (``slope_deg``, ``*_deg``, ``*_deg_s``);
+the ``*_rad`` properties give the radians that the pipeline passes to ``walker``.
+``--set key=value`` overrides and sweep values go through the same validation.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import dataclasses
+import difflib
+import hashlib
+import json
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Union, get_args, get_origin
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """Bad experiment input. ``errors`` lists one line per problem, each starting
+    with the dotted path of the key."""
+
+    def __init__(self, errors: list[str] | str, source: str | None = None) -> None:
+        self.errors = [errors] if isinstance(errors, str) else list(errors)
+        self.source = source
+        head = f"{source}: " if source else ""
+        super().__init__(head + ("\n" if len(self.errors) > 1 and source else "") + "\n".join(self.errors))
+
+
+def _key(default: Any, doc: str, unit: str = "", lo: float | None = None, hi: float | None = None,
+         lo_open: bool = False, hi_open: bool = False) -> Any:
+    """A schema field: default, documentation, unit and bounds (closed unless *_open)."""
+    meta = {"doc": doc, "unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
+    if isinstance(default, list):  # tuples inside the frozen tree
+        return field(default_factory=lambda: tuple(default), metadata=meta)
+    if dataclasses.is_dataclass(default) and isinstance(default, type):
+        return field(default_factory=default, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+Range = tuple[float, float]
+MujocoMode = Literal["passive", "open_loop", "tracking"]
+
+
+@dataclass(frozen=True)
+class WalkerSection:
+    """The compass-gait walker (DESIGN.md conventions; point masses, point feet)."""
+
+    mass_ratio: float = _key(0.5, "mu = m_L / M_H, leg mass over hip mass", "-", 0.0, None, lo_open=True)
+    mass_distribution: float = _key(
+        0.5, "beta = d_CM / L, leg mass distance from the hip over leg length", "-", 0.0, 1.0, lo_open=True
+    )
+    leg_length: float = _key(1.0, "L, hip-to-foot length", "m", 0.0, None, lo_open=True)
+    hip_mass: float = _key(10.0, "M_H, hip (head-arms-trunk) mass", "kg", 0.0, None, lo_open=True)
+    gravity: float = _key(9.81, "g, gravitational acceleration", "m/s^2", 0.0, None, lo_open=True)
+
+
+@dataclass(frozen=True)
+class PassiveSection:
+    """Passive analysis: the period-one limit cycle (Newton on the stride map, exact
+    multipliers) and the paper's 100-step forward simulation (Fig. 2)."""
+
+    enabled: bool = _key(True, "run the passive analysis (skipped with a note on level or uphill slopes)")
+    gait: Literal["long", "short"] = _key("long", "which period-one gait: the stable long-period one (paper) or short")
+    simulate_steps: int = _key(100, "steps of the forward simulation from initial_state (0: none)", "steps", 0, 10000)
+    initial_state: tuple[float, float, float, float] = _key(
+        [15.0, -15.0, -60.0, 0.0],
+        "start of the forward simulation (theta_S, theta_N, rate_S, rate_N), the paper's protocol",
+        "deg, deg, deg/s, deg/s",
+    )
+    require_stable: bool = _key(False, "an unstable passive cycle (max |multiplier| >= 1) fails the stage")
+    required: bool = _key(
+        True, "no passive gait on a downhill slope (or an unstable one, with require_stable) fails the run"
+    )
+
+
+@dataclass(frozen=True)
+class ConstraintsSection:
+    """Pathologic constraints of the optimized gait (null: no constraint)."""
+
+    swing_rate_limit_deg_s: float | None = _key(
+        None, "|theta_dot_N| <= limit over the step (hamstring spasticity)", "deg/s", 0.0, None, lo_open=True
+    )
+    stance_angle_limits_deg: Range | None = _key(None, "(lo, hi) range of motion of theta_S", "deg", -90.0, 90.0)
+    swing_angle_limits_deg: Range | None = _key(None, "(lo, hi) range of motion of theta_N", "deg", -90.0, 90.0)
+    hip_angle_limits_deg: Range | None = _key(
+        None, "(lo, hi) range of the inter-leg angle theta_N - theta_S", "deg", -180.0, 180.0
+    )
+    ankle_torque_limit_nm: float | None = _key(None, "|tau_A| <= limit", "N m", 0.0, None, lo_open=True)
+    hip_torque_limit_nm: float | None = _key(None, "|tau_H| <= limit", "N m", 0.0, None, lo_open=True)
+
+
+@dataclass(frozen=True)
+class OptimizerSection:
+    """Space-time constraints optimizer (paper: Constrained Trajectory Search Model)."""
+
+    enabled: bool = _key(True, "run the optimization")
+    transcription: Literal["paper", "trapezoidal", "hermite_simpson"] = _key(
+        "hermite_simpson", "collocation: the paper's finite differences (eqs. 11-12), trapezoidal or Hermite-Simpson"
+    )
+    intervals: int = _key(40, "number of time intervals N of the step", "intervals", 4, 2000)
+    objective: Literal["effort", "effort_per_length"] = _key(
+        "effort", "effort: sum of squared torques (eq. 13); effort_per_length: divided by step length (eq. 14)"
+    )
+    objective_form: Literal["sum", "integral"] = _key("sum", "sum over nodes (paper) or time integral")
+    seed: Literal["passive", "paper_small", "paper_large"] = _key(
+        "passive", "initial guess: the passive gait, or the paper's +-1 deg/+-3 deg/s or +-30 deg/+-90 deg/s seeds"
+    )
+    max_step_period_s: float | None = _key(
+        None, "upper bound on the step period (null: the optimizer's documented default)", "s", 0.0, None, lo_open=True
+    )
+    step_period_s: float | None = _key(None, "fixed step period (null: free)", "s", 0.0, None, lo_open=True)
+    speed_m_s: float | None = _key(None, "target mean speed (null: free)", "m/s", 0.0, None, lo_open=True)
+    constraints: ConstraintsSection = _key(ConstraintsSection, "pathologic constraints")
+    compare_unconstrained: bool = _key(
+        True, "with constraints, also solve without them, for the overlay figures (paper Figs. 3-4)"
+    )
+    required: bool = _key(True, "a solver failure fails the run (exit code 1)")
+
+
+@dataclass(frozen=True)
+class ValidationSection:
+    """Analytic validation: forward-integrate the optimized initial state and torques."""
+
+    enabled: bool = _key(True, "validate the optimized gait in the analytic model")
+    required: bool = _key(True, "a rejected gait (early strike, mismatch) fails the run")
+    multipliers: bool = _key(True, "also compute the stride-map multipliers (8 more integrations, about 10 s)")
+    require_stable: bool = _key(False, "an unstable optimized cycle fails the run (needs multipliers)")
+
+
+@dataclass(frozen=True)
+class MujocoSection:
+    """MuJoCo replay of the gait in an MJCF compass walker with real contacts."""
+
+    modes: tuple[MujocoMode, ...] = _key(
+        [], "replays to run: passive (analytic fixed point), open_loop (optimized torques), tracking (ff + PD)"
+    )
+    timestep_s: float = _key(1e-4, "MuJoCo timestep (contact is unstable at >= 5e-4)", "s", 0.0, 1e-3, lo_open=True)
+    steps: int = _key(10, "foot strikes to replay", "steps", 1, 1000)
+    kp: float | None = _key(None, "tracking proportional gain (null: replay default)", "N m/rad", 0.0, None)
+    kd: float | None = _key(None, "tracking derivative gain (null: replay default)", "N m s/rad", 0.0, None)
+    require_walking: tuple[MujocoMode, ...] = _key(
+        ["tracking"], "modes that must complete every step; a fall in one of them fails the run"
+    )
+
+
+@dataclass(frozen=True)
+class OutputsSection:
+    """What the run directory gets besides config.yaml, metrics.json and provenance.json."""
+
+    recording: bool = _key(True, "write recording.rrd (Rerun)")
+    figures: bool = _key(True, "write figures/*.png")
+    trajectories: bool = _key(True, "write trajectories.npz and solution.csv")
+
+
+@dataclass(frozen=True)
+class RangeSpec:
+    """Evenly spaced values start..stop (both included)."""
+
+    start: float = _key(0.0, "first value", "unit of the swept key")
+    stop: float = _key(1.0, "last value", "unit of the swept key")
+    num: int = _key(2, "number of values", "-", 2, 1000)
+
+
+@dataclass(frozen=True)
+class SweepAxis:
+    """One swept key: a dotted path (e.g. slope_deg, walker.mass_ratio,
+    optimizer.constraints.swing_rate_limit_deg_s) and its values."""
+
+    key: str = _key("slope_deg", "dotted path of a numeric key of this schema")
+    values: tuple[float, ...] | None = _key(None, "explicit list of values (or give range)", "unit of the key")
+    range: RangeSpec | None = _key(None, "start, stop, num (or give values)")
+
+    @property
+    def points(self) -> tuple[float, ...]:
+        if self.values is not None:
+            return tuple(self.values)
+        assert self.range is not None
+        return tuple(float(v) for v in _linspace(self.range.start, self.range.stop, self.range.num))
+
+
+@dataclass(frozen=True)
+class SweepSection:
+    """Vary one or more keys; each point reruns the chosen stages (the passive gait is
+    continued from the previous point). Several axes are zipped (equal lengths)."""
+
+    axes: tuple[SweepAxis, ...] = _key([], "swept keys (empty: no sweep)")
+    stages: tuple[Literal["passive", "optimizer", "validation"], ...] = _key(
+        ["passive"], "stages rerun at each sweep point"
+    )
+
+    @property
+    def enabled(self) -> bool:
+        return len(self.axes) > 0
+
+    @property
+    def n_points(self) -> int:
+        return len(self.axes[0].points) if self.axes else 0
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """One experiment. Unknown keys, wrong types and out-of-range values are errors."""
+
+    name: str = _key("", "run name (default: the config file name)")
+    description: str = _key("", "one line shown by `python -m experiments list`")
+    slope_deg: float = _key(
+        3.0, "terrain slope gamma, > 0 downhill, < 0 uphill", "deg", -45.0, 45.0, lo_open=True, hi_open=True
+    )
+    walker: WalkerSection = _key(WalkerSection, "walker parameters")
+    passive: PassiveSection = _key(PassiveSection, "passive analysis")
+    optimizer: OptimizerSection = _key(OptimizerSection, "space-time optimizer")
+    validation: ValidationSection = _key(ValidationSection, "analytic validation of the optimized gait")
+    mujoco: MujocoSection = _key(MujocoSection, "MuJoCo replays")
+    outputs: OutputsSection = _key(OutputsSection, "outputs")
+    sweep: SweepSection = _key(SweepSection, "parameter sweep")
+
+    @property
+    def slope_rad(self) -> float:
+        return math.radians(self.slope_deg)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain, fully resolved mapping (lists for tuples), as written to config.yaml."""
+        return _to_plain(self)
+
+    def config_hash(self) -> str:
+        """sha256 of the canonical JSON of the resolved config (name and description excluded)."""
+        data = self.to_dict()
+        data.pop("name", None)
+        data.pop("description", None)
+        return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def _linspace(start: float, stop: float, num: int) -> list[float]:
+    # Rounded so that 0.25 + k * step prints as the decimal the user meant.
+    return [round(start + (stop - start) * k / (num - 1), 12) for k in range(num)]
+
+
+def _to_plain(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (tuple, list)):
+        return [_to_plain(v) for v in obj]
+    return obj
+
+
+def _describe(value: Any) -> str:
+    text = repr(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{text} ({type(value).__name__})"
+
+
+def _bounds_text(meta: dict) -> str:
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is not None and hi is not None:
+        return f" in {'(' if meta['lo_open'] else '['}{lo:g}, {hi:g}{')' if meta['hi_open'] else ']'}"
+    if lo is not None:
+        return f" {'>' if meta['lo_open'] else '>='} {lo:g}"
+    if hi is not None:
+        return f" {'<' if meta['hi_open'] else '<='} {hi:g}"
+    return ""
+
+
+def _in_bounds(x: float, meta: dict) -> bool:
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is not None and (x < lo or (meta["lo_open"] and x == lo)):
+        return False
+    return not (hi is not None and (x > hi or (meta["hi_open"] and x == hi)))
+
+
+def _type_name(tp: Any) -> str:
+    origin = get_origin(tp)
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is bool:
+        return "true or false"
+    if tp is str:
+        return "a string"
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in get_args(tp))
+    if origin in (Union, types.UnionType):
+        return " or ".join(_type_name(a) if a is not type(None) else "null" for a in get_args(tp))
+    if origin is tuple:
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of ({_type_name(args[0])})"
+        return f"a list of {len(args)} numbers"
+    if dataclasses.is_dataclass(tp):
+        return "a mapping"
+    return str(tp)
+
+
+class _Loader:
+    def __init__(self) -> None:
+        self.errors: list[str] = []
+
+    def fail(self, path: str, expected: str, value: Any) -> None:
+        self.errors.append(f"{path}: expected {expected}, received {_describe(value)}")
+
+    def section(self, cls: type, data: Any, path: str) -> Any:
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            self.fail(path or "<top level>", "a mapping of keys", data)
+            return None
+        hints = typing.get_type_hints(cls)
+        names = [f.name for f in dataclasses.fields(cls)]
+        for key in data:
+            if key not in names:
+                where = f"{path}.{key}" if path else str(key)
+                close = difflib.get_close_matches(str(key), names, n=1, cutoff=0.6)
+                hint = f"; did you mean {close[0]}?" if close else f"; valid keys: {', '.join(names)}"
+                self.errors.append(f"{where}: unknown key{hint}")
+        kwargs = {}
+        for f in dataclasses.fields(cls):
+            where = f"{path}.{f.name}" if path else f.name
+            if f.name in data:
+                kwargs[f.name] = self.value(hints[f.name], data[f.name], where, dict(f.metadata))
+        if any(v is _BAD for v in kwargs.values()):
+            return _BAD
+        try:
+            return cls(**{k: v for k, v in kwargs.items()})
+        except (TypeError, ValueError) as err:  # pragma: no cover - schema bug
+            self.errors.append(f"{path or '<top level>'}: {err}")
+            return _BAD
+
+    def value(self, tp: Any, value: Any, path: str, meta: dict) -> Any:
+        unit = f" [{meta['unit']}]" if meta.get("unit") and meta["unit"] not in ("-",) else ""
+        origin = get_origin(tp)
+        if origin in (Union, types.UnionType):
+            args = [a for a in get_args(tp) if a is not type(None)]
+            if value is None and type(None) in get_args(tp):
+                return None
+            for a in args:  # pick the branch whose shape matches
+                sub = _Loader()
+                out = sub.value(a, value, path, meta)
+                if not sub.errors:
+                    return out
+            if len(args) == 1:
+                return self.value(args[0], value, path, meta)
+            if isinstance(value, (list, tuple)):  # report against the list branch of matching length
+                for a in args:
+                    if get_origin(a) is tuple and len(get_args(a)) == len(value):
+                        return self.value(a, value, path, meta)
+            self.fail(path, _type_name(tp) + unit, value)
+            return _BAD
+        if dataclasses.is_dataclass(tp):
+            return self.section(tp, value, path)
+        if origin is Literal:
+            choices = get_args(tp)
+            if value not in choices:
+                close = difflib.get_close_matches(str(value), [str(c) for c in choices], n=1, cutoff=0.6)
+                hint = f" (did you mean {close[0]}?)" if close else ""
+                self.fail(path, _type_name(tp) + hint, value)
+                return _BAD
+            return value
+        if origin is tuple:
+            args = get_args(tp)
+            if not isinstance(value, (list, tuple)):
+                self.fail(path, _type_name(tp) + unit, value)
+                return _BAD
+            if len(args) == 2 and args[1] is Ellipsis:
+                items = [self.value(args[0], v, f"{path}[{i}]", meta) for i, v in enumerate(value)]
+                return _BAD if _BAD in items else tuple(items)
+            if len(value) != len(args):
+                self.fail(path, _type_name(tp) + unit, value)
+                return _BAD
+            items = [self.value(a, v, f"{path}[{i}]", meta) for i, (a, v) in enumerate(zip(args, value))]
+            if _BAD in items:
+                return _BAD
+            if len(items) == 2 and meta.get("lo") is not None and not items[0] < items[1]:
+                self.fail(path, f"(lo, hi) with lo < hi{unit}", value)
+                return _BAD
+            return tuple(items)
+        if tp is bool:
+            if not isinstance(value, bool):
+                self.fail(path, "true or false", value)
+                return _BAD
+            return value
+        if tp is str:
+            if not isinstance(value, str):
+                self.fail(path, "a string", value)
+                return _BAD
+            return value
+        if tp in (float, int):
+            if isinstance(value, str) and tp is float:
+                with contextlib.suppress(ValueError):  # PyYAML reads 1e-4 (no dot) as a string
+                    value = float(value)
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if tp is int and ok and not float(value).is_integer():
+                ok = False
+            if not ok or not math.isfinite(float(value)):
+                self.fail(path, _type_name(tp) + unit, value)
+                return _BAD
+            value = int(value) if tp is int else float(value)
+            if not _in_bounds(value, meta):
+                self.fail(path, f"{_type_name(tp)}{_bounds_text(meta)}{unit}", value)
+                return _BAD
+            return value
+        raise TypeError(f"unsupported schema type {tp} at {path}")  # pragma: no cover
+
+
+_BAD = object()
+
+
+def _numeric_leaf(path: str) -> tuple[Any, dict] | None:
+    """(type, metadata) of a numeric leaf of the schema at a dotted path, else None."""
+    cls: Any = ExperimentConfig
+    parts = path.split(".")
+    for i, part in enumerate(parts):
+        if not dataclasses.is_dataclass(cls):
+            return None
+        fmap = {f.name: f for f in dataclasses.fields(cls)}
+        if part not in fmap:
+            return None
+        tp = typing.get_type_hints(cls)[part]
+        if i == len(parts) - 1:
+            union = get_origin(tp) in (Union, types.UnionType)
+            base = [a for a in get_args(tp) if a is not type(None)] if union else [tp]
+            return (tp, dict(fmap[part].metadata)) if base and base[0] in (float, int) else None
+        cls = tp
+    return None
+
+
+def _check_unknown_path(path: str) -> str | None:
+    """An error line if the dotted path does not name a key of the schema."""
+    cls: Any = ExperimentConfig
+    walked = []
+    for part in path.split("."):
+        if not dataclasses.is_dataclass(cls):
+            return f"{'.'.join(walked)}: is not a section, so {path} does not exist"
+        names = [f.name for f in dataclasses.fields(cls)]
+        if part not in names:
+            where = ".".join([*walked, part])
+            close = difflib.get_close_matches(part, names, n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]}?" if close else f"; valid keys: {', '.join(names)}"
+            return f"{where}: unknown key{hint}"
+        cls = typing.get_type_hints(cls)[part]
+        walked.append(part)
+    return None
+
+
+def set_dotted(data: dict, path: str, value: Any) -> dict:
+    """Copy of the raw mapping with ``path`` (a.b.c) set to value."""
+    out = copy.deepcopy(data)
+    node = out
+    parts = path.split(".")
+    for part in parts[:-1]:
+        child = node.get(part)
+        if not isinstance(child, dict):
+            child = {}
+            node[part] = child
+        node = child
+    node[parts[-1]] = value
+    return out
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """'optimizer.intervals=20' -> ('optimizer.intervals', 20); the value is YAML."""
+    if "=" not in text:
+        raise ConfigError(f"--set {text}: expected key=value")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError as err:
+        raise ConfigError(f"--set {key}: the value is not valid YAML ({err})") from None
+    return key, value
+
+
+def from_dict(data: Any, overrides: list[str] | tuple[str, ...] = (), source: str | None = None,
+              default_name: str = "experiment") -> ExperimentConfig:
+    """Validate a raw mapping (plus ``key=value`` overrides) into an ExperimentConfig."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"<top level>: expected a mapping of keys, received {_describe(data)}", source)
+    errors = []
+    for text in overrides:
+        key, value = parse_override(text)
+        bad = _check_unknown_path(key)
+        if bad:
+            errors.append(f"--set {bad}")
+            continue
+        data = set_dotted(data, key, value)
+    if errors:
+        raise ConfigError(errors, source)
+    loader = _Loader()
+    cfg = loader.section(ExperimentConfig, data, "")
+    if not loader.errors:
+        loader.errors.extend(_check_semantics(cfg, data))
+    if loader.errors:
+        raise ConfigError(loader.errors, source)
+    if not cfg.name:
+        cfg = dataclasses.replace(cfg, name=default_name)
+    return cfg
+
+
+def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
+    """Cross-key rules, and each sweep value validated as if set with --set."""
+    errors = []
+    for name in ("name",):
+        value = getattr(cfg, name)
+        if value and (not all(c.isalnum() or c in "-_." for c in value) or value.startswith(".")):
+            errors.append(f"name: expected letters, digits, '-', '_' or '.', received {value!r}")
+    if cfg.optimizer.enabled and cfg.optimizer.seed == "passive" and cfg.slope_deg <= 0:
+        errors.append(
+            f"optimizer.seed: 'passive' needs a downhill slope (slope_deg > 0), received slope_deg {cfg.slope_deg:g}; "
+            "use paper_small or paper_large"
+        )
+    lengths = set()
+    for i, axis in enumerate(cfg.sweep.axes):
+        where = f"sweep.axes[{i}]"
+        if (axis.values is None) == (axis.range is None):
+            errors.append(f"{where}: expected exactly one of values or range")
+            continue
+        if axis.key.startswith("sweep") or axis.key in ("name", "description"):
+            errors.append(f"{where}.key: cannot sweep {axis.key!r}")
+            continue
+        unknown = _check_unknown_path(axis.key)
+        if unknown:
+            errors.append(f"{where}.key: {unknown}")
+            continue
+        if _numeric_leaf(axis.key) is None:
+            errors.append(f"{where}.key: expected the path of a numeric key, received {axis.key!r}")
+            continue
+        points = axis.points
+        lengths.add(len(points))
+        if not points:
+            errors.append(f"{where}.values: expected at least one value")
+        for j, v in enumerate(points):
+            sub = _Loader()
+            tp, meta = _numeric_leaf(axis.key)
+            sub.value(tp, v, axis.key, meta)
+            errors.extend(f"{where}.values[{j}] -> {e}" for e in sub.errors)
+    if len(lengths) > 1:
+        errors.append(f"sweep.axes: zipped axes need equal lengths, received {sorted(lengths)}")
+    return errors
+
+
+def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> ExperimentConfig:
+    """Read and validate a YAML config file. Raises ConfigError (a bad-input error)."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"config file not found: {path}")
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, expected a YAML config file")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+        problem = getattr(err, "problem", None) or str(err)
+        raise ConfigError(f"invalid YAML{where}: {problem}", str(path)) from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"not a text file: {err}", str(path)) from None
+    return from_dict(data, overrides, source=str(path), default_name=path.stem)
+
+
+def with_value(cfg: ExperimentConfig, path: str, value: Any) -> ExperimentConfig:
+    """The config with one dotted key replaced (validated), e.g. for a sweep point."""
+    data = set_dotted(cfg.to_dict(), path, value)
+    data["sweep"] = {}
+    return from_dict(data, default_name=cfg.name)
+
+
+def dump_yaml(cfg: ExperimentConfig) -> str:
+    """The resolved config as YAML (every key, defaults filled in)."""
+    header = f"# Resolved config of run {cfg.name!r} (every key, defaults filled in); sha256 {cfg.config_hash()[:16]}\n"
+    return header + yaml.dump(cfg.to_dict(), Dumper=_FlowListDumper, sort_keys=False)
+
+
+class _FlowListDumper(yaml.SafeDumper):
+    """Block mappings, flow lists of scalars ([15.0, -15.0, -60.0, 0.0])."""
+
+
+def _represent_list(dumper: yaml.SafeDumper, data: list) -> yaml.Node:
+    flow = all(not isinstance(v, (dict, list)) for v in data)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
+
+
+_FlowListDumper.add_representer(list, _represent_list)
+
+
+def reference(cls: type = ExperimentConfig, prefix: str = "") -> list[tuple[str, str, str, str]]:
+    """(dotted key, default, unit, doc) rows of the whole schema, for docs and --help."""
+    rows = []
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        path = f"{prefix}{f.name}"
+        tp = hints[f.name]
+        if dataclasses.is_dataclass(tp):
+            rows.append((path, "", "", f.metadata.get("doc", "")))
+            rows.extend(reference(tp, path + "."))
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        meta = dict(f.metadata)
+        doc = meta.get("doc", "") + (f"; {_type_name(tp).strip()}{_bounds_text(meta)}" if meta else "")
+        rows.append((path, json.dumps(_to_plain(default)), meta.get("unit", ""), doc))
+    return rows

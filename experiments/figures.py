@@ -1,0 +1,288 @@
+"""Paper-style PNG figures of a run (matplotlib, Agg backend).
+
+* ``phase_portrait.png``    one leg through stance then swing, passive and optimized
+                            (paper Fig. 1);
+* ``convergence.png``       post-impact angles and rates over the 100-step
+                            simulation from (+-15 deg, -60 deg/s) (paper Fig. 2);
+* ``step.png``              angles, rates and normalized torques over one optimized
+                            step, constrained against unconstrained (paper Figs. 3, 4);
+* ``mujoco_vs_analytic.png``leg angles of each MuJoCo replay against the reference;
+* ``multipliers.png``       passive and optimized multipliers with the unit circle;
+* ``sweep.png``             metrics against the swept value.
+
+Degrees in labels only; every figure says which paper term a quantity is.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from experiments.kinematics import periodic_samples
+
+C_PASSIVE = "#1f77b4"  # analytic passive
+C_OPT = "#d62728"  # optimized (with constraints)
+C_FREE = "#7f7f7f"  # optimized without constraints
+C_MUJOCO = "#ff7f0e"
+DPI = 130
+
+
+def _leg0(x: np.ndarray, stance_leg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Angle and rate of physical leg 0 [deg, deg/s]."""
+    own = stance_leg == 0
+    ang = np.where(own, x[:, 0], x[:, 1])
+    rate = np.where(own, x[:, 2], x[:, 3])
+    return np.rad2deg(ang), np.rad2deg(rate)
+
+
+def _gait_two_steps(sol) -> tuple[np.ndarray, np.ndarray]:
+    _, x, _, step = periodic_samples(sol, 2)
+    return _leg0(x, step % 2)
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=DPI, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def _plot_cycle(ax, ang, rate, color, label, lw=2.0, ls="-"):
+    """Phase path with the impact jumps drawn thin and dotted."""
+    jumps = np.nonzero(np.abs(np.diff(rate)) > 20.0)[0]
+    start = 0
+    for j in [*jumps, len(ang) - 1]:
+        ax.plot(ang[start : j + 1], rate[start : j + 1], color=color, lw=lw, ls=ls, label=label if start == 0 else None)
+        if j < len(ang) - 1:
+            ax.plot(ang[j : j + 2], rate[j : j + 2], color=color, lw=0.8, ls=":")
+        start = j + 1
+    # Direction of travel.
+    k = len(ang) // 5
+    ax.annotate("", xy=(ang[k + 1], rate[k + 1]), xytext=(ang[k], rate[k]),
+                arrowprops={"arrowstyle": "->", "color": color, "lw": 1.5})
+
+
+def phase_portrait(result, path: Path) -> Path | None:
+    passive = result.passive
+    opt = result.optimization
+    if (passive is None or passive.cycle is None) and (opt is None or not opt.solution.success):
+        return None
+    fig, ax = plt.subplots(figsize=(6.4, 5.0))
+    if passive is not None and passive.cycle is not None:
+        tr = passive.cycle_trajectory
+        ang, rate = _leg0(tr.x, tr.stance_leg)
+        _plot_cycle(ax, ang, rate, C_PASSIVE, "passive limit cycle (forward integration)")
+    if opt is not None:
+        if opt.unconstrained is not None and opt.unconstrained.success:
+            ang, rate = _gait_two_steps(opt.unconstrained)
+            _plot_cycle(ax, ang, rate, C_FREE, "optimized, unconstrained", lw=1.5, ls="--")
+        if opt.solution.success:
+            ang, rate = _gait_two_steps(opt.solution)
+            label = f"optimized ({result.config.optimizer.objective.replace('_', ' ')})"
+            _plot_cycle(ax, ang, rate, C_OPT, label, lw=1.5, ls="-" if passive is None else "--")
+    ax.axhline(0, color="k", lw=0.5)
+    ax.axvline(0, color="k", lw=0.5)
+    ax.set_xlabel("leg angle from slope normal [deg]")
+    ax.set_ylabel("leg angular velocity [deg/s]")
+    ax.set_title(f"Phase portrait of one leg, stance then swing ({result.config.slope_deg:g} deg slope)")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def convergence(result, path: Path) -> Path | None:
+    passive = result.passive
+    if passive is None or passive.simulation is None or passive.simulation.steps_completed == 0:
+        return None
+    post = np.rad2deg(passive.simulation.post_impact_states)
+    steps = np.arange(len(post))
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.0, 5.6), sharex=True)
+    a1.plot(steps, post[:, 0], color=C_PASSIVE, ls="--", label=r"stance angle $\theta_S^+$")
+    a1.plot(steps, post[:, 1], color=C_OPT, ls="--", label=r"swing angle $\theta_N^+$")
+    a2.plot(steps, post[:, 2], color=C_PASSIVE, label=r"stance rate $\dot\theta_S^+$")
+    a2.plot(steps, post[:, 3], color=C_OPT, label=r"swing rate $\dot\theta_N^+$")
+    if passive.cycle is not None:
+        fp = np.rad2deg(passive.cycle.state)
+        for a, idx in ((a1, (0, 1)), (a2, (2, 3))):
+            for i in idx:
+                a.axhline(fp[i], color="k", lw=0.6, alpha=0.5)
+    a1.set_ylabel("angle [deg]")
+    a2.set_ylabel("angular velocity [deg/s]")
+    a2.set_xlabel("step (state just after each foot strike)")
+    x0 = result.config.passive.initial_state
+    a1.set_title(f"Convergence from ({x0[0]:g}, {x0[1]:g}) deg, ({x0[2]:g}, {x0[3]:g}) deg/s; "
+                 f"{result.config.slope_deg:g} deg slope; thin lines: fixed point")
+    for a in (a1, a2):
+        a.legend(fontsize=8, loc="right")
+        a.grid(alpha=0.3)
+        a.set_xscale("symlog", linthresh=10)
+    return _save(fig, path)
+
+
+def step_profiles(result, path: Path) -> Path | None:
+    opt = result.optimization
+    if opt is None or not opt.solution.success:
+        return None
+    fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.6), sharex=False)
+    cfg = result.config
+    items = []
+    if opt.unconstrained is not None and opt.unconstrained.success:
+        items.append((opt.unconstrained, C_FREE, "unconstrained", "--"))
+    label = "optimized" if opt.unconstrained is None else "with constraints"
+    items.append((opt.solution, C_OPT, label, "-"))
+    for sol, color, name, ls in items:
+        t, x, u, _ = periodic_samples(sol, 1)
+        pct = 100.0 * t / sol.step_period
+        un = u / result.params.torque_scale
+        axes[0].plot(pct, np.rad2deg(x[:, 0]), color=color, ls=ls, label=rf"$\theta_S$ {name}")
+        axes[0].plot(pct, np.rad2deg(x[:, 1]), color=color, ls=ls, lw=2.5, alpha=0.6, label=rf"$\theta_N$ {name}")
+        axes[1].plot(pct, np.rad2deg(x[:, 2]), color=color, ls=ls, label=rf"$\dot\theta_S$ {name}")
+        axes[1].plot(pct, np.rad2deg(x[:, 3]), color=color, ls=ls, lw=2.5, alpha=0.6, label=rf"$\dot\theta_N$ {name}")
+        axes[2].plot(pct, un[:, 0], color=color, ls=ls, label=rf"ankle $\tau_A$ {name}")
+        axes[2].plot(pct, un[:, 1], color=color, ls=ls, lw=2.5, alpha=0.6, label=rf"hip $\tau_H$ {name}")
+    lim = cfg.optimizer.constraints.swing_rate_limit_deg_s
+    if lim is not None:
+        for s in (-1, 1):
+            axes[1].axhline(s * lim, color="k", ls=":", lw=1)
+        axes[1].text(1, lim, f" swing-rate limit {lim:g} deg/s", va="bottom", fontsize=8)
+    axes[0].set_ylabel("angle [deg]")
+    axes[1].set_ylabel("rate [deg/s]")
+    axes[2].set_ylabel(r"torque / $M_H L^2$ [rad/s$^2$]")
+    axes[2].set_xlabel("percent of the step (paper: stride) period")
+    sol = opt.solution
+    axes[0].set_title(f"One optimized step, {cfg.slope_deg:g} deg slope, objective {cfg.optimizer.objective}: "
+                      f"T = {sol.step_period:.3f} s, length {sol.step_length:.3f} m", fontsize=10)
+    for a in axes:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7, ncol=2, loc="best")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def mujoco_vs_analytic(result, path: Path) -> Path | None:
+    if not result.replays:
+        return None
+    modes = list(result.replays)
+    fig, axes = plt.subplots(len(modes), 1, figsize=(7.5, 2.6 * len(modes) + 0.6), squeeze=False)
+    for ax, mode in zip(axes[:, 0], modes):
+        res = result.replays[mode]
+        ref = result.replay_references.get(mode)
+        t = np.asarray(res.t)
+        ang, _ = _leg0(np.asarray(res.x), np.asarray(res.stance_leg))
+        ax.plot(t, ang, color=C_MUJOCO, lw=2, label="MuJoCo, leg 0")
+        if ref is not None and len(res.strike_times) + 1 > 0:
+            n = max(int(res.steps_completed) + 1, 1)
+            tr, xr, _, step = periodic_samples(ref, n)
+            a_ref, _ = _leg0(xr, step % 2)
+            keep = tr <= t[-1]
+            ax.plot(tr[keep], a_ref[keep], color=C_PASSIVE, ls="--", lw=1.3, label="analytic reference, leg 0")
+        for ts in np.asarray(res.strike_times):
+            ax.axvline(ts, color="k", lw=0.4, alpha=0.4)
+        m = result.metrics
+        err = m.get(f"mujoco/{mode}/rms_error_deg")
+        info = f"{res.steps_completed} steps, {res.status}" + (f", RMS error {err:.3g} deg" if err is not None else "")
+        ax.set_title(f"{mode}: {info}", fontsize=10)
+        ax.set_ylabel("leg angle [deg]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[-1, 0].set_xlabel("time [s] (vertical lines: MuJoCo foot strikes)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def multipliers(result, path: Path) -> Path | None:
+    sets = []
+    if result.passive is not None and result.passive.cycle is not None:
+        sets.append((result.passive.cycle.multipliers, C_PASSIVE, "o", "passive (exact)"))
+    if result.validation is not None and np.all(np.isfinite(result.validation.multipliers)):
+        sets.append((result.validation.multipliers, C_OPT, "x", "optimized gait (forward integration)"))
+    if not sets:
+        return None
+    fig, ax = plt.subplots(figsize=(5.0, 5.0))
+    th = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(np.cos(th), np.sin(th), color="k", lw=0.8, label="unit circle")
+    for z, color, marker, label in sets:
+        ax.scatter(np.real(z), np.imag(z), color=color, marker=marker, s=60, label=label, zorder=3)
+    ax.axhline(0, color="k", lw=0.3)
+    ax.axvline(0, color="k", lw=0.3)
+    ax.set_aspect("equal")
+    r = max(1.1, 1.1 * max(float(np.max(np.abs(z))) for z, *_ in sets))
+    ax.set_xlim(-r, r)
+    ax.set_ylim(-r, r)
+    ax.set_xlabel("real")
+    ax.set_ylabel("imaginary")
+    ax.set_title("Floquet multipliers of the stride map")
+    ax.legend(fontsize=8, loc="lower left")
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+SWEEP_PANELS = (
+    ("passive/theta_s_deg", "opt/theta_s_deg", r"step angle $\theta_S^+$ [deg]"),
+    ("passive/step_period_s", "opt/step_period_s", "step period [s]\n(paper: stride period)"),
+    ("passive/speed_m_s", "opt/speed_m_s", "speed [m/s]"),
+    ("passive/max_multiplier", "validate/max_multiplier", "max |multiplier|"),
+    ("passive/rate_s_deg_s", "opt/rate_s_deg_s", r"$\dot\theta_S^+$ [deg/s]"),
+    ("passive/rate_n_deg_s", "opt/rate_n_deg_s", r"$\dot\theta_N^+$ [deg/s]"),
+)
+
+
+def sweep(result, path: Path) -> Path | None:
+    sw = result.sweep
+    if sw is None or not len(sw.values):
+        return None
+    x = sw.values[:, 0]
+    key = sw.keys[0]
+
+    def column(name):
+        return np.array([m.get(name, np.nan) if m.get(name) is not None else np.nan for m in sw.metrics], float)
+
+    panels = [p for p in SWEEP_PANELS if np.any(np.isfinite(column(p[0]))) or np.any(np.isfinite(column(p[1])))]
+    if "opt/torque_rms_hip" in {k for m in sw.metrics for k in m}:
+        panels.append(("opt/torque_rms_ankle", "opt/torque_rms_hip", r"RMS torque / $M_H L^2$ [rad/s$^2$]"))
+    if not panels:
+        return None
+    ncol = 2
+    nrow = (len(panels) + 1) // 2
+    fig, axes = plt.subplots(nrow, ncol, figsize=(9.0, 2.6 * nrow + 0.5), squeeze=False, sharex=True)
+    for ax, (a, b, label) in zip(axes.ravel(), panels):
+        if a.startswith("opt/torque"):
+            ax.plot(x, column(a), "o-", color=C_OPT, ms=3, label="ankle (optimized)")
+            ax.plot(x, column(b), "s--", color=C_FREE, ms=3, label="hip (optimized)")
+        else:
+            if np.any(np.isfinite(column(a))):
+                ax.plot(x, column(a), "o-", color=C_PASSIVE, ms=3, label="passive")
+            if np.any(np.isfinite(column(b))):
+                ax.plot(x, column(b), "x--", color=C_OPT, ms=4, label="optimized")
+        if a == "passive/max_multiplier":
+            ax.axhline(1.0, color="k", lw=0.8, ls=":")
+            pd = result.metrics.get("sweep/period_doubling_slope_deg")
+            if pd is not None and key == "slope_deg":
+                ax.axvline(pd, color="k", lw=0.8, ls="--")
+                ax.text(pd, ax.get_ylim()[1], f" period doubling\n {pd:.2f} deg", va="top", fontsize=7)
+        ax.set_ylabel(label, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel(key.replace("_deg_s", " [deg/s]").replace("_deg", " [deg]"))
+    fig.suptitle(f"Sweep over {key} ({len(x)} points)", fontsize=11)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def write_all(result, out: Path) -> list[Path]:
+    """Write every figure the run has data for into ``out``; returns the paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    made = []
+    for name, fn in (("phase_portrait", phase_portrait), ("convergence", convergence), ("step", step_profiles),
+                     ("mujoco_vs_analytic", mujoco_vs_analytic), ("multipliers", multipliers), ("sweep", sweep)):
+        path = fn(result, out / f"{name}.png")
+        if path is not None:
+            made.append(path)
+    return made

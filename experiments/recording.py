@@ -1,0 +1,323 @@
+"""Rerun recording of a run: one ``recording.rrd`` with its layout (blueprint) inside.
+
+Entity layout (degrees in logged values, as at every report boundary):
+
+* ``world/``                 3D, Z up, X forward; ``world/ground`` the slope line;
+  ``world/<source>/walker``  animated: a Transform3D at the hip, children ``legs``
+                             (two strips hip -> foot) and ``hip``; ``world/<source>/
+                             hip_path`` and ``footprints`` are static. Sources:
+                             ``analytic`` (the optimized gait, or the passive cycle,
+                             repeated) and ``mujoco_<mode>`` for each replay, each in
+                             its own colour;
+* ``series/angles|rates|torques/<source>/<name>``  time series on ``sim_time``
+                             (torques: ``*_ff`` feedforward, ``*_fb`` feedback [N m]);
+* ``convergence/<name>``     post-impact states of the 100-step simulation on ``step``;
+* ``phase/<source>``         phase portraits of leg 0 (paper Fig. 1), LineStrips2D of
+                             (angle [deg], rate [deg/s]); ``phase`` carries a y-flip
+                             transform so that a positive rate is drawn up;
+* ``multipliers/``           unit circle and multipliers (LineStrips2D, Points2D);
+* ``sweep/<metric>``         sweep metrics on the ``sweep_index`` timeline and on
+                             ``sweep_value_x1000`` (the swept value times 1000);
+* ``metrics/<name>``         every numeric metric of metrics.json (static Scalars);
+* ``summary``                markdown summary.
+
+Timelines: ``sim_time`` (duration, s), ``step`` (sequence), ``sweep_index`` and
+``sweep_value_x1000`` (sequence) for sweeps. Only this module calls Rerun.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from experiments.kinematics import Walk, periodic_samples, simulation_walk, slope_line, walk
+
+COLORS = {
+    "analytic": (31, 119, 180),
+    "passive_sim": (44, 160, 44),
+    "optimized": (214, 39, 40),
+    "unconstrained": (127, 127, 127),
+    "passive": (31, 119, 180),
+    "mujoco_passive": (255, 127, 14),
+    "mujoco_open_loop": (148, 103, 189),
+    "mujoco_tracking": (255, 127, 14),
+}
+FRAME_RATE = 50.0  # [Hz] of the 3D animation
+LEG_Y = (0.06, -0.06)  # [m] legs drawn side by side so that they do not overlap
+
+
+def _color(name: str) -> tuple[int, int, int]:
+    return COLORS.get(name, (23, 190, 207))
+
+
+def _xyz(xz: np.ndarray, y: float = 0.0) -> np.ndarray:
+    """(…, 3) from world (X, Z) with depth Y."""
+    xz = np.asarray(xz)
+    return np.stack([xz[..., 0], np.full(xz.shape[:-1], y), xz[..., 1]], axis=-1)
+
+
+def _log_walk(rec: rr.RecordingStream, source: str, w: Walk, radius: float = 0.02) -> None:
+    color = _color(source)
+    base = f"world/{source}"
+    rec.log(f"{base}/hip_path", rr.LineStrips3D([_xyz(w.hip)], colors=[color], radii=0.004), static=True)
+    strikes = []
+    for leg in (0, 1):
+        on_ground = np.abs(w.feet[:, leg, 1] - 0.0) < 1e-9
+        if np.any(on_ground):
+            strikes.append(_xyz(np.unique(np.round(w.feet[on_ground, leg], 6), axis=0), LEG_Y[leg]))
+    if strikes:
+        rec.log(f"{base}/footprints", rr.Points3D(np.vstack(strikes), colors=[color], radii=0.025), static=True)
+    if len(w.t) == 0:
+        return
+    frames = np.arange(w.t[0], w.t[-1] + 1e-12, 1.0 / FRAME_RATE)
+    idx = np.clip(np.searchsorted(w.t, frames), 0, len(w.t) - 1)
+    rec.log(f"{base}/walker/hip", rr.Points3D([[0.0, 0.0, 0.0]], colors=[color], radii=0.06), static=True)
+    for tf, k in zip(frames, idx):
+        rec.set_time("sim_time", duration=float(tf))
+        hip = _xyz(w.hip[k])
+        rec.log(f"{base}/walker", rr.Transform3D(translation=hip))
+        strips = [[[0.0, LEG_Y[leg], 0.0], (_xyz(w.feet[k, leg], LEG_Y[leg]) - hip).tolist()] for leg in (0, 1)]
+        shade = [tuple(int(c * 0.6) for c in color), color]  # leg 0 darker
+        rec.log(f"{base}/walker/legs", rr.LineStrips3D(strips, colors=shade, radii=radius))
+        rec.log(f"{base}/walker/feet", rr.Points3D([s[1] for s in strips], colors=shade, radii=0.03))
+    rec.reset_time()
+
+
+def _send_series(rec: rr.RecordingStream, path: str, t: np.ndarray, values: np.ndarray, color, name: str,
+                 timeline: str = "sim_time") -> None:
+    values = np.asarray(values, dtype=float)
+    keep = np.isfinite(values)
+    if not np.any(keep):
+        return
+    rec.log(path, rr.SeriesLines(colors=[color], names=[name], widths=[1.5]), static=True)
+    if timeline == "sim_time":
+        index = rr.TimeColumn(timeline, duration=np.asarray(t, float)[keep])
+    else:
+        index = rr.TimeColumn(timeline, sequence=np.asarray(t, np.int64)[keep])
+    rec.send_columns(path, indexes=[index], columns=rr.Scalars.columns(scalars=values[keep]))
+
+
+def _log_state_series(rec, source: str, t, x, u_ff=None, u_fb=None) -> None:
+    color = _color(source)
+    x = np.asarray(x)
+    deg = np.rad2deg(x)
+    names = (("angles", "theta_s_deg", 0), ("angles", "theta_n_deg", 1), ("rates", "rate_s_deg_s", 2),
+             ("rates", "rate_n_deg_s", 3))
+    for group, name, i in names:
+        shade = color if i % 2 == 0 else tuple(min(255, int(c * 0.55 + 110)) for c in color)
+        _send_series(rec, f"series/{group}/{source}/{name}", t, deg[:, i], shade, f"{source} {name}")
+    for tag, u in (("ff", u_ff), ("fb", u_fb)):
+        if u is None:
+            continue
+        u = np.asarray(u)
+        for j, joint in enumerate(("ankle", "hip")):
+            shade = color if j == 0 else tuple(min(255, int(c * 0.55 + 110)) for c in color)
+            _send_series(rec, f"series/torques/{source}/{joint}_{tag}_nm", t, u[:, j], shade,
+                         f"{source} {joint} {tag} [N m]")
+
+
+def _leg0(x: np.ndarray, stance_leg: np.ndarray) -> np.ndarray:
+    own = np.asarray(stance_leg) == 0
+    return np.rad2deg(np.stack([np.where(own, x[:, 0], x[:, 1]), np.where(own, x[:, 2], x[:, 3])], 1))
+
+
+def _log_phase(rec, source: str, x, stance_leg) -> None:
+    pts = _leg0(np.asarray(x), stance_leg)
+    # Split at the impact jumps so that each strip is one continuous phase.
+    jumps = np.nonzero(np.abs(np.diff(pts[:, 1])) > 20.0)[0] + 1
+    strips = [s for s in np.split(pts, jumps) if len(s) > 1]
+    rec.log(f"phase/{source}", rr.LineStrips2D(strips, colors=[_color(source)], radii=0.4,
+                                               labels=[source] + [""] * (len(strips) - 1)), static=True)
+
+
+def _walk_of_gait(params, slope, gait, n_steps: int) -> tuple[Walk, np.ndarray]:
+    t, x, u, step = periodic_samples(gait, n_steps)
+    return walk(params, slope, t, x, step, step % 2), u
+
+
+def _mujoco_walk(res, slope: float) -> Walk:
+    """Walk from a ReplayResult's MuJoCo positions (hip_pos (K, 3), foot_pos (K, 2, 3)),
+    given in the slope frame (x along the slope, z along its normal) and rotated
+    here like the analytic walker."""
+    from experiments.kinematics import to_world
+
+    hip = np.asarray(res.hip_pos)
+    feet = np.asarray(res.foot_pos)
+    return Walk(
+        t=np.asarray(res.t, float),
+        hip=to_world(slope, hip[:, 0], hip[:, 2]),
+        feet=to_world(slope, feet[..., 0], feet[..., 2]),
+        stance_leg=np.asarray(res.stance_leg),
+        x=np.asarray(res.x),
+    )
+
+
+def _slope_word(deg: float) -> str:
+    return "downhill" if deg > 0 else "level" if deg == 0 else "uphill"
+
+
+def _summary(result) -> str:
+    cfg, m = result.config, result.metrics
+    lines = [f"# Run `{cfg.name}`", "", f"{cfg.description}", "",
+             f"**Status: {m.get('run/status')}**" + (f" — {m['run/reason']}" if m.get("run/reason") else ""), "",
+             f"Slope {cfg.slope_deg:g} deg ({_slope_word(cfg.slope_deg)}),"
+             f" walker mu = {cfg.walker.mass_ratio:g}, beta = {cfg.walker.mass_distribution:g}, "
+             f"L = {cfg.walker.leg_length:g} m, M_H = {cfg.walker.hip_mass:g} kg.", "",
+             "| stage | status | note |", "| --- | --- | --- |"]
+    for name, st in result.stages.items():
+        lines.append(f"| {name} | {st.status} | {st.reason} |")
+    lines += ["", "| metric | value |", "| --- | --- |"]
+    for k in sorted(m):
+        if k.startswith(("sweep/", "run/stage/")) and not k.startswith("sweep/period") and k not in (
+                "sweep/points", "sweep/failed_points"):
+            continue
+        v = m[k]
+        lines.append(f"| `{k}` | {v:.6g} |" if isinstance(v, float) else f"| `{k}` | {v} |")
+    lines += ["", "Step period and step length are the paper's *stride period* and *stride length* (eq. 15).",
+              "Colours: blue analytic, orange MuJoCo, red optimized, grey unconstrained; phase portraits are leg 0."]
+    return "\n".join(lines)
+
+
+def blueprint(result) -> rrb.Blueprint:
+    has_sweep = result.sweep is not None
+    walker_entity = "world/analytic/walker"
+    left = [
+        rrb.Spatial3DView(
+            origin="world", name="walker on the slope",
+            eye_controls=rrb.EyeControls3D(position=(0.0, -4.5, 1.0), look_target=(0.0, 0.0, 0.5),
+                                           eye_up=(0.0, 0.0, 1.0), tracking_entity=walker_entity),
+            line_grid=False,
+        ),
+        rrb.TextDocumentView(origin="summary", name="summary"),
+    ]
+    middle = [
+        rrb.TimeSeriesView(origin="series/angles", name="leg angles [deg]"),
+        rrb.TimeSeriesView(origin="series/rates", name="leg rates [deg/s]"),
+        rrb.TimeSeriesView(origin="series/torques", name="torques ff / fb [N m]"),
+    ]
+    right = [
+        rrb.Spatial2DView(origin="phase", name="phase portrait, leg 0 (deg vs deg/s)"),
+        rrb.Spatial2DView(origin="multipliers", name="multipliers (unit circle)"),
+    ]
+    if has_sweep:
+        right.append(rrb.TimeSeriesView(origin="sweep", name="sweep metrics vs sweep_value_x1000"))
+    else:
+        right.append(rrb.TimeSeriesView(origin="convergence", name="100-step convergence (on step)"))
+    return rrb.Blueprint(
+        rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 2]), rrb.Vertical(*middle), rrb.Vertical(*right),
+                       column_shares=[3, 2, 2]),
+        rrb.TimePanel(timeline="sim_time", expanded=False),
+        collapse_panels=True,
+    )
+
+
+def write_recording(result, path: Path) -> Path:
+    """Log the run into ``path`` (an .rrd with the blueprint inside)."""
+    cfg, params = result.config, result.params
+    slope = cfg.slope_rad
+    rec = rr.RecordingStream("spacetime_gait", recording_id=f"{cfg.name}-{cfg.config_hash()[:12]}")
+    rec.save(str(path), default_blueprint=blueprint(result))
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log("phase", rr.Transform3D(scale=(1.0, -1.0, 1.0)), static=True)
+    rec.log("multipliers", rr.Transform3D(scale=(100.0, -100.0, 1.0)), static=True)
+    rec.log("summary", rr.TextDocument(_summary(result), media_type=rr.MediaType.MARKDOWN), static=True)
+
+    n_steps = cfg.mujoco.steps if cfg.mujoco.modes else 6
+    opt = result.optimization
+    passive = result.passive
+    # The analytic walker: the optimized gait, else the passive cycle, repeated.
+    walks: list[Walk] = []
+    if opt is not None and opt.solution.success:
+        w, u = _walk_of_gait(params, slope, opt.solution, n_steps)
+        _log_walk(rec, "analytic", w)
+        _log_state_series(rec, "analytic", w.t, w.x, u_ff=u)
+        walks.append(w)
+    elif passive is not None and passive.cycle is not None:
+        from walker import simulate
+
+        w = simulation_walk(params, slope, simulate(params, slope, passive.cycle.state, n_steps))
+        _log_walk(rec, "analytic", w)
+        _log_state_series(rec, "analytic", w.t, w.x)
+        walks.append(w)
+
+    for mode, res in result.replays.items():
+        source = f"mujoco_{mode}"
+        w = _mujoco_walk(res, slope)
+        _log_walk(rec, source, w, radius=0.012)
+        walks.append(w)
+        _log_state_series(rec, source, res.t, res.x, u_ff=getattr(res, "u_ff", None), u_fb=getattr(res, "u_fb", None))
+        _log_phase(rec, source, np.asarray(res.x), np.asarray(res.stance_leg))
+
+    # Ground under the whole walk.
+    if walks:
+        xs = np.concatenate([w.feet[..., 0].ravel() for w in walks])
+        c = np.cos(slope)
+        lo, hi = (float(xs.min()) - 1.0) / c, (float(xs.max()) + 1.0) / c
+    else:
+        lo, hi = -1.0, 5.0
+    ground = slope_line(slope, lo, hi)
+    rec.log("world/ground", rr.LineStrips3D([_xyz(ground, y) for y in (-0.25, 0.0, 0.25)],
+                                            colors=[(90, 90, 90)], radii=0.004), static=True)
+
+    # Phase portraits.
+    if passive is not None and passive.cycle is not None:
+        tr = passive.cycle_trajectory
+        _log_phase(rec, "passive", tr.x, tr.stance_leg)
+    if opt is not None:
+        for source, sol in (("optimized", opt.solution), ("unconstrained", opt.unconstrained)):
+            if sol is not None and sol.success:
+                _, x, _, step = periodic_samples(sol, 2)
+                _log_phase(rec, source, x, step % 2)
+
+    # Multipliers on the complex plane (the transform scales 1 -> 100 px).
+    th = np.linspace(0.0, 2.0 * np.pi, 181)
+    rec.log("multipliers/unit_circle", rr.LineStrips2D([np.c_[np.cos(th), np.sin(th)]], colors=[(0, 0, 0)],
+                                                       radii=0.004), static=True)
+    rec.log("multipliers/axes", rr.LineStrips2D([[[-1.2, 0], [1.2, 0]], [[0, -1.2], [0, 1.2]]],
+                                                colors=[(170, 170, 170)], radii=0.002), static=True)
+    if passive is not None and passive.cycle is not None:
+        z = passive.cycle.multipliers
+        rec.log("multipliers/passive", rr.Points2D(np.c_[z.real, z.imag], colors=[_color("passive")], radii=0.035),
+                static=True)
+    if result.validation is not None and np.all(np.isfinite(result.validation.multipliers)):
+        z = result.validation.multipliers
+        rec.log("multipliers/optimized", rr.Points2D(np.c_[z.real, z.imag], colors=[_color("optimized")],
+                                                     radii=0.025), static=True)
+
+    # The paper's 100-step convergence on the step timeline.
+    if passive is not None and passive.simulation is not None:
+        post = np.rad2deg(passive.simulation.post_impact_states)
+        steps = np.arange(len(post))
+        for i, name in enumerate(("theta_s_deg", "theta_n_deg", "rate_s_deg_s", "rate_n_deg_s")):
+            _send_series(rec, f"convergence/{name}", steps, post[:, i], _color("passive_sim") if i < 2 else
+                         _color("optimized"), name, timeline="step")
+
+    # Sweep metrics against the swept value.
+    if result.sweep is not None:
+        sw = result.sweep
+        idx = np.arange(len(sw.values))
+        milli = np.round(sw.values[:, 0] * 1000.0).astype(np.int64)
+        names = sorted({k for m in sw.metrics for k, v in m.items()
+                        if isinstance(v, (int, float)) and not isinstance(v, bool) and k not in sw.keys})
+        for name in names:
+            vals = np.array([m.get(name) if isinstance(m.get(name), (int, float)) else np.nan for m in sw.metrics],
+                            float)
+            keep = np.isfinite(vals)
+            if not np.any(keep):
+                continue
+            rec.send_columns(f"sweep/{name}",
+                             indexes=[rr.TimeColumn("sweep_index", sequence=idx[keep]),
+                                      rr.TimeColumn("sweep_value_x1000", sequence=milli[keep])],
+                             columns=rr.Scalars.columns(scalars=vals[keep]))
+
+    # Every numeric metric, under the same names as metrics.json.
+    for name, v in result.metrics.items():
+        if isinstance(v, (bool, int, float)):
+            rec.log(f"metrics/{name}", rr.Scalars(float(v)), static=True)
+        elif isinstance(v, str):
+            rec.log(f"metrics/{name}", rr.TextDocument(v), static=True)
+    rec.flush()
+    return path

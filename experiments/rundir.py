@@ -1,0 +1,142 @@
+"""Run directories: default naming, atomic creation, provenance.
+
+A run is written into a hidden sibling ``.<name>.partial-<pid>-<random>/`` and
+renamed when it ends:
+
+* success: ``<name>/`` (the only form that counts as a complete run);
+* failed run (exit code 1) or crash: ``<name>.failed/``, with ``error.txt``;
+* Ctrl-C: ``<name>.interrupted/``.
+
+The rename never replaces an existing directory (``os.rename`` onto a non-empty
+directory fails on POSIX; a suffix ``-2``, ``-3``, ... is added instead), so a run
+never overwrites another one. A process killed outright leaves only the hidden
+``.partial`` directory, which no tool reads as a run.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import importlib.metadata
+import os
+import platform
+import secrets
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+COMPLETE_MARKER = "metrics.json"
+
+PACKAGES = ("spacetime-gait", "numpy", "scipy", "casadi", "mujoco", "rerun-sdk", "matplotlib", "pyyaml", "tqdm")
+
+
+def timestamp() -> str:
+    """Local time as 20261215-143012 (sortable, no separators that shells mind)."""
+    return _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
+def default_run_dir(config_name: str, root: str | Path = "runs") -> Path:
+    """runs/<config name>/<timestamp>/"""
+    return Path(root) / config_name / timestamp()
+
+
+def is_complete(run_dir: str | Path) -> bool:
+    """True for a finished, successful run directory."""
+    path = Path(run_dir)
+    return (
+        path.is_dir()
+        and not path.name.startswith(".")
+        and not path.name.endswith((".failed", ".interrupted"))
+        and (path / COMPLETE_MARKER).is_file()
+    )
+
+
+def _free_name(target: Path) -> Path:
+    candidate, k = target, 1
+    while candidate.exists():
+        k += 1
+        candidate = target.with_name(f"{target.name}-{k}")
+    return candidate
+
+
+class AtomicRunDir:
+    """Write a run into a temporary directory, then rename it into place.
+
+    Usage::
+
+        with AtomicRunDir(final) as tmp:
+            ...write files into tmp...
+            run.mark_failed("reason")  # optional: the run ends as <final>.failed
+        run.path  # where it ended up
+    """
+
+    def __init__(self, final: str | Path) -> None:
+        self.final = Path(final)
+        self.tmp: Path | None = None
+        self.path: Path | None = None
+        self.failed_reason: str | None = None
+
+    def __enter__(self) -> Path:
+        self.final.parent.mkdir(parents=True, exist_ok=True)
+        tag = f"{os.getpid()}-{secrets.token_hex(3)}"
+        self.tmp = self.final.parent / f".{self.final.name}.partial-{tag}"
+        self.tmp.mkdir()
+        return self.tmp
+
+    def mark_failed(self, reason: str) -> None:
+        self.failed_reason = reason
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        assert self.tmp is not None
+        if exc_type is KeyboardInterrupt:
+            suffix = ".interrupted"
+        elif exc_type is not None or self.failed_reason is not None:
+            suffix = ".failed"
+            reason = self.failed_reason if exc_type is None else f"{exc_type.__name__}: {exc}"
+            (self.tmp / "error.txt").write_text(str(reason) + "\n")
+        else:
+            suffix = ""
+        for _ in range(100):
+            target = _free_name(self.final.with_name(self.final.name + suffix))
+            try:
+                os.rename(self.tmp, target)
+            except OSError:
+                continue  # another process took the name between the check and the rename
+            self.path = target
+            break
+        else:  # pragma: no cover - pathological
+            shutil.rmtree(self.tmp, ignore_errors=True)
+        return False
+
+
+def _git(args: list[str], cwd: Path) -> str | None:
+    try:
+        out = subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def provenance(config_hash: str, argv: list[str] | None = None) -> dict:
+    """Package versions, git commit and dirty flag, config hash, platform."""
+    repo = Path(__file__).resolve().parent.parent
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    commit = _git(["rev-parse", "HEAD"], repo)
+    status = _git(["status", "--porcelain", "--untracked-files=no"], repo)
+    return {
+        "config_hash": config_hash,
+        "git_commit": commit,
+        "git_dirty": bool(status) if status is not None else None,
+        "packages": versions,
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "command": argv if argv is not None else sys.argv,
+        "started": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+    }
