@@ -17,9 +17,12 @@ Two integration engines share that event logic:
   on a time-scaled ODE, through low-overhead buffers. The strike function is
   scanned on a dense output grid and the strike time is refined by Newton steps on
   short re-integrations from the last grid point before the crossing.
-* ``engine="scipy"``: ``scipy.integrate.solve_ivp`` (DOP853) with event location.
+* ``engine="scipy"``: ``scipy.integrate.solve_ivp`` (DOP853) on the same scan.
   It takes any torque law ``u(t, x)`` and serves as an independent integrator in the
   tests. It is about 50x slower.
+
+A ``PiecewiseTorque`` (the optimizer's torque profiles) is integrated by CVODES
+interval by interval, where it is smooth.
 
 The torque law ``u(t, x)`` receives the time since the last foot strike [s] and the
 state (4,), and returns (tau_A, tau_H) [N m]; it is applied afresh on every step
@@ -42,6 +45,49 @@ from walker.model import RATE_S, THETA_N, THETA_S, NumericFunction, model
 from walker.params import N_PARAMS, WalkerParams
 
 TorqueLaw = Callable[[float, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class PiecewiseTorque:
+    """A torque profile u(t) that is polynomial on uniform intervals of length h.
+
+    On interval k, [k h, (k+1) h], u(t) = sum_j coeffs[k, j] (t - k h)^j; after the
+    last interval the end value is held. t is the time since the last foot strike
+    [s], so the profile repeats every step. It is a TorqueLaw (callable as
+    u(t, x)) and the CVODES engine integrates it exactly, interval by interval,
+    which is much faster than a Python callback.
+
+    Attributes:
+        h: interval length [s].
+        coeffs: (K, degree + 1, 2) polynomial coefficients [N m / s^j].
+    """
+
+    h: float
+    coeffs: np.ndarray
+
+    @property
+    def duration(self) -> float:
+        return self.h * len(self.coeffs)
+
+    def local(self, t: float) -> tuple[int, float]:
+        """(interval index, time within it [s]) with the hold after the end."""
+        K = len(self.coeffs)
+        if t >= K * self.h:
+            return K - 1, self.h
+        k = max(min(int(t // self.h), K - 1), 0)
+        return k, max(t - k * self.h, 0.0)
+
+    def __call__(self, t: float, x: np.ndarray | None = None) -> np.ndarray:
+        k, s = self.local(t)
+        c = self.coeffs[k]
+        return sum(c[j] * s**j for j in range(c.shape[0]))
+
+    def held(self) -> np.ndarray:
+        """(degree + 1, 2) coefficients of the constant hold after the end."""
+        c = np.zeros_like(self.coeffs[0])
+        c[0] = self(self.duration)
+        return c
+
 
 _GRID_POINTS = 24  # dense-output points per integration chunk
 
@@ -127,6 +173,48 @@ def _casadi_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFunc
     grid_fn = ca.Function("grid", [xs, Ts, ps], [G(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
     end_fn = ca.Function("end", [xs, Ts, ps], [F(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
     return NumericFunction(grid_fn), NumericFunction(end_fn)
+
+
+_POLY_DEGREE = 2  # the schedule flows take quadratic torque pieces (linear ones pad with 0)
+_POLY_GRID = 4  # dense-output points per torque interval
+
+
+@cache
+def _poly_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFunction, NumericFunction]:
+    """Swing flows under u(s) = sum_j c_j (s0 + s)^j, s the time since the start of
+    the integration: (grid, end), inputs (x0 (4,), duration [s], s0 [s], c (3*2,), p).
+    grid returns the states (4, _POLY_GRID) at duration * k / _POLY_GRID."""
+    m = model()
+    x, T, s0 = ca.SX.sym("x", 4), ca.SX.sym("T"), ca.SX.sym("s0")
+    c = ca.SX.sym("c", _POLY_DEGREE + 1, 2)
+    p = ca.SX.sym("p", N_PARAMS)
+    tau = ca.SX.sym("tau")  # scaled time in [0, 1]
+    local = s0 + tau * T
+    u = sum(c[j, :].T * local**j for j in range(_POLY_DEGREE + 1))
+    dae = {"x": x, "t": tau, "p": ca.vertcat(T, s0, ca.vec(c), p), "ode": T * m.dynamics(x, u, p)}
+    opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams"}
+    grid = np.linspace(0.0, 1.0, _POLY_GRID + 1)[1:]
+    G = ca.integrator("poly_grid", "cvodes", dae, 0.0, grid, opts)
+    F = ca.integrator("poly_end", "cvodes", dae, 0.0, 1.0, opts)
+    xs, Ts, ss, cs, ps = (
+        ca.MX.sym("x0", 4),
+        ca.MX.sym("T"),
+        ca.MX.sym("s0"),
+        ca.MX.sym("c", 6),
+        ca.MX.sym("p", N_PARAMS),
+    )
+    P = ca.vertcat(Ts, ss, cs, ps)
+    return (
+        NumericFunction(ca.Function("poly_grid", [xs, Ts, ss, cs, ps], [G(x0=xs, p=P)["xf"]])),
+        NumericFunction(ca.Function("poly_end", [xs, Ts, ss, cs, ps], [F(x0=xs, p=P)["xf"]])),
+    )
+
+
+def _pad(c: np.ndarray) -> np.ndarray:
+    """Coefficients (deg+1, 2) padded to (_POLY_DEGREE+1, 2), flattened column-major."""
+    out = np.zeros((_POLY_DEGREE + 1, 2))
+    out[: c.shape[0]] = c
+    return out.ravel(order="F")
 
 
 @cache
@@ -277,6 +365,49 @@ def _step_casadi(x0: np.ndarray, p: np.ndarray, max_time: float, chunk: float, o
     return np.concatenate(ts), np.vstack(xs), None, None, ("fell", f"no foot strike within {max_time:.3g} s")
 
 
+def _step_schedule(x0: np.ndarray, p: np.ndarray, max_time: float, torque: PiecewiseTorque, opts: SimulationOptions):
+    """One swing phase under a PiecewiseTorque with CVODES, interval by interval
+    (the torque is smooth inside each), then with the end torque held."""
+    if torque.coeffs.shape[1] > _POLY_DEGREE + 1:
+        raise ValueError(f"PiecewiseTorque pieces of degree > {_POLY_DEGREE} are not supported by the CVODES engine")
+    grid_flow, end_flow = _poly_flows(opts.rtol, opts.atol)
+    ts, xs = [np.zeros(1)], [x0[None, :]]
+    x_start = x0.copy()
+    # Segments: each torque interval (k h, (k+1) h], then holds of a quarter profile.
+    n_hold = math.ceil(max(max_time - torque.duration, 0.0) / (0.25 * torque.duration))
+    segments = [(k * torque.h, torque.h, _pad(torque.coeffs[k])) for k in range(len(torque.coeffs))]
+    segments += [
+        (torque.duration + i * 0.25 * torque.duration, 0.25 * torque.duration, _pad(torque.held()))
+        for i in range(n_hold)
+    ]
+    for t_start, duration, c in segments:
+        if t_start >= max_time:
+            break
+        duration = min(duration, max_time - t_start)
+        s0 = 0.0
+        X = grid_flow(x_start, duration, s0, c, p).T
+        times = np.r_[t_start, t_start + duration * np.arange(1, _POLY_GRID + 1) / _POLY_GRID]
+        states = np.vstack([x_start, X])
+
+        def flow_from(j, states=states, times=times, s0=s0, c=c, t_start=t_start):
+            return lambda dt: end_flow(states[j], dt, s0 + (times[j] - t_start), c, p)
+
+        hit = _scan(times, states, flow_from, p, False, x0[THETA_S])
+        if hit is not None:
+            j, tau, out = hit
+            if tau is None:
+                ts.append(times[1 : j + 1])
+                xs.append(states[1 : j + 1])
+                return np.concatenate(ts), np.vstack(xs), None, None, out
+            ts.append(np.r_[times[1 : j + 1], times[j] + tau])
+            xs.append(np.vstack([states[1 : j + 1], out]))
+            return np.concatenate(ts), np.vstack(xs), times[j] + tau, out, None
+        ts.append(times[1:])
+        xs.append(states[1:])
+        x_start = states[-1].copy()
+    return np.concatenate(ts), np.vstack(xs), None, None, ("fell", f"no foot strike within {max_time:.3g} s")
+
+
 def _step_scipy(
     x0: np.ndarray, p: np.ndarray, max_time: float, chunk: float, torque: TorqueLaw | None, opts: SimulationOptions
 ):
@@ -321,6 +452,34 @@ def _step_scipy(
     return np.concatenate(ts), np.vstack(xs), None, None, ("fell", f"no foot strike within {max_time:.3g} s")
 
 
+def flow(
+    params: WalkerParams,
+    slope: float,
+    x0: np.ndarray,
+    duration: float,
+    torque: PiecewiseTorque | None = None,
+    options: SimulationOptions | None = None,
+) -> np.ndarray:
+    """State (4,) after integrating the swing ODE for duration [s] from x0, with no
+    foot-strike events (CVODES; a PiecewiseTorque is followed interval by interval)."""
+    opts = options or SimulationOptions()
+    p = params.vector(slope)
+    x = np.asarray(x0, dtype=float).reshape(4).copy()
+    if torque is None:
+        return _casadi_flows(opts.rtol, opts.atol)[1](x, float(duration), p)
+    end_flow = _poly_flows(opts.rtol, opts.atol)[1]
+    t = 0.0
+    for k in range(len(torque.coeffs)):
+        step = min(torque.h, duration - t)
+        if step <= 0:
+            return x
+        x = end_flow(x, step, 0.0, _pad(torque.coeffs[k]), p)
+        t += step
+    if duration > t:
+        x = end_flow(x, duration - t, 0.0, _pad(torque.held()), p)
+    return x
+
+
 def simulate(
     params: WalkerParams,
     slope: float,
@@ -336,7 +495,8 @@ def simulate(
         slope: gamma [rad], > 0 downhill.
         x0: (4,) initial state (theta_S, theta_N, rate_S, rate_N) [rad, rad/s].
         n_steps: number of foot strikes to simulate (>= 1).
-        torque: optional law u(t_since_strike [s], x (4,)) -> (tau_A, tau_H) [N m].
+        torque: optional law u(t_since_strike [s], x (4,)) -> (tau_A, tau_H) [N m];
+            a PiecewiseTorque is integrated by CVODES, any other callable by scipy.
         options: SimulationOptions.
 
     Returns:
@@ -348,11 +508,15 @@ def simulate(
         raise ValueError(f"n_steps must be >= 1, got {n_steps}")
     x0 = np.asarray(x0, dtype=float).reshape(4)
     p = params.vector(slope)
-    engine = opts.engine or ("casadi" if torque is None else "scipy")
+    schedule = isinstance(torque, PiecewiseTorque)
+    engine = opts.engine or ("casadi" if torque is None or schedule else "scipy")
     if engine not in ("casadi", "scipy"):
         raise ValueError(f"engine must be 'casadi' or 'scipy', got {engine!r}")
-    if engine == "casadi" and torque is not None:
-        raise ValueError("engine='casadi' integrates the passive walker only; use engine='scipy' with a torque")
+    if engine == "casadi" and torque is not None and not schedule:
+        raise ValueError(
+            "engine='casadi' integrates the passive walker or a PiecewiseTorque; use engine='scipy' "
+            "for a general torque law"
+        )
     max_time = opts.max_step_time or 6.0 * params.time_scale
     impact = _numeric("impact")
     ts, xs, legs, idx = [], [], [], []
@@ -361,7 +525,9 @@ def simulate(
     t_abs, x, leg = 0.0, x0.copy(), 0
     chunk = 2.5 * params.time_scale
     for k in range(n_steps):
-        if engine == "casadi":
+        if engine == "casadi" and schedule:
+            st, sx, t_strike, x_minus, bad = _step_schedule(x, p, max_time, torque, opts)
+        elif engine == "casadi":
             st, sx, t_strike, x_minus, bad = _step_casadi(x, p, max_time, chunk, opts)
         else:
             st, sx, t_strike, x_minus, bad = _step_scipy(x, p, max_time, chunk, torque, opts)

@@ -59,16 +59,15 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from functools import cache
+from functools import cache, cached_property
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from walker.limit_cycle import NoLimitCycleError, _swing_half_period, find_limit_cycle
 from walker.model import NumericFunction, model
 from walker.params import N_PARAMS, WalkerParams
-from walker.simulate import SimulationOptions, simulate
+from walker.simulate import PiecewiseTorque, SimulationOptions, flow, simulate
 
 TRANSCRIPTIONS = ("paper", "trapezoidal", "hermite_simpson")
 OBJECTIVES = ("effort", "effort_per_length")
@@ -143,8 +142,16 @@ class GaitOptions:
         choice("seed", SEEDS)
         if not isinstance(self.intervals, int) or isinstance(self.intervals, bool) or self.intervals < 4:
             raise ValueError(f"GaitOptions.intervals must be an integer >= 4, got {self.intervals!r}")
-        for name in ("max_step_period", "min_step_period", "swing_rate_limit", "ankle_torque_limit",
-                     "hip_torque_limit", "step_period", "speed", "min_step_lead"):
+        for name in (
+            "max_step_period",
+            "min_step_period",
+            "swing_rate_limit",
+            "ankle_torque_limit",
+            "hip_torque_limit",
+            "step_period",
+            "speed",
+            "min_step_lead",
+        ):
             v = getattr(self, name)
             if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"GaitOptions.{name} must be a positive number or None, got {v!r}")
@@ -285,9 +292,28 @@ class GaitSolution:
             u = (1 - tau) * self.u[k] + tau * self.u[k + 1]
         return x, u
 
+    def torque_schedule(self) -> PiecewiseTorque:
+        """The torque profile as sample() interpolates it (quadratic pieces through
+        node, midpoint and node for Hermite-Simpson, linear otherwise)."""
+        h, u0, u1 = self.dt, self.u[:-1], self.u[1:]
+        if self.options.transcription == "hermite_simpson":
+            um = self.u_mid
+            coeffs = np.stack([u0, (4 * um - 3 * u0 - u1) / h, 2 * (u1 - 2 * um + u0) / h**2], axis=1)
+        else:
+            coeffs = np.stack([u0, (u1 - u0) / h], axis=1)
+        return PiecewiseTorque(h=h, coeffs=coeffs)
+
     def _rates(self, k: int) -> np.ndarray:
-        """State derivative (4,) at node k under the node torque."""
-        return _numeric("dynamics")(self.x[k], self.u[k], self.params.vector(self.slope))
+        """State derivative (4,) at node k under the node torque (for a paper
+        solution, whose states are angles plus finite-difference rates, the same
+        model derivative is used as the Hermite slope)."""
+        return self._node_rates[k]
+
+    @cached_property
+    def _node_rates(self) -> np.ndarray:
+        p = self.params.vector(self.slope)
+        dyn = _numeric("dynamics")
+        return np.array([dyn(xk, uk, p) for xk, uk in zip(self.x, self.u)])
 
     def metrics(self) -> dict[str, float | str | bool]:
         """DESIGN.md metric names under opt/ (torques normalized, rad/s^2)."""
@@ -439,8 +465,7 @@ class _Problem:
         else:
             if transcription == "hermite_simpson":
                 effort = sum(
-                    dt / 6 * (ca.sumsqr(un[k]) + 4 * ca.sumsqr(un[N + 1 + k]) + ca.sumsqr(un[k + 1]))
-                    for k in range(N)
+                    dt / 6 * (ca.sumsqr(un[k]) + 4 * ca.sumsqr(un[N + 1 + k]) + ca.sumsqr(un[k + 1])) for k in range(N)
                 )
             else:
                 effort = sum(dt / 2 * (ca.sumsqr(un[k]) + ca.sumsqr(un[k + 1])) for k in range(N))
@@ -641,7 +666,9 @@ def optimize_gait(
                 f"seed='passive' needs a passive gait, and there is none here ({err}); "
                 "use seed='paper_small' or 'paper_large'"
             ) from err
-        w0 = _initial_vector(prob, params, slope, x, u, float(np.clip(dt, T_lo / opts.intervals, T_hi / opts.intervals)))
+        w0 = _initial_vector(
+            prob, params, slope, x, u, float(np.clip(dt, T_lo / opts.intervals, T_hi / opts.intervals))
+        )
 
     def run(w_init, lam_x, lam_g, T_range, label):
         nonlocal iterations, solve_time, build_time
@@ -672,7 +699,10 @@ def optimize_gait(
         # swing leg has peaked), the final stage releases it. Each stage starts from
         # the previous one's solution; a stage that fails is skipped.
         T_fix = min(1.2 * half, T_hi)
-        for label, T_range in (("stage 0 (T fixed)", (T_fix, T_fix)), ("stage 1 (T >= swing half period)", (half, T_hi))):
+        for label, T_range in (
+            ("stage 0 (T fixed)", (T_fix, T_fix)),
+            ("stage 1 (T >= swing half period)", (half, T_hi)),
+        ):
             res, stats, bnds = run(w0, lam_x0, lam_g0, T_range, label)
             if stats.get("success"):
                 w0 = np.array(res["x"]).ravel()
@@ -683,7 +713,20 @@ def optimize_gait(
     if not stats.get("success") and lam_x0 is not None:
         # A warm start that fails is retried cold from the same point.
         res, stats, bnds = run(w0, None, None, (T_lo, T_hi), "final, cold retry")
-    return _solution(prob, params, slope, opts, res, stats, bnds, iterations, solve_time, build_time, stages)
+    sol = _solution(prob, params, slope, opts, res, stats, bnds, iterations, solve_time, build_time, stages)
+    if sol.success:
+        # A converged NLP is a gait only if forward integration reproduces the
+        # step: the pitfall orbits satisfy the constraints at the nodes and strike
+        # between them.
+        check = validate(sol, multipliers=False)
+        if not (math.isfinite(check.strike_time) and not check.early_strike):
+            sol = replace(
+                sol,
+                success=False,
+                status="Invalid_Step",
+                reason=f"IPOPT converged, but the step is not valid: {check.reason}",
+            )
+    return sol
 
 
 def _solution(prob, params, slope, opts, res, stats, bnds, iterations, solve_time, build_time, stages) -> GaitSolution:
@@ -714,7 +757,9 @@ def _solution(prob, params, slope, opts, res, stats, bnds, iterations, solve_tim
         if lim is not None:
             sl = lay.groups[name]
             margin = np.minimum(g[sl] - lbg[sl], ubg[sl] - g[sl])
-            active[name] = bool(np.min(margin) < 1e-6 * max(1.0, np.max(np.abs(ubg[sl][np.isfinite(ubg[sl])]), initial=1.0)))
+            active[name] = bool(
+                np.min(margin) < 1e-6 * max(1.0, np.max(np.abs(ubg[sl][np.isfinite(ubg[sl])]), initial=1.0))
+            )
     if opts.step_period is None:
         T = N * dt
         active["max_step_period"] = bool(abs(T - (ubx[lay.dt] * N)) < 1e-6 * T)
@@ -869,7 +914,7 @@ def recompute_defects(sol: GaitSolution) -> float:
     return worst
 
 
-def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-6) -> Validation:
+def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5) -> Validation:
     """Forward-integrate the optimized step in the analytic model.
 
     The initial state is sol.x[0] and the torque is sol.sample(t)[1], the
@@ -880,27 +925,28 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-6)
     """
     params, slope = sol.params, sol.slope
     T = sol.step_period
-
-    def torque(t: float, x: np.ndarray) -> np.ndarray:
-        return sol.sample(t)[1]
-
-    opts = SimulationOptions(engine="scipy", max_step_time=3.0 * T, rtol=1e-11, atol=1e-11)
+    torque = sol.torque_schedule()
+    opts = SimulationOptions(max_step_time=3.0 * T)
     sim = simulate(params, slope, sol.x[0], 1, torque=torque, options=opts)
     defect = recompute_defects(sol)
     if not sim.ok:
         return Validation(
-            strike_time=math.nan, step_period_error=math.nan, early_strike=False, state_error=math.inf,
-            end_state_error=math.inf, multipliers=np.full(4, np.nan + 0j), max_multiplier=math.inf,
-            stable=False, max_defect=defect, ok=False, reason=f"forward integration: {sim.status}: {sim.reason}",
+            strike_time=math.nan,
+            step_period_error=math.nan,
+            early_strike=False,
+            state_error=math.inf,
+            end_state_error=math.inf,
+            multipliers=np.full(4, np.nan + 0j),
+            max_multiplier=math.inf,
+            stable=False,
+            max_defect=defect,
+            ok=False,
+            reason=f"forward integration: {sim.status}: {sim.reason}",
         )
     t_strike = float(sim.strike_times[0])
     early = t_strike < T - 0.02 * T
     # State at the optimizer's final time T, integrated without events.
-    dyn, p = _numeric("dynamics"), params.vector(slope)
-    end = solve_ivp(
-        lambda t, x: dyn(x, torque(t, x), p), (0.0, T), sol.x[0], method="DOP853", rtol=1e-11, atol=1e-11
-    )
-    state_error = float(np.max(np.abs(end.y[:, -1] - sol.x[-1])))
+    state_error = float(np.max(np.abs(flow(params, slope, sol.x[0], T, torque) - sol.x[-1])))
     end_error = float(np.max(np.abs(sim.post_impact_states[1] - sol.x[0])))
     mult = np.full(4, np.nan + 0j)
     if multipliers and not early:
