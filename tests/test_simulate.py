@@ -97,7 +97,7 @@ def test_torque_law_gets_the_time_since_strike(params, slope, cycle):
 
 
 def test_casadi_engine_refuses_a_torque(params, slope, cycle):
-    with pytest.raises(ValueError, match="passive walker only"):
+    with pytest.raises(ValueError, match="passive walker or a PiecewiseTorque"):
         simulate(
             params, slope, cycle.state, 1, torque=lambda t, x: np.zeros(2), options=SimulationOptions(engine="casadi")
         )
