@@ -1,0 +1,848 @@
+"""MuJoCo replay of compass gaits: an independent engine with real contacts.
+
+This is the only module that imports mujoco. It builds the MJCF walker of
+``mjcf/compass_walker.xml`` with the masses, lengths, slope and timestep of
+``WalkerParams`` and ``ReplayOptions`` (MjSpec editing), checks the compiled model
+against them (``verify_model``), and runs three modes:
+
+* ``passive``: no torque, from a post-impact state (usually the analytic fixed point);
+* ``open_loop``: the reference's feedforward torques alone;
+* ``tracking``: feedforward plus PD feedback on the reference angles and rates.
+
+Frames and signs (checked in tests/test_replay.py against walker.model):
+
+* The MJCF world frame is the slope frame: x down the slope in the walking
+  direction, z along the slope normal; gravity g (sin γ, 0, -cos γ).
+* Hinge axis (0, -1, 0) on a non-rotating hip (two slide joints): the hinge angle of
+  a leg is its absolute angle from the slope normal, positive with the foot ahead,
+  i.e. θ of walker.model. The state x = (θ_S, θ_N, θ̇_S, θ̇_N) is read in the roles of
+  the current step; the physical legs are 0 and 1 and swap roles at each strike.
+* Ankle torque τ_A (ground on stance leg, + increases θ_S): the actuator
+  ``ankle_<stance>`` on the stance leg's hinge; the hip cannot rotate, so its
+  reaction goes to the world, as a torque against the ground would. Used only while
+  that leg is the stance leg; the swing leg's ankle actuator is off.
+* Hip torque τ_H (stance leg on swing leg, + increases θ_N): the actuator
+  ``hip_motor`` on the fixed tendon hip_angle = q_1 - q_0, internal to the walker.
+  Its force is +τ_H when leg 0 is the stance leg and -τ_H otherwise. The generalized
+  force is then Q = (τ_A - τ_H, τ_H), as in walker.model.
+* Feedback: each actuator is affine, force = ctrl - kp·length - kd·velocity, so the PD
+  law τ_A = u_A + kp_A (θ_S,ref - θ_S) + kd_A (θ̇_S,ref - θ̇_S) on the stance angle, and
+  τ_H = u_H + kp_H (φ_ref - φ) + kd_H (φ̇_ref - φ̇) on the inter-leg angle φ = θ_N - θ_S,
+  is evaluated by MuJoCo inside every integrator stage. The reference (and the
+  feedforward torque) is held for one control interval, sampled at its midpoint.
+
+Reference and phase: the reference is indexed by the time since the last foot strike
+(clamped to [0, step_period]: a late step holds the reference's pre-impact sample).
+
+Contact handling (LIBRARY-NOTES, MuJoCo section):
+
+* Feet are small spheres (radius ``foot_radius``) whose lowest point is the leg tip
+  for a vertical leg; stiff plastic contact, solref = (-stiffness, -damping).
+* Scuffing: the swing foot's contact is off from the strike until the foot is ahead
+  of the stance foot and above the floor (the analytic model likewise ignores the
+  mid-swing crossing). A foot that passes below the floor stays off until it
+  emerges; walker.simulate instead counts that as a strike, which matters only for
+  degenerate gaits.
+* Impact step: the state is saved (mj_getState, mjSTATE_INTEGRATION) before every
+  advance. When the armed swing foot shows up in the contact list, the state is
+  restored, the old stance foot's contact is switched off, and the step is taken
+  again, so the old stance foot takes no share of the impulse (without this, the
+  step is about 5% too long). Far from the floor the walker advances one control
+  interval per call (mj_step with nstep); near it, one step at a time.
+* Pinned variant (``contact="pinned"``): no contacts at all; the stance foot is held
+  by an equality ``connect`` to a mocap anchor, moved to the striking foot and
+  switched over at the strike (the strike is when the armed swing foot's tip reaches
+  the floor).
+
+Post-impact states are measured ``settle_time`` after the strike, when the stiff
+contact has finished the impulse, and moved back to the strike time with one Euler
+step of walker.model's dynamics (a 2 ms correction of about 1% in the rates).
+
+Failures are data: a fall (hip below ``min_hip_height`` L, or no strike within
+``max_step_time``), a slip above ``max_slip``, a MuJoCo warning (which covers NaN and
+diverging states) or a non-finite reference end the run with a status and a reason;
+they never raise. Bad arguments (an unknown mode, a missing reference) raise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from functools import cache
+from typing import Protocol, runtime_checkable
+
+import mujoco
+import numpy as np
+from scipy.interpolate import CubicHermiteSpline
+
+import mjcf
+from walker.limit_cycle import LimitCycle
+from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, NumericFunction, model
+from walker.params import WalkerParams
+from walker.simulate import simulate
+
+MODES: tuple[str, ...] = ("passive", "open_loop", "tracking")
+CONTACTS: tuple[str, ...] = ("contact", "pinned")
+STATUSES: tuple[str, ...] = ("completed", "fell", "slipped", "error")
+_INTEGRATORS = {
+    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
+_STATE_SIG = mujoco.mjtState.mjSTATE_INTEGRATION
+_WARNINGS = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNING"]
+_FOOT_CONTYPE, _FOOT_CONAFFINITY = 2, 1  # feet touch the floor only (see the MJCF)
+
+
+@runtime_checkable
+class GaitReference(Protocol):
+    """A one-step gait to replay; the legs swap roles at each strike.
+
+    Attributes:
+        step_period: duration of the step [s].
+
+    ``sample(t)`` takes the time since the last strike t [s], in [0, step_period],
+    and returns (x (4,) [rad, rad, rad/s, rad/s] in stance/swing roles,
+    u (2,) = (tau_A, tau_H) [N m]).
+    """
+
+    step_period: float
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class PassiveReference:
+    """The passive limit cycle as a GaitReference (zero torque).
+
+    Attributes:
+        step_period: analytic step period [s].
+        t: (K,) sample times of one step from walker.simulate [s].
+        x: (K, 4) states there [rad, rad, rad/s, rad/s].
+        xdot: (K, 4) walker.model dynamics there, for cubic Hermite interpolation.
+    """
+
+    step_period: float
+    t: np.ndarray
+    x: np.ndarray
+    xdot: np.ndarray
+    _spline: CubicHermiteSpline = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_spline", CubicHermiteSpline(self.t, self.x, self.xdot, axis=0))
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(x (4,), u (2,) = 0) at time t [s] since the strike, clamped to the step."""
+        return self._spline(min(max(t, 0.0), self.step_period)), np.zeros(2)
+
+
+def passive_reference(params: WalkerParams, slope: float, cycle: LimitCycle) -> PassiveReference:
+    """The passive gait of ``cycle`` as a GaitReference, from walker.simulate.
+
+    One step is integrated from ``cycle.state`` (CVODES, 1e-12) and interpolated by
+    cubic Hermite splines with the model's own derivatives (error about 1e-6 rad).
+    """
+    sim = simulate(params, slope, cycle.state, 1)
+    if sim.steps_completed != 1:
+        raise ValueError(f"the cycle's state does not complete a step: {sim.reason}")
+    t, keep = np.unique(sim.t, return_index=True)
+    x = sim.x[keep]
+    dyn = _numeric("dynamics")
+    p = params.vector(slope)
+    xdot = np.array([dyn(xi, np.zeros(2), p) for xi in x])
+    return PassiveReference(step_period=float(sim.strike_times[0]), t=t, x=x, xdot=xdot)
+
+
+@dataclass(frozen=True)
+class ReplayOptions:
+    """Options of ``replay`` and ``build_model``.
+
+    Attributes:
+        timestep: MuJoCo timestep [s]; the stiff contact is unstable at >= 5e-4.
+        n_steps: foot strikes to replay (>= 1).
+        integrator: "RK4" (default; removes the 0.2 ms step-time error of Euler),
+            "Euler", "implicit" or "implicitfast".
+        contact: "contact" (feet on the floor; the primary cross-check) or "pinned"
+            (stance foot held by an equality constraint, no contact).
+        kp: (ankle on θ_S, hip on θ_N - θ_S) PD stiffness [N m/rad], tracking only.
+            The defaults suit the reference walker (M_H L² = 10 kg m²): the ankle
+            gain beats the toppling stiffness (M_H + 2 m_L) g L ≈ 200 N m/rad.
+        kd: (ankle, hip) PD damping [N m s/rad], tracking only.
+        control_interval: how long the reference sample and the ctrl are held, and
+            the spacing of the log [s]; rounded to a multiple of timestep.
+        foot_radius: radius of the foot spheres [m]; the walker rolls on them, so
+            the pivot moves by foot_radius per radian (0.05% of L by default).
+        friction: sliding friction coefficient of the feet [-].
+        contact_solref: (-stiffness [1/s²], -damping [1/s]) of foot contact and pins.
+        settle_time: delay after a strike before the post-impact state is measured [s].
+        max_step_time: no strike within this time is a fall [s]; None: 6 sqrt(L/g).
+        min_hip_height: the hip below this height, as a fraction of L, is a fall [-].
+        max_slip: stance-foot slip above this is "slipped" [m].
+    """
+
+    timestep: float = 1e-4
+    n_steps: int = 50
+    integrator: str = "RK4"
+    contact: str = "contact"
+    kp: tuple[float, float] = (400.0, 100.0)
+    kd: tuple[float, float] = (60.0, 10.0)
+    control_interval: float = 1e-3
+    foot_radius: float = 5e-4
+    friction: float = 1.0
+    contact_solref: tuple[float, float] = (-2.5e5, -1e4)
+    settle_time: float = 2e-3
+    max_step_time: float | None = None
+    min_hip_height: float = 0.5
+    max_slip: float = 0.01
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.timestep <= 0.01:
+            raise ValueError(f"ReplayOptions.timestep must be in (0, 0.01] s, got {self.timestep!r}")
+        if int(self.n_steps) != self.n_steps or self.n_steps < 1:
+            raise ValueError(f"ReplayOptions.n_steps must be an integer >= 1, got {self.n_steps!r}")
+        if self.integrator not in _INTEGRATORS:
+            raise ValueError(f"ReplayOptions.integrator must be one of {sorted(_INTEGRATORS)}, got {self.integrator!r}")
+        if self.contact not in CONTACTS:
+            raise ValueError(f"ReplayOptions.contact must be one of {CONTACTS}, got {self.contact!r}")
+        for name in ("kp", "kd", "contact_solref"):
+            value = getattr(self, name)
+            if len(value) != 2 or not all(math.isfinite(v) for v in value):
+                raise ValueError(f"ReplayOptions.{name} must be two finite numbers, got {value!r}")
+        if not self.control_interval >= self.timestep:
+            raise ValueError(
+                f"ReplayOptions.control_interval must be >= timestep, got {self.control_interval!r} s"
+            )
+        for name in ("foot_radius", "friction", "settle_time", "min_hip_height", "max_slip"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"ReplayOptions.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.max_step_time is not None and not self.max_step_time > 0.0:
+            raise ValueError(f"ReplayOptions.max_step_time must be > 0 or None, got {self.max_step_time!r}")
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """Log of a MuJoCo replay; arrays only. K log samples, n strikes.
+
+    Attributes:
+        mode, contact: as requested.
+        t: (K,) time [s].
+        x: (K, 4) state in stance/swing roles [rad, rad, rad/s, rad/s].
+        x_ref: (K, 4) reference state at the same phase (NaN without a reference).
+        stance_leg: (K,) int, the physical leg (0 or 1) in stance.
+        u_ff: (K, 2) feedforward (tau_A, tau_H) [N m].
+        u_fb: (K, 2) feedback torque, MuJoCo's actuator force minus u_ff [N m].
+        hip_pos: (K, 3) hip position in the slope frame [m].
+        foot_pos: (K, 2, 3) tip of physical leg 0 and 1 in the slope frame [m].
+        strike_times: (n,) [s], the time of the state just before each impact step.
+        pre_impact_states: (n, 4) MuJoCo state there, in the old roles.
+        post_impact_states: (n + 1, 4) the initial state, then MuJoCo's state after
+            each strike (new roles, moved back to the strike time).
+        analytic_post_impact_states: (n, 4) walker.model's impact map applied to
+            pre_impact_states.
+        step_slip: (n + 1,) largest slip of the stance foot during each step [m].
+        status: "completed", "fell", "slipped" or "error".
+        reason: why the run ended early ("" when completed).
+        fall_time: time the run ended early [s], NaN when completed.
+    """
+
+    mode: str
+    contact: str
+    t: np.ndarray
+    x: np.ndarray
+    x_ref: np.ndarray
+    stance_leg: np.ndarray
+    u_ff: np.ndarray
+    u_fb: np.ndarray
+    hip_pos: np.ndarray
+    foot_pos: np.ndarray
+    strike_times: np.ndarray
+    pre_impact_states: np.ndarray
+    post_impact_states: np.ndarray
+    analytic_post_impact_states: np.ndarray
+    step_slip: np.ndarray
+    status: str
+    reason: str
+    fall_time: float
+
+    @property
+    def steps_completed(self) -> int:
+        return len(self.strike_times)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "completed"
+
+    @property
+    def step_periods(self) -> np.ndarray:
+        """(n,) time between consecutive strikes, the first from t = 0 [s]."""
+        return np.diff(np.concatenate([[self.t[0]], self.strike_times]))
+
+    @property
+    def rate_errors(self) -> np.ndarray:
+        """(n, 2) relative error of MuJoCo's post-impact rates against the analytic
+        impact map of MuJoCo's pre-impact state [-]."""
+        mj = self.post_impact_states[1 : 1 + self.steps_completed, 2:]
+        an = self.analytic_post_impact_states[:, 2:]
+        return np.abs(mj - an) / np.abs(an)
+
+    @property
+    def angle_error(self) -> np.ndarray:
+        """(K, 2) θ - θ_ref [rad] (NaN without a reference)."""
+        return self.x[:, :2] - self.x_ref[:, :2]
+
+    def metrics(self, prefix: str | None = None) -> dict[str, float | int | str]:
+        """Flat metrics with DESIGN.md names, under ``mujoco/<mode>/`` by default.
+
+        steps_completed; step_period_s (mean); theta_s_deg (mean post-impact stance
+        angle); rms_error_deg (both angles against the reference, NaN without one);
+        post_impact_rate_error (max relative, see rate_errors); foot_slip_m (max);
+        feedback_torque_fraction (RMS u_fb / RMS u_ff, NaN when u_ff is zero);
+        fall_time_s (NaN when completed); status; reason.
+        """
+        prefix = f"mujoco/{self.mode}/" if prefix is None else prefix
+        n = self.steps_completed
+        ff = float(np.sqrt(np.mean(self.u_ff**2)))
+        fb = float(np.sqrt(np.mean(self.u_fb**2)))
+        err = self.angle_error
+        values: dict[str, float | int | str] = {
+            "steps_completed": n,
+            "step_period_s": float(np.mean(self.step_periods)) if n else math.nan,
+            "theta_s_deg": float(np.rad2deg(np.mean(self.post_impact_states[1:, THETA_S]))) if n else math.nan,
+            "rms_error_deg": float(np.rad2deg(np.sqrt(np.mean(err**2)))) if np.all(np.isfinite(err)) else math.nan,
+            "post_impact_rate_error": float(np.max(self.rate_errors)) if n else math.nan,
+            "foot_slip_m": float(np.max(self.step_slip)),
+            "feedback_torque_fraction": fb / ff if ff > 0.0 else math.nan,
+            "fall_time_s": self.fall_time,
+            "status": self.status,
+            "reason": self.reason,
+        }
+        return {prefix + k: v for k, v in values.items()}
+
+
+@dataclass(frozen=True)
+class PinnedDynamics:
+    """MuJoCo's swing-phase dynamics with the stance foot (leg 0) pinned, in the
+    coordinates (θ_S, θ_N) of walker.model.
+
+    Attributes:
+        mass_matrix: (2, 2) Tᵀ M T, with M MuJoCo's (4, 4) mass matrix and T the
+            map from (θ̇_S, θ̇_N) to qvel that keeps the stance foot still [kg m²].
+        generalized_force: (2,) Tᵀ qfrc_actuator [N m].
+        accelerations: (2,) hinge accelerations with the pin active [rad/s²].
+    """
+
+    mass_matrix: np.ndarray
+    generalized_force: np.ndarray
+    accelerations: np.ndarray
+
+
+class ModelMismatchError(ValueError):
+    """The compiled MuJoCo model does not match WalkerParams / ReplayOptions."""
+
+
+@cache
+def _numeric(name: str) -> NumericFunction:
+    return NumericFunction(getattr(model(), name))
+
+
+def build_model(params: WalkerParams, slope: float, options: ReplayOptions | None = None) -> mujoco.MjModel:
+    """Compile the bundled MJCF walker for these params, slope [rad] and options.
+
+    Masses, lengths, gravity, timestep, integrator, foot size, friction and contact
+    stiffness are written into the MjSpec before compiling, and the compiled model
+    is checked with ``verify_model``. For tests and viewers; ``replay`` builds its own.
+    """
+    opts = options or ReplayOptions()
+    spec = mujoco.MjSpec.from_file(mjcf.path())
+    L, r = params.leg_length, opts.foot_radius
+    g = params.gravity
+    spec.option.timestep = opts.timestep
+    spec.option.integrator = _INTEGRATORS[opts.integrator]
+    spec.option.gravity = [g * math.sin(slope), 0.0, -g * math.cos(slope)]
+    spec.body("hip").mass = params.hip_mass
+    for leg in (0, 1):
+        body = spec.body(f"leg_{leg}")
+        body.mass = params.leg_mass
+        body.ipos = [0.0, 0.0, -params.mass_distribution * L]
+        spec.geom(f"rod_{leg}").fromto = [0.0, 0.0, 0.0, 0.0, 0.0, -L]
+        foot = spec.geom(f"foot_{leg}")
+        foot.pos = [0.0, 0.0, -(L - r)]
+        foot.size = [r, 0.0, 0.0]
+        foot.friction = [opts.friction, 0.0, 0.0]
+        foot.solref = list(opts.contact_solref)
+        spec.site(f"foot_{leg}").pos = [0.0, 0.0, -L]
+        spec.equality(f"pin_{leg}").solref = list(opts.contact_solref)
+    m = spec.compile()
+    # One kinematic tree: island discovery only costs time (about 10% of a step).
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_ISLAND
+    verify_model(m, params, slope, opts)
+    return m
+
+
+def verify_model(m: mujoco.MjModel, params: WalkerParams, slope: float, options: ReplayOptions | None = None) -> None:
+    """Raise ModelMismatchError naming the first quantity of ``m`` that does not match
+    the params, the slope [rad] and the options (rtol 1e-12)."""
+    opts = options or ReplayOptions()
+    L, g = params.leg_length, params.gravity
+    checks: list[tuple[str, object, object]] = [
+        ("nq", m.nq, 4),
+        ("nv", m.nv, 4),
+        ("opt.timestep [s]", m.opt.timestep, opts.timestep),
+        ("opt.integrator", int(m.opt.integrator), int(_INTEGRATORS[opts.integrator])),
+        ("opt.gravity [m/s^2]", m.opt.gravity, [g * math.sin(slope), 0.0, -g * math.cos(slope)]),
+        ("body hip mass [kg]", m.body("hip").mass[0], params.hip_mass),
+        # qpos of the slides is then the hip's world position
+        ("body hip pos [m]", m.body("hip").pos, [0.0, 0.0, 0.0]),
+        ("joint hip_x axis", m.joint("hip_x").axis, [1.0, 0.0, 0.0]),
+        ("joint hip_z axis", m.joint("hip_z").axis, [0.0, 0.0, 1.0]),
+    ]
+    for leg in (0, 1):
+        checks += [
+            (f"body leg_{leg} mass [kg]", m.body(f"leg_{leg}").mass[0], params.leg_mass),
+            (f"body leg_{leg} ipos [m]", m.body(f"leg_{leg}").ipos, [0.0, 0.0, -params.mass_distribution * L]),
+            (f"body leg_{leg} pos [m]", m.body(f"leg_{leg}").pos, [0.0, 0.0, 0.0]),
+            (f"joint hinge_{leg} axis", m.joint(f"hinge_{leg}").axis, [0.0, -1.0, 0.0]),
+            (f"joint hinge_{leg} pos [m]", m.joint(f"hinge_{leg}").pos, [0.0, 0.0, 0.0]),
+            (f"site foot_{leg} pos [m]", m.site(f"foot_{leg}").pos, [0.0, 0.0, -L]),
+            (f"geom foot_{leg} lowest point [m]", m.geom(f"foot_{leg}").pos[2] - m.geom(f"foot_{leg}").size[0], -L),
+            (f"geom foot_{leg} radius [m]", m.geom(f"foot_{leg}").size[0], opts.foot_radius),
+            (f"dof hinge_{leg} armature", m.dof_armature[m.joint(f"hinge_{leg}").dofadr[0]], 0.0),
+            (f"dof hinge_{leg} damping", m.dof_damping[m.joint(f"hinge_{leg}").dofadr[0]], 0.0),
+        ]
+    for name, actual, expected in checks:
+        a, e = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
+        if a.shape != e.shape or not np.allclose(a, e, rtol=1e-12, atol=1e-12 * max(1.0, float(np.max(np.abs(e))))):
+            raise ModelMismatchError(f"MuJoCo model does not match the walker: {name} is {a.tolist()}, expected {e.tolist()}")
+    # Rotational inertia must be negligible: the analytic legs are point masses.
+    inertia = float(np.max(m.body_inertia))
+    if inertia > 1e-10 * params.leg_mass * L**2:
+        raise ModelMismatchError(f"MuJoCo model does not match the walker: body inertia {inertia} is not negligible")
+
+
+class _Walker:
+    """MjModel + MjData with every id resolved by name once; roles in, roles out."""
+
+    def __init__(self, m: mujoco.MjModel, opts: ReplayOptions) -> None:
+        self.m, self.d, self.opts = m, mujoco.MjData(m), opts
+        self.hinge_q = [int(m.joint(f"hinge_{i}").qposadr[0]) for i in (0, 1)]
+        self.hinge_v = [int(m.joint(f"hinge_{i}").dofadr[0]) for i in (0, 1)]
+        self.hip_q = [int(m.joint(n).qposadr[0]) for n in ("hip_x", "hip_z")]
+        self.hip_v = [int(m.joint(n).dofadr[0]) for n in ("hip_x", "hip_z")]
+        self.leg_body = [int(m.body(f"leg_{i}").id) for i in (0, 1)]
+        self.foot_geom = [int(m.geom(f"foot_{i}").id) for i in (0, 1)]
+        self.foot_site = [int(m.site(f"foot_{i}").id) for i in (0, 1)]
+        self.ankle = [int(m.actuator(f"ankle_{i}").id) for i in (0, 1)]
+        self.hip_motor = int(m.actuator("hip_motor").id)
+        self.pin = [int(m.equality(f"pin_{i}").id) for i in (0, 1)]
+        self.anchor = [int(m.body_mocapid[m.body(f"anchor_{i}").id]) for i in (0, 1)]
+        self.radius = float(m.geom_size[self.foot_geom[0], 0])
+        self.pinned = opts.contact == "pinned"
+        self.saved = np.zeros(mujoco.mj_stateSize(m, _STATE_SIG))
+
+    # --- state -----------------------------------------------------------------
+    def state(self, stance: int) -> np.ndarray:
+        """(4,) (θ_S, θ_N, θ̇_S, θ̇_N) in the roles given by the stance leg."""
+        q, v = self.d.qpos, self.d.qvel
+        s, n = stance, 1 - stance
+        return np.array([q[self.hinge_q[s]], q[self.hinge_q[n]], v[self.hinge_v[s]], v[self.hinge_v[n]]])
+
+    def ground_point(self, leg: int) -> np.ndarray:
+        """(3,) the point of leg that touches the floor: the tip (pinned) or the
+        sphere's lowest point (contact) [m]. Needs current kinematics."""
+        if self.pinned:
+            return self.d.site_xpos[self.foot_site[leg]].copy()
+        return self.d.geom_xpos[self.foot_geom[leg]] - np.array([0.0, 0.0, self.radius])
+
+    def ground_x(self, leg: int) -> float:
+        """Along-slope coordinate of the leg's ground point [m]."""
+        if self.pinned:
+            return float(self.d.site_xpos[self.foot_site[leg], 0])
+        return float(self.d.geom_xpos[self.foot_geom[leg], 0])
+
+    def clearance(self, leg: int) -> float:
+        """Height of the leg's ground point above the floor [m]."""
+        if self.pinned:
+            return float(self.d.site_xpos[self.foot_site[leg], 2])
+        return float(self.d.geom_xpos[self.foot_geom[leg], 2]) - self.radius
+
+    def rolling_anchor(self, leg: int, theta: float) -> float:
+        """Along-slope coordinate that stays constant while the foot rolls without
+        slip: sphere centre x + r θ (the centre moves by -r dθ) [m]."""
+        if self.pinned:
+            return float(self.d.site_xpos[self.foot_site[leg], 0])
+        return float(self.d.geom_xpos[self.foot_geom[leg], 0]) + self.radius * theta
+
+    def place(self, stance: int, x: np.ndarray) -> None:
+        """Set the state x (roles) with the stance ground point at the origin and at
+        rest (rolling without slip), then mj_forward."""
+        m, d = self.m, self.d
+        mujoco.mj_resetData(m, d)
+        s, n = stance, 1 - stance
+        d.qpos[self.hinge_q[s]], d.qpos[self.hinge_q[n]] = x[THETA_S], x[THETA_N]
+        d.qvel[self.hinge_v[s]], d.qvel[self.hinge_v[n]] = x[RATE_S], x[RATE_N]
+        mujoco.mj_kinematics(m, d)
+        point = self.ground_point(s)
+        d.qpos[self.hip_q[0]] -= point[0]
+        d.qpos[self.hip_q[1]] -= point[2]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)  # mj_jac needs cdof and subtree_com
+        # Hip velocity that makes the stance ground point's material velocity zero;
+        # the slide columns of its Jacobian are the x and z unit vectors.
+        jacp = np.zeros((3, m.nv))
+        mujoco.mj_jac(m, d, jacp, None, self.ground_point(s), self.leg_body[s])
+        v_point = jacp[:, self.hinge_v] @ d.qvel[self.hinge_v]
+        d.qvel[self.hip_v[0]], d.qvel[self.hip_v[1]] = -v_point[0], -v_point[2]
+        for leg in (0, 1):
+            self.set_contact(leg, False)
+            d.eq_active[self.pin[leg]] = 0
+        if self.pinned:
+            self.pin_to(s)
+        else:
+            self.set_contact(s, True)
+        mujoco.mj_forward(m, d)
+
+    # --- switches --------------------------------------------------------------
+    def set_contact(self, leg: int, on: bool) -> None:
+        g = self.foot_geom[leg]
+        self.m.geom_contype[g] = _FOOT_CONTYPE if on and not self.pinned else 0
+        self.m.geom_conaffinity[g] = _FOOT_CONAFFINITY if on and not self.pinned else 0
+
+    def pin_to(self, leg: int) -> None:
+        """Pin the leg's tip where it is now (needs current kinematics); unpin the other."""
+        self.d.mocap_pos[self.anchor[leg]] = self.d.site_xpos[self.foot_site[leg]]
+        self.d.eq_active[self.pin[leg]] = 1
+        self.d.eq_active[self.pin[1 - leg]] = 0
+
+    def set_gains(self, stance: int, kp: tuple[float, float], kd: tuple[float, float]) -> None:
+        """Affine actuator biases (0, -kp, -kd): the stance ankle and the hip; the
+        swing ankle is off."""
+        bias = self.m.actuator_biasprm
+        bias[self.ankle[stance], :3] = (0.0, -kp[0], -kd[0])
+        bias[self.ankle[1 - stance], :3] = 0.0
+        bias[self.hip_motor, :3] = (0.0, -kp[1], -kd[1])
+        self.d.ctrl[self.ankle[1 - stance]] = 0.0
+
+    def set_ctrl(self, stance: int, c_ankle: float, c_hip: float) -> None:
+        """ctrl for the role torques: the hip tendon is q_1 - q_0, so its sign flips
+        with the stance leg."""
+        self.d.ctrl[self.ankle[stance]] = c_ankle
+        self.d.ctrl[self.hip_motor] = c_hip if stance == 0 else -c_hip
+
+    def role_torques(self, stance: int) -> tuple[float, float]:
+        """(τ_A, τ_H) [N m] from MuJoCo's actuator forces of the last evaluation."""
+        f = self.d.actuator_force
+        hip = f[self.hip_motor]
+        return float(f[self.ankle[stance]]), float(hip if stance == 0 else -hip)
+
+    def warning(self) -> str | None:
+        numbers = self.d.warning.number
+        if numbers.any():
+            i = int(np.flatnonzero(numbers)[0])
+            return f"MuJoCo warning {_WARNINGS[i]} at t = {self.d.time:.4f} s"
+        return None
+
+    def swing_in_contact(self, swing: int) -> bool:
+        d = self.d
+        if d.ncon == 0:
+            return False
+        return bool(np.any(d.contact.geom[: d.ncon] == self.foot_geom[swing]))
+
+
+def _check_x(x: np.ndarray, name: str) -> np.ndarray:
+    x = np.asarray(x, dtype=float).reshape(-1)
+    if x.shape != (4,) or not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} must be 4 finite numbers (θ_S, θ_N, θ̇_S, θ̇_N), got {x!r}")
+    return x
+
+
+def replay(
+    params: WalkerParams,
+    slope: float,
+    mode: str,
+    x0: np.ndarray | None = None,
+    reference: GaitReference | None = None,
+    options: ReplayOptions | None = None,
+) -> ReplayResult:
+    """Replay a gait in MuJoCo for up to ``options.n_steps`` foot strikes.
+
+    Args:
+        params: the walker.
+        slope: γ [rad], > 0 downhill.
+        mode: "passive" (no torque), "open_loop" (reference torques) or "tracking"
+            (reference torques plus PD on the reference, gains options.kp/kd).
+        x0: (4,) post-impact state (θ_S, θ_N, θ̇_S, θ̇_N) [rad, rad/s]; default
+            reference.sample(0)[0]. Leg 0 starts in stance.
+        reference: GaitReference; required for open_loop and tracking, optional for
+            passive (then only the error against it is logged).
+        options: ReplayOptions.
+
+    Returns:
+        ReplayResult. Falls, slips, MuJoCo warnings and NaNs are reported in its
+        status and reason; they never raise.
+    """
+    opts = options or ReplayOptions()
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if mode != "passive" and reference is None:
+        raise ValueError(f"mode {mode!r} needs a reference (a GaitReference)")
+    if reference is not None and not isinstance(reference, GaitReference):
+        raise TypeError(f"reference must have step_period and sample(t), got {type(reference).__name__}")
+    if x0 is None:
+        if reference is None:
+            raise ValueError("give x0 or a reference")
+        x0 = reference.sample(0.0)[0]
+    x0 = _check_x(x0, "x0")
+
+    w = _Walker(build_model(params, slope, opts), opts)
+    m, d = w.m, w.d
+    dt = m.opt.timestep
+    chunk = max(1, round(opts.control_interval / dt))
+    period = float(reference.step_period) if reference is not None else math.inf
+    kp = opts.kp if mode == "tracking" else (0.0, 0.0)
+    kd = opts.kd if mode == "tracking" else (0.0, 0.0)
+    use_ff = mode != "passive"
+    max_step_time = opts.max_step_time or 6.0 * params.time_scale
+    min_hip = opts.min_hip_height * params.leg_length
+    p = params.vector(slope)
+    impact, dyn = _numeric("impact"), _numeric("dynamics")
+
+    stance = 0
+    w.place(stance, x0)
+    w.set_gains(stance, kp, kd)
+    armed = False  # is the swing foot's contact (or strike test) on?
+    t_strike = 0.0
+    slip_anchor = w.rolling_anchor(stance, x0[THETA_S])
+    slip_max = 0.0
+    u_ff = np.zeros(2)
+    nan4 = np.full(4, np.nan)
+
+    log_t, log_q, log_v, log_leg, log_ff, log_f, log_site, log_ref = [], [], [], [], [], [], [], []
+    strikes, pre, post, analytic, slips = [], [], [x0.copy()], [], []
+    pending_post = False
+    status, reason, fall_time = "completed", "", math.nan
+    next_log = 0.0
+    advances = 0
+
+    def log() -> None:
+        log_t.append(d.time)
+        log_q.append(d.qpos.copy())
+        log_v.append(d.qvel.copy())
+        log_leg.append(stance)
+        log_ff.append(u_ff.copy())
+        log_f.append(d.actuator_force.copy())
+        log_site.append(d.site_xpos[w.foot_site].copy())
+        log_ref.append(reference.sample(min(d.time - t_strike, period))[0] if reference is not None else nan4)
+
+    def strike_now() -> bool:
+        """After a step: has the armed swing foot struck?"""
+        if not armed:
+            return False
+        if w.pinned:
+            return w.clearance(1 - stance) <= 0.0
+        # A foot clearly above the floor after the advance has not touched it
+        # (plastic contact does not bounce); the contact list is slower to read.
+        return w.clearance(1 - stance) < 1e-3 and w.swing_in_contact(1 - stance)
+
+    log()
+    while True:
+        swing = 1 - stance
+        phase = d.time - t_strike
+        # Always a whole control interval: a strike inside it is found afterwards
+        # and the interval is redone one step at a time from the saved state.
+        n = chunk
+        if use_ff:
+            x_ref, u = reference.sample(min(phase + 0.5 * n * dt, period))
+            u_ff = np.asarray(u, dtype=float)
+            if not (np.all(np.isfinite(u_ff)) and np.all(np.isfinite(x_ref))):
+                status, reason, fall_time = "error", f"reference is not finite at phase {phase:.4f} s", d.time
+                break
+            c_ankle = u_ff[0] + kp[0] * x_ref[THETA_S] + kd[0] * x_ref[RATE_S]
+            c_hip = u_ff[1] + kp[1] * (x_ref[THETA_N] - x_ref[THETA_S]) + kd[1] * (x_ref[RATE_N] - x_ref[RATE_S])
+            w.set_ctrl(stance, c_ankle, c_hip)
+        mujoco.mj_getState(m, d, w.saved, _STATE_SIG)
+        mujoco.mj_step(m, d, n)
+        mujoco.mj_kinematics(m, d)  # mj_step leaves the kinematics of the last stage
+        if strike_now():
+            mujoco.mj_setState(m, d, w.saved, _STATE_SIG)
+            mujoco.mj_kinematics(m, d)
+            if n > 1:  # find the impact step one step at a time
+                for _ in range(n):
+                    mujoco.mj_getState(m, d, w.saved, _STATE_SIG)
+                    mujoco.mj_step(m, d, 1)
+                    mujoco.mj_kinematics(m, d)
+                    if strike_now():
+                        mujoco.mj_setState(m, d, w.saved, _STATE_SIG)
+                        mujoco.mj_kinematics(m, d)
+                        break
+            # d holds the state just before the impact step.
+            if pending_post:  # a very short step: measure the last post-impact state now
+                post.append(_back_extrapolate(w, stance, t_strike, dyn, p))
+                pending_post = False
+            x_minus = w.state(stance)
+            strikes.append(d.time)
+            pre.append(x_minus)
+            analytic.append(impact(x_minus, p))
+            slips.append(slip_max)
+            t_strike = d.time
+            if w.pinned:
+                w.pin_to(swing)
+            else:
+                w.set_contact(stance, False)
+            stance, swing = swing, stance
+            armed = False
+            w.set_gains(stance, kp, kd)
+            if use_ff:
+                x_ref, u = reference.sample(0.5 * dt)
+                u_ff = np.asarray(u, dtype=float)
+                w.set_ctrl(stance, u_ff[0] + kp[0] * x_ref[THETA_S] + kd[0] * x_ref[RATE_S],
+                           u_ff[1] + kp[1] * (x_ref[THETA_N] - x_ref[THETA_S])
+                           + kd[1] * (x_ref[RATE_N] - x_ref[RATE_S]))
+            mujoco.mj_step(m, d, 1)
+            mujoco.mj_kinematics(m, d)
+            pending_post = True
+            slip_anchor = w.rolling_anchor(stance, d.qpos[w.hinge_q[stance]])
+            slip_max = 0.0
+        # --- bookkeeping after the advance --------------------------------------
+        if pending_post and d.time - t_strike >= opts.settle_time - 0.5 * dt:
+            post.append(_back_extrapolate(w, stance, t_strike, dyn, p))
+            pending_post = False
+            slip_anchor = w.rolling_anchor(stance, d.qpos[w.hinge_q[stance]])
+            if len(strikes) >= opts.n_steps:
+                break
+        if d.time >= next_log - 0.5 * dt:
+            log()
+            next_log = d.time + chunk * dt
+        # MuJoCo resets the data (time -> 0) after a bad state; full warning scans
+        # cost 20 us, so they run every 16 advances and at the end.
+        advances += 1
+        if d.time < t_strike or advances % 16 == 0:
+            warning = w.warning()
+            if warning is not None or d.time < t_strike:
+                status, fall_time = "error", d.time
+                reason = warning or f"MuJoCo reset its data at t = {t_strike:.4f} s"
+                break
+        swing = 1 - stance
+        if not armed:
+            armed = w.ground_x(swing) > w.ground_x(stance) and w.clearance(swing) > 0.0
+            if armed and not w.pinned:
+                w.set_contact(swing, True)
+        hip_z = d.qpos[w.hip_q[1]]
+        if hip_z < min_hip:
+            status, fall_time = "fell", d.time
+            reason = f"hip height {hip_z:.3f} m below {min_hip:.3f} m at t = {d.time:.3f} s"
+            break
+        if d.time - t_strike > max_step_time:
+            status, fall_time = "fell", d.time
+            reason = f"no foot strike within {max_step_time:.3f} s of the last one (t = {d.time:.3f} s)"
+            break
+        if not pending_post:
+            slip = abs(w.rolling_anchor(stance, d.qpos[w.hinge_q[stance]]) - slip_anchor)
+            slip_max = max(slip_max, slip)
+            if slip > opts.max_slip:
+                status, fall_time = "slipped", d.time
+                reason = f"stance foot slipped {slip * 1e3:.1f} mm at t = {d.time:.3f} s"
+                break
+    if status == "completed" and (warning := w.warning()) is not None:
+        status, reason, fall_time = "error", warning, d.time
+    if pending_post:
+        post.append(_back_extrapolate(w, stance, t_strike, dyn, p))
+    slips.append(slip_max)
+    if log_t[-1] != d.time:
+        log()
+    return _result(w, mode, opts, log_t, log_q, log_v, log_leg, log_ff, log_f, log_site, log_ref,
+                   strikes, pre, post, analytic, slips, status, reason, fall_time)
+
+
+def _back_extrapolate(w: _Walker, stance: int, t_strike: float, dyn: NumericFunction, p: np.ndarray) -> np.ndarray:
+    """MuJoCo's state in the new roles, moved back to the strike time by one Euler
+    step of walker.model's dynamics (with MuJoCo's applied torques) [rad, rad/s]."""
+    x = w.state(stance)
+    return x - (w.d.time - t_strike) * dyn(x, np.array(w.role_torques(stance)), p)
+
+
+def _result(w, mode, opts, log_t, log_q, log_v, log_leg, log_ff, log_f, log_site, log_ref,
+            strikes, pre, post, analytic, slips, status, reason, fall_time) -> ReplayResult:
+    """Turn the raw per-leg logs into role arrays."""
+    Q, V = np.array(log_q), np.array(log_v)
+    leg = np.array(log_leg, dtype=int)
+    k = np.arange(len(leg))
+    hq, hv = np.array(w.hinge_q), np.array(w.hinge_v)
+    x = np.column_stack([Q[k, hq[leg]], Q[k, hq[1 - leg]], V[k, hv[leg]], V[k, hv[1 - leg]]])
+    u_ff = np.array(log_ff)
+    F = np.array(log_f)
+    sign = np.where(leg == 0, 1.0, -1.0)  # hip tendon is q_1 - q_0
+    u = np.column_stack([F[k, np.array(w.ankle)[leg]], sign * F[:, w.hip_motor]])
+    hip = np.column_stack([Q[:, w.hip_q[0]], np.zeros(len(k)), Q[:, w.hip_q[1]]])
+    return ReplayResult(
+        mode=mode,
+        contact=opts.contact,
+        t=np.array(log_t),
+        x=x,
+        x_ref=np.array(log_ref, dtype=float),
+        stance_leg=leg,
+        u_ff=u_ff,
+        u_fb=u - u_ff,
+        hip_pos=hip,
+        foot_pos=np.array(log_site),
+        strike_times=np.array(strikes),
+        pre_impact_states=np.array(pre).reshape(-1, 4),
+        post_impact_states=np.array(post).reshape(-1, 4),
+        analytic_post_impact_states=np.array(analytic).reshape(-1, 4),
+        step_slip=np.array(slips),
+        status=status,
+        reason=reason,
+        fall_time=fall_time,
+    )
+
+
+def pinned_dynamics(
+    params: WalkerParams,
+    slope: float,
+    x: np.ndarray,
+    u: np.ndarray = (0.0, 0.0),
+    options: ReplayOptions | None = None,
+) -> PinnedDynamics:
+    """MuJoCo's dynamics at state x (4,) with torques u = (τ_A, τ_H) [N m], leg 0 in
+    stance and pinned, projected on (θ_S, θ_N); for checks against walker.model."""
+    opts = replace(options or ReplayOptions(), contact="pinned")
+    w = _Walker(build_model(params, slope, opts), opts)
+    m, d = w.m, w.d
+    w.place(0, _check_x(x, "x"))
+    w.set_gains(0, (0.0, 0.0), (0.0, 0.0))
+    w.set_ctrl(0, float(u[0]), float(u[1]))
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    jacp = np.zeros((3, m.nv))
+    mujoco.mj_jac(m, d, jacp, None, d.site_xpos[w.foot_site[0]], w.leg_body[0])
+    T = np.zeros((m.nv, 2))
+    T[w.hinge_v, [0, 1]] = 1.0  # roles = physical legs with leg 0 in stance
+    T[w.hip_v[0]] = -jacp[0, w.hinge_v]
+    T[w.hip_v[1]] = -jacp[2, w.hinge_v]
+    return PinnedDynamics(
+        mass_matrix=T.T @ M @ T,
+        generalized_force=T.T @ d.qfrc_actuator,
+        accelerations=d.qacc[w.hinge_v].copy(),
+    )
+
+
+def swing_phase(
+    params: WalkerParams, slope: float, x0: np.ndarray, duration: float, options: ReplayOptions | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Passive MuJoCo swing with leg 0 pinned, no contact and no impact.
+
+    Returns (t (K,) [s], x (K, 4) [rad, rad, rad/s, rad/s]) at every timestep up to
+    ``duration`` [s]; for checks against walker.simulate.
+    """
+    opts = replace(options or ReplayOptions(), contact="pinned")
+    w = _Walker(build_model(params, slope, opts), opts)
+    m, d = w.m, w.d
+    w.place(0, _check_x(x0, "x0"))
+    n = round(duration / m.opt.timestep)
+    ts, xs = [d.time], [w.state(0)]
+    for _ in range(n):
+        mujoco.mj_step(m, d, 1)
+        ts.append(d.time)
+        xs.append(w.state(0))
+    return np.array(ts), np.array(xs)
