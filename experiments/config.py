@@ -45,9 +45,10 @@ class ConfigError(ValueError):
 
 
 def _key(default: Any, doc: str, unit: str = "", lo: float | None = None, hi: float | None = None,
-         lo_open: bool = False, hi_open: bool = False) -> Any:
-    """A schema field: default, documentation, unit and bounds (closed unless *_open)."""
-    meta = {"doc": doc, "unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
+         lo_open: bool = False, hi_open: bool = False, ordered: bool = False) -> Any:
+    """A schema field: default, documentation, unit and bounds (closed unless *_open);
+    ``ordered``: a (lo, hi) pair that needs lo < hi."""
+    meta = {"doc": doc, "unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "ordered": ordered}
     if isinstance(default, list):  # tuples inside the frozen tree
         return field(default_factory=lambda: tuple(default), metadata=meta)
     if dataclasses.is_dataclass(default) and isinstance(default, type):
@@ -98,10 +99,14 @@ class ConstraintsSection:
     swing_rate_limit_deg_s: float | None = _key(
         None, "|theta_dot_N| <= limit over the step (hamstring spasticity)", "deg/s", 0.0, None, lo_open=True
     )
-    stance_angle_limits_deg: Range | None = _key(None, "(lo, hi) range of motion of theta_S", "deg", -90.0, 90.0)
-    swing_angle_limits_deg: Range | None = _key(None, "(lo, hi) range of motion of theta_N", "deg", -90.0, 90.0)
+    stance_angle_limits_deg: Range | None = _key(
+        None, "(lo, hi) range of motion of theta_S", "deg", -90.0, 90.0, ordered=True
+    )
+    swing_angle_limits_deg: Range | None = _key(
+        None, "(lo, hi) range of motion of theta_N", "deg", -90.0, 90.0, ordered=True
+    )
     hip_angle_limits_deg: Range | None = _key(
-        None, "(lo, hi) range of the inter-leg angle theta_N - theta_S", "deg", -180.0, 180.0
+        None, "(lo, hi) range of the inter-leg angle theta_N - theta_S", "deg", -180.0, 180.0, ordered=True
     )
     ankle_torque_limit_nm: float | None = _key(None, "|tau_A| <= limit", "N m", 0.0, None, lo_open=True)
     hip_torque_limit_nm: float | None = _key(None, "|tau_H| <= limit", "N m", 0.0, None, lo_open=True)
@@ -154,8 +159,14 @@ class MujocoSection:
     )
     timestep_s: float = _key(1e-4, "MuJoCo timestep (contact is unstable at >= 5e-4)", "s", 0.0, 1e-3, lo_open=True)
     steps: int = _key(10, "foot strikes to replay", "steps", 1, 1000)
-    kp: float | None = _key(None, "tracking proportional gain (null: replay default)", "N m/rad", 0.0, None)
-    kd: float | None = _key(None, "tracking derivative gain (null: replay default)", "N m s/rad", 0.0, None)
+    kp: Range | None = _key(
+        None, "tracking PD stiffness (ankle on theta_S, hip on theta_N - theta_S); null: replay default",
+        "N m/rad", 0.0, None,
+    )
+    kd: Range | None = _key(None, "tracking PD damping (ankle, hip); null: replay default", "N m s/rad", 0.0, None)
+    contact: Literal["contact", "pinned"] = _key(
+        "contact", "feet on the floor with stiff contact, or the stance foot pinned by an equality constraint"
+    )
     require_walking: tuple[MujocoMode, ...] = _key(
         ["tracking"], "modes that must complete every step; a fall in one of them fails the run"
     )
@@ -391,7 +402,7 @@ class _Loader:
             items = [self.value(a, v, f"{path}[{i}]", meta) for i, (a, v) in enumerate(zip(args, value))]
             if _BAD in items:
                 return _BAD
-            if len(items) == 2 and meta.get("lo") is not None and not items[0] < items[1]:
+            if meta.get("ordered") and not items[0] < items[1]:
                 self.fail(path, f"(lo, hi) with lo < hi{unit}", value)
                 return _BAD
             return tuple(items)

@@ -100,26 +100,34 @@ def convergence(result, path: Path) -> Path | None:
         return None
     post = np.rad2deg(passive.simulation.post_impact_states)
     steps = np.arange(len(post))
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.0, 5.6), sharex=True)
-    a1.plot(steps, post[:, 0], color=C_PASSIVE, ls="--", label=r"stance angle $\theta_S^+$")
-    a1.plot(steps, post[:, 1], color=C_OPT, ls="--", label=r"swing angle $\theta_N^+$")
-    a2.plot(steps, post[:, 2], color=C_PASSIVE, label=r"stance rate $\dot\theta_S^+$")
-    a2.plot(steps, post[:, 3], color=C_OPT, label=r"swing rate $\dot\theta_N^+$")
-    if passive.cycle is not None:
-        fp = np.rad2deg(passive.cycle.state)
-        for a, idx in ((a1, (0, 1)), (a2, (2, 3))):
-            for i in idx:
-                a.axhline(fp[i], color="k", lw=0.6, alpha=0.5)
-    a1.set_ylabel("angle [deg]")
-    a2.set_ylabel("angular velocity [deg/s]")
-    a2.set_xlabel("step (state just after each foot strike)")
+    fig, axes = plt.subplots(2, 2, figsize=(9.0, 5.8), sharey="row", gridspec_kw={"width_ratios": [2, 1]})
+    fp = np.rad2deg(passive.cycle.state) if passive.cycle is not None else None
+    zoom = min(len(post) - 1, 15)
+    for col, last in enumerate((len(post) - 1, zoom)):
+        a1, a2 = axes[0, col], axes[1, col]
+        sl = slice(0, last + 1)
+        mk = "o" if col == 1 else None
+        a1.plot(steps[sl], post[sl, 0], color=C_PASSIVE, ls="--", marker=mk, ms=3, label=r"stance angle $\theta_S^+$")
+        a1.plot(steps[sl], post[sl, 1], color=C_OPT, ls="--", marker=mk, ms=3, label=r"swing angle $\theta_N^+$")
+        a2.plot(steps[sl], post[sl, 2], color=C_PASSIVE, marker=mk, ms=3, label=r"stance rate $\dot\theta_S^+$")
+        a2.plot(steps[sl], post[sl, 3], color=C_OPT, marker=mk, ms=3, label=r"swing rate $\dot\theta_N^+$")
+        if fp is not None:
+            for a, idx in ((a1, (0, 1)), (a2, (2, 3))):
+                for i in idx:
+                    a.axhline(fp[i], color="k", lw=0.6, alpha=0.5)
+        for a in (a1, a2):
+            a.grid(alpha=0.3)
+        a2.set_xlabel("step" if col == 0 else f"first {zoom} steps")
+    axes[0, 0].set_ylabel("angle [deg]")
+    axes[1, 0].set_ylabel("angular velocity [deg/s]")
+    axes[0, 0].legend(fontsize=8, loc="center right")
+    axes[1, 0].legend(fontsize=8, loc="center right")
     x0 = result.config.passive.initial_state
-    a1.set_title(f"Convergence from ({x0[0]:g}, {x0[1]:g}) deg, ({x0[2]:g}, {x0[3]:g}) deg/s; "
-                 f"{result.config.slope_deg:g} deg slope; thin lines: fixed point")
-    for a in (a1, a2):
-        a.legend(fontsize=8, loc="right")
-        a.grid(alpha=0.3)
-        a.set_xscale("symlog", linthresh=10)
+    conv = result.metrics.get("passive/sim/converged_step")
+    fig.suptitle(f"Passive walker from ({x0[0]:g}, {x0[1]:g}) deg, ({x0[2]:g}, {x0[3]:g}) deg/s on a "
+                 f"{result.config.slope_deg:g} deg slope: state just after each foot strike\n"
+                 f"(thin lines: fixed point; within 1e-4 of it from step {conv})", fontsize=10)
+    fig.tight_layout()
     return _save(fig, path)
 
 
@@ -144,6 +152,10 @@ def step_profiles(result, path: Path) -> Path | None:
         axes[1].plot(pct, np.rad2deg(x[:, 3]), color=color, ls=ls, lw=2.5, alpha=0.6, label=rf"$\dot\theta_N$ {name}")
         axes[2].plot(pct, un[:, 0], color=color, ls=ls, label=rf"ankle $\tau_A$ {name}")
         axes[2].plot(pct, un[:, 1], color=color, ls=ls, lw=2.5, alpha=0.6, label=rf"hip $\tau_H$ {name}")
+    peak = max(float(np.max(np.abs(sol.u_normalized))) for sol, *_ in items)
+    if peak < 1e-6:  # a passive solution: do not magnify round-off
+        axes[2].set_ylim(-0.01, 0.01)
+        axes[2].text(50, 0.005, f"torques are zero to {peak:.0e} rad/s$^2$ (passive gait)", ha="center", fontsize=9)
     lim = cfg.optimizer.constraints.swing_rate_limit_deg_s
     if lim is not None:
         for s in (-1, 1):

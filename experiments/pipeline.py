@@ -290,7 +290,8 @@ def _run_replay(cfg: ExperimentConfig, params: WalkerParams, mode: str, passive:
                 opt: OptimizationResult | None, metrics: Metrics):
     from walker import replay as rp
 
-    kwargs: dict[str, Any] = {"timestep": cfg.mujoco.timestep_s, "n_steps": cfg.mujoco.steps}
+    kwargs: dict[str, Any] = {"timestep": cfg.mujoco.timestep_s, "n_steps": cfg.mujoco.steps,
+                              "contact": cfg.mujoco.contact}
     if cfg.mujoco.kp is not None:
         kwargs["kp"] = cfg.mujoco.kp
     if cfg.mujoco.kd is not None:
@@ -308,9 +309,9 @@ def _run_replay(cfg: ExperimentConfig, params: WalkerParams, mode: str, passive:
         x0 = np.asarray(opt.solution.x[0])
     res = rp.replay(params, cfg.slope_rad, mode, x0=x0, reference=reference, options=options)
     m = res.metrics()
-    metrics.update({k if k.startswith("mujoco/") else f"mujoco/{mode}/{k}": v for k, v in m.items()})
-    metrics.setdefault(f"mujoco/{mode}/steps_completed", int(res.steps_completed))
-    metrics.setdefault(f"mujoco/{mode}/status", res.status)
+    if not m.get(f"mujoco/{mode}/reason"):
+        m.pop(f"mujoco/{mode}/reason", None)
+    metrics.update(m)
     walked = res.steps_completed >= cfg.mujoco.steps
     if not walked:
         why = f"MuJoCo {mode}: {res.steps_completed}/{cfg.mujoco.steps} steps ({res.status}: {res.reason})"
@@ -358,37 +359,46 @@ def _sweep_point(cfg: ExperimentConfig, stages: tuple[str, ...], previous: Limit
     return m, cycle, (sol if sol is not None and sol.success else warm)
 
 
+def _sweep_configs(cfg: ExperimentConfig, keys: tuple[str, ...], values: np.ndarray) -> list[ExperimentConfig]:
+    """The validated config of every sweep point."""
+    points = []
+    for row in values:
+        point = cfg
+        for key, v in zip(keys, row):
+            leaf = point.to_dict()
+            for part in key.split("."):
+                leaf = leaf[part]
+            point = with_value(point, key, int(v) if isinstance(leaf, int) and float(v).is_integer() else float(v))
+        points.append(point)
+    return points
+
+
 def _run_sweep(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResult]:
     axes = cfg.sweep.axes
     keys = tuple(a.key for a in axes)
     values = np.array([a.points for a in axes], dtype=float).T  # (n, n_axes)
     stages = cfg.sweep.stages
-    point_metrics: list[Metrics] = []
-    if keys == ("slope_deg",) and stages == ("passive",) and cfg.passive.gait == "long":
+    point_metrics: list[Metrics] = [{key: float(v) for key, v in zip(keys, row)} for row in values]
+    extra: Metrics = {}
+    rest = stages
+    if keys == ("slope_deg",) and "passive" in stages and cfg.passive.gait == "long":
         # Slope continuation, which also locates the period-doubling slope.
         sweep = continue_slope(params_of(cfg), np.deg2rad(values[:, 0]))
-        for k, cycle in enumerate(tqdm(sweep.cycles, desc="sweep", unit="pt", disable=not progress, leave=False)):
-            m: Metrics = {"slope_deg": float(values[k, 0])}
+        for m, cycle in zip(point_metrics, sweep.cycles):
             if cycle is None:
                 m["passive/status"] = "failed"
             else:
                 m.update(passive_metrics(cycle))
                 m["passive/status"] = "ok"
-            point_metrics.append(m)
-        extra = {"period_doubling_slope_deg": _deg(sweep.period_doubling_slope)}
-    else:
+        extra["period_doubling_slope_deg"] = _deg(sweep.period_doubling_slope)
+        rest = tuple(s for s in stages if s != "passive")
+    if rest:
         previous = warm = None
-        for k in tqdm(range(len(values)), desc="sweep", unit="pt", disable=not progress, leave=False):
-            point = cfg
-            for key, v in zip(keys, values[k]):
-                leaf = point.to_dict()
-                for part in key.split("."):
-                    leaf = leaf[part]
-                point = with_value(point, key, int(v) if isinstance(leaf, int) and float(v).is_integer() else v)
-            m, cycle, warm = _sweep_point(point, stages, previous, warm)
+        configs = _sweep_configs(cfg, keys, values)
+        for m, point in zip(point_metrics, tqdm(configs, desc="sweep", unit="pt", disable=not progress, leave=False)):
+            pm, cycle, warm = _sweep_point(point, rest, previous, warm)
             previous = cycle or previous
-            point_metrics.append({**{key: float(v) for key, v in zip(keys, values[k])}, **m})
-        extra = {}
+            m.update(pm)
     failed = sum(1 for m in point_metrics if m.get("passive/status") == "failed" or m.get("opt/success") is False)
     summary = {"points": len(values), "failed_points": failed, **extra}
     result = SweepResult(keys=keys, values=values, metrics=tuple(point_metrics), summary=summary)

@@ -1,0 +1,18 @@
+# The paper's Fig. 3: walking up a 2 deg slope, where no passive gait exists. The
+# eq. 14 objective (effort per step length) finds the gait and its ankle and hip
+# torques together; the gait is checked by forward integration (state error,
+# multipliers) and replayed in MuJoCo open loop and with tracking feedback.
+description: "2 deg uphill, eq. 14 (paper Fig. 3): optimize, validate, MuJoCo open-loop and tracking replay"
+slope_deg: -2.0
+passive: {enabled: false}
+optimizer:
+  transcription: hermite_simpson
+  intervals: 40
+  objective: effort_per_length   # eq. 14
+  seed: paper_small              # +-1 deg, -+3 deg/s, linear in between
+validation:
+  multipliers: true
+mujoco:
+  modes: [open_loop, tracking]
+  steps: 10
+  require_walking: [tracking]

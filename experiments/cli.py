@@ -1,0 +1,221 @@
+"""Command line: ``python -m experiments run|list|check|baseline|keys``.
+
+Exit codes: 0 ok; 1 a run that failed (solver failure, rejected validation, a fall
+where walking was required) or a check with metrics out of tolerance; 2 bad input
+(missing or invalid config, unknown key, wrong type, out-of-range value, bad
+--set, missing run directory or baseline).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from experiments import baseline as bl
+from experiments.config import ConfigError, load, reference
+from experiments.rundir import default_run_dir, is_complete
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+REPO = Path(__file__).resolve().parent.parent
+CONFIG_DIR = REPO / "configs"
+BASELINE_DIR = REPO / "tests" / "baselines"
+
+EPILOG = """\
+exit codes:
+  0  ok
+  1  the run failed (optimizer failure, rejected validation, a fall in a mode of
+     mujoco.require_walking), or `check` found metrics out of tolerance
+  2  bad input: missing or invalid config, unknown key, wrong type, out-of-range
+     value, bad --set, missing run directory or baseline
+
+examples:
+  python -m experiments run configs/uphill.yaml
+  python -m experiments run configs/passive_downhill.yaml --set slope_deg=4.0 --out runs/p4
+  python -m experiments list
+  python -m experiments check runs/uphill/20261215-143012
+  python -m experiments baseline runs/uphill/20261215-143012      # writes tests/baselines/uphill.json
+  python -m experiments keys                                      # every config key, default and unit
+"""
+
+
+class BadInputError(Exception):
+    """Bad command-line input (exit code 2)."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="python -m experiments",
+        description="Compass-gait experiments: passive analysis, space-time optimization, analytic validation and "
+        "MuJoCo replay, configured in YAML, written to a run directory (metrics.json, recording.rrd, figures).",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-v info, -vv debug)")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    r = sub.add_parser("run", help="run an experiment config", formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Run CONFIG and write runs/<config name>/<timestamp>/ (or --out DIR). The run "
+                       "directory appears only when the run is finished; a failed run ends as <dir>.failed.",
+                       epilog=EPILOG)
+    r.add_argument("config", help="YAML config file (see `python -m experiments list` and `keys`)")
+    r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a key (dotted path, YAML value), validated like the file; repeatable, "
+                   "e.g. --set optimizer.intervals=20 --set mujoco.modes=[tracking]")
+    r.add_argument("--out", metavar="DIR", help="run directory (must not exist); default runs/<name>/<timestamp>")
+    r.add_argument("--runs-root", default="runs", metavar="DIR", help="root of default run directories (runs)")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress bars and no summary")
+
+    sub.add_parser("list", help="list the configs in configs/ and what each does")
+
+    c = sub.add_parser("check", help="compare a run's metrics with a baseline (per-metric tolerances)")
+    c.add_argument("run_dir", help="a run directory (holding metrics.json)")
+    c.add_argument("--baseline", metavar="FILE", help="baseline JSON (default tests/baselines/<config name>.json)")
+
+    b = sub.add_parser("baseline", help="write or refresh a baseline from a run directory",
+                       description="Write the run's metrics as a baseline, with default tolerances "
+                       "(experiments/baseline.py DEFAULT_RULES); hand-edited tolerances of an existing file are kept.")
+    b.add_argument("run_dir", help="a completed run directory")
+    b.add_argument("-o", "--output", metavar="FILE", help="default tests/baselines/<config name>.json")
+    b.add_argument("--reset-tolerances", action="store_true", help="replace kept tolerances by the defaults")
+
+    sub.add_parser("keys", help="print every config key with its default, unit and meaning")
+    return ap
+
+
+def _describe(path: Path) -> tuple[str, str]:
+    try:
+        cfg = load(path)
+        return cfg.name, cfg.description
+    except ConfigError as err:
+        return path.stem, f"INVALID: {err.errors[0]}"
+
+
+def cmd_list() -> int:
+    paths = sorted(CONFIG_DIR.glob("*.yaml"))
+    if not paths:
+        print(f"no configs in {CONFIG_DIR}")
+        return EXIT_OK
+    width = max(len(p.name) for p in paths)
+    for p in paths:
+        _, desc = _describe(p)
+        print(f"{p.name.ljust(width)}  {desc}")
+    return EXIT_OK
+
+
+def cmd_keys() -> int:
+    for key, default, unit, doc in reference():
+        if not default and not unit:
+            print(f"\n{key}: {doc}")
+        else:
+            print(f"  {key} = {default}" + (f" [{unit}]" if unit and unit != "-" else "") + f"  # {doc}")
+    return EXIT_OK
+
+
+def cmd_run(args) -> int:
+    cfg = load(args.config, args.overrides)
+    if args.out:
+        out = Path(args.out)
+        if out.exists():
+            raise BadInputError(f"--out {out}: already exists; a run never overwrites another")
+    else:
+        out = default_run_dir(cfg.name, args.runs_root)
+    from experiments import pipeline  # heavy imports only once the input is valid
+
+    argv = ["python", "-m", "experiments", "run", args.config]
+    for o in args.overrides:
+        argv += ["--set", o]
+    metrics = pipeline.run(cfg, out, progress=not args.quiet and sys.stderr.isatty(), argv=argv)
+    status = metrics.get("run/status")
+    if not args.quiet:
+        print(f"{cfg.name}: {status} in {metrics.get('run/wall_time_s', 0.0):.1f} s -> {metrics['run/dir']}")
+        for key in ("passive/step_period_s", "passive/max_multiplier", "opt/status", "opt/step_period_s",
+                    "opt/step_length_m", "validate/ok", "mujoco/tracking/steps_completed",
+                    "mujoco/tracking/rms_error_deg"):
+            if key in metrics:
+                v = metrics[key]
+                print(f"  {key} = {v:.6g}" if isinstance(v, float) else f"  {key} = {v}")
+    if status != "ok":
+        print(f"run failed: {metrics.get('run/reason', '')}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def _read_metrics(run_dir: str) -> tuple[dict, str]:
+    path = Path(run_dir)
+    if not path.is_dir():
+        raise BadInputError(f"{path}: no such run directory")
+    mfile = path / "metrics.json"
+    if not mfile.is_file():
+        raise BadInputError(f"{path}: no metrics.json, so not a finished run")
+    metrics = json.loads(mfile.read_text())
+    return metrics, str(metrics.get("run/config") or path.parent.name)
+
+
+def cmd_check(args) -> int:
+    metrics, name = _read_metrics(args.run_dir)
+    bpath = Path(args.baseline) if args.baseline else BASELINE_DIR / f"{name}.json"
+    if not bpath.is_file():
+        raise BadInputError(f"baseline {bpath} not found (write one with `python -m experiments baseline RUN_DIR`)")
+    base = bl.load(bpath)
+    bad = bl.compare(metrics, base)
+    n = sum(1 for e in base["metrics"].values() if not e.get("ignore"))
+    if not is_complete(args.run_dir):
+        print(f"note: {args.run_dir} is not a completed run directory", file=sys.stderr)
+    if bad:
+        print(f"{len(bad)} of {n} metrics out of tolerance against {bpath}:")
+        print(bl.table(bad))
+        return EXIT_FAILED
+    print(f"ok: {n} metrics within tolerance of {bpath}")
+    return EXIT_OK
+
+
+def cmd_baseline(args) -> int:
+    metrics, name = _read_metrics(args.run_dir)
+    if not is_complete(args.run_dir):
+        raise BadInputError(f"{args.run_dir}: not a completed run (failed or partial); refusing to baseline it")
+    out = Path(args.output) if args.output else BASELINE_DIR / f"{name}.json"
+    previous = bl.load(out) if out.is_file() else None
+    prov = json.loads((Path(args.run_dir) / "provenance.json").read_text())
+    cmd = prov.get("command", [])
+    config = cmd[4] if len(cmd) > 4 else f"configs/{name}.yaml"
+    overrides = [cmd[i + 1] for i in range(len(cmd) - 1) if cmd[i] == "--set"]
+    bl.write(out, bl.make(metrics, config, overrides, previous, args.reset_tolerances))
+    print(f"wrote {out} ({'refreshed' if previous else 'new'}, {len(metrics)} metrics)")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = _parser()
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
+        return int(exc.code or 0)
+    level = logging.WARNING - 10 * min(args.verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    if args.verbose < 2:
+        for noisy in ("matplotlib", "PIL"):
+            logging.getLogger(noisy).setLevel(logging.WARNING)
+    try:
+        if args.command == "run":
+            return cmd_run(args)
+        if args.command == "list":
+            return cmd_list()
+        if args.command == "check":
+            return cmd_check(args)
+        if args.command == "baseline":
+            return cmd_baseline(args)
+        if args.command == "keys":
+            return cmd_keys()
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except BadInputError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    return EXIT_BAD_INPUT  # pragma: no cover
