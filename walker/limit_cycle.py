@@ -35,7 +35,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from walker.model import THETA_S, NumericFunction, model
+from walker.model import THETA_S, NumericFunction, model, numeric
 from walker.params import N_PARAMS, WalkerParams
 from walker.simulate import SimulationOptions, simulate
 
@@ -119,11 +119,6 @@ def _variational_flow(tol: float = 1e-12) -> NumericFunction:
     return NumericFunction(ca.Function("variational", [x0, Tm, pm], [xf[:4], ca.reshape(xf[4:], 4, 4)]))
 
 
-@cache
-def _numeric(name: str) -> NumericFunction:
-    return NumericFunction(getattr(model(), name))
-
-
 _SECTION = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])  # dx0/dz[:3]
 
 
@@ -137,11 +132,11 @@ def _stride_residual(z: np.ndarray, p: np.ndarray, tol: float = 1e-12) -> tuple[
     """
     x0 = np.array([z[0], -z[0], z[1], z[2]])
     x_minus, Y = _variational_flow(tol)(x0, z[3], p)
-    f = _numeric("dynamics")(x_minus, np.zeros(2), p)
+    f = numeric("dynamics")(x_minus, np.zeros(2), p)
     grad = _strike_gradient()(x_minus, p)
-    D = _numeric("impact_jacobian")(x_minus, p)
-    x_plus = _numeric("impact")(x_minus, p)
-    r = np.r_[_numeric("strike_function")(x_minus, p), x_plus[_FREE] - x0[_FREE]]
+    D = numeric("impact_jacobian")(x_minus, p)
+    x_plus = numeric("impact")(x_minus, p)
+    r = np.r_[numeric("strike_function")(x_minus, p), x_plus[_FREE] - x0[_FREE]]
     J = np.zeros((4, 4))
     J[0, :3] = grad @ Y @ _SECTION
     J[0, 3] = grad @ f
@@ -248,9 +243,9 @@ def stride_jacobian(params: WalkerParams, slope: float, state: np.ndarray, step_
     x0 = np.asarray(state, dtype=float)
     p = params.vector(slope)
     x_minus, Y = _variational_flow()(x0, float(step_period), p)
-    f = _numeric("dynamics")(x_minus, np.zeros(2), p)
+    f = numeric("dynamics")(x_minus, np.zeros(2), p)
     grad = _strike_gradient()(x_minus, p)
-    D = _numeric("impact_jacobian")(x_minus, p)
+    D = numeric("impact_jacobian")(x_minus, p)
     return D @ (np.eye(4) - np.outer(f, grad) / float(grad @ f)) @ Y
 
 

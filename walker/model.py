@@ -278,3 +278,10 @@ class NumericFunction:
             for r, shape in zip(self._res, self._shapes)
         )
         return out[0] if len(out) == 1 else out
+
+
+@cache
+def numeric(name: str) -> NumericFunction:
+    """The fast numeric evaluator of ``model().<name>``, built once per process and
+    shared by every module (``numeric("dynamics")(x, u, p)``)."""
+    return NumericFunction(getattr(model(), name))

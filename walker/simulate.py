@@ -41,7 +41,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from walker.model import RATE_S, THETA_N, THETA_S, NumericFunction, model
+from walker.model import RATE_S, THETA_N, THETA_S, NumericFunction, model, numeric
 from walker.params import N_PARAMS, WalkerParams
 
 TorqueLaw = Callable[[float, np.ndarray], np.ndarray]
@@ -217,11 +217,6 @@ def _pad(c: np.ndarray) -> np.ndarray:
     return out.ravel(order="F")
 
 
-@cache
-def _numeric(name: str) -> NumericFunction:
-    return NumericFunction(getattr(model(), name))
-
-
 def _abnormal(x: np.ndarray, theta_s0: float) -> tuple[str, str] | None:
     """(status, reason) if the walker has fallen or stopped at state x, else None.
 
@@ -284,7 +279,7 @@ def _strike_in_interval(
     after the passing, so that a foot that passes below the ground and emerges
     ahead in the same interval is still caught.
     """
-    ahead, strike = _numeric("swing_foot_ahead"), _numeric("strike_function")
+    ahead, strike = numeric("swing_foot_ahead"), numeric("strike_function")
     if ahead(x_b, p) <= 0.0:
         return None
     lo = 0.0
@@ -315,7 +310,7 @@ def _strike_in_interval(
 
         def with_rate(tau: float) -> tuple[float, float]:
             x = flow(tau)
-            return strike(x, p), _numeric("strike_rate")(x, np.zeros(2), p)
+            return strike(x, p), numeric("strike_rate")(x, np.zeros(2), p)
 
     return _root(elevation, lo, span, e_lo, e_b, with_rate)
 
@@ -412,7 +407,7 @@ def _step_scipy(
     x0: np.ndarray, p: np.ndarray, max_time: float, chunk: float, torque: TorqueLaw | None, opts: SimulationOptions
 ):
     """One swing phase with DOP853, in chunks; the same scan runs on its dense output."""
-    dyn = _numeric("dynamics")
+    dyn = numeric("dynamics")
     zero = np.zeros(2)
 
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
@@ -518,7 +513,7 @@ def simulate(
             "for a general torque law"
         )
     max_time = opts.max_step_time or 6.0 * params.time_scale
-    impact = _numeric("impact")
+    impact = numeric("impact")
     ts, xs, legs, idx = [], [], [], []
     post, pre, strikes = [x0.copy()], [], []
     status, reason = "completed", ""
@@ -545,7 +540,7 @@ def simulate(
         post.append(x)
         leg = 1 - leg
         chunk = 1.15 * t_strike
-    points = _numeric("points")
+    points = numeric("points")
     pre_states = np.array(pre).reshape(-1, 4)
     step_lengths = np.array([points(xm[:2], p)[3][0] for xm in pre_states])
     return SimulationResult(

@@ -59,13 +59,13 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from functools import cache, cached_property
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
 
 from walker.limit_cycle import NoLimitCycleError, _swing_half_period, find_limit_cycle
-from walker.model import NumericFunction, model
+from walker.model import model, numeric
 from walker.params import N_PARAMS, WalkerParams
 from walker.simulate import PiecewiseTorque, SimulationOptions, flow, simulate
 
@@ -312,7 +312,7 @@ class GaitSolution:
     @cached_property
     def _node_rates(self) -> np.ndarray:
         p = self.params.vector(self.slope)
-        dyn = _numeric("dynamics")
+        dyn = numeric("dynamics")
         return np.array([dyn(xk, uk, p) for xk, uk in zip(self.x, self.u)])
 
     def metrics(self) -> dict[str, float | str | bool]:
@@ -333,11 +333,6 @@ class GaitSolution:
             "opt/max_defect": float(self.max_defect),
             "opt/max_swing_rate_deg_s": float(np.rad2deg(np.max(np.abs(self.x[:, 3])))),
         }
-
-
-@cache
-def _numeric(name: str) -> NumericFunction:
-    return NumericFunction(getattr(model(), name))
 
 
 # ----------------------------------------------------------------------------- NLP
@@ -886,13 +881,13 @@ def recompute_defects(sol: GaitSolution) -> float:
     """Max dynamics and impact residual of the solution recomputed in numpy from
     its arrays with the compiled model (not the NLP's expression graph)."""
     p = sol.params.vector(sol.slope)
-    dyn, impact = _numeric("dynamics"), _numeric("impact")
+    dyn, impact = numeric("dynamics"), numeric("impact")
     h, N = sol.dt, sol.intervals
     x, u = sol.x, sol.u
     worst = float(np.max(np.abs(x[0] - impact(x[-1], p))))
     tr = sol.options.transcription
     if tr == "paper":
-        M, bias = _numeric("mass_matrix"), _numeric("bias")
+        M, bias = numeric("mass_matrix"), numeric("bias")
         B = np.array([[1.0, -1.0], [0.0, 1.0]])
         q = x[:, :2]
         for k in range(1, N):
