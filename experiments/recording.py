@@ -13,8 +13,9 @@ Entity layout (degrees in logged values, as at every report boundary):
                              (torques: ``*_ff`` feedforward, ``*_fb`` feedback [N m]);
 * ``convergence/<name>``     post-impact states of the 100-step simulation on ``step``;
 * ``phase/<source>``         phase portraits of leg 0 (paper Fig. 1), LineStrips2D of
-                             (angle [deg], rate [deg/s]); ``phase`` carries a y-flip
-                             transform so that a positive rate is drawn up;
+                             (angle [deg], rate [deg/s]); ``phase`` carries a
+                             transform (angle drawn x4, y flipped so that a positive
+                             rate is up); the logged values are unscaled;
 * ``multipliers/``           unit circle and multipliers (LineStrips2D, Points2D);
 * ``sweep/<metric>``         sweep metrics on the ``sweep_index`` timeline and on
                              ``sweep_value_x1000`` (the swept value times 1000);
@@ -45,6 +46,7 @@ COLORS = {
     "mujoco_open_loop": (148, 103, 189),
     "mujoco_tracking": (255, 127, 14),
 }
+PHASE_X_SCALE = 4.0  # drawing scale of the phase portraits' angle axis
 FRAME_RATE = 50.0  # [Hz] of the 3D animation
 LEG_Y = (0.06, -0.06)  # [m] legs drawn side by side so that they do not overlap
 
@@ -129,8 +131,7 @@ def _log_phase(rec, source: str, x, stance_leg) -> None:
     # Split at the impact jumps so that each strip is one continuous phase.
     jumps = np.nonzero(np.abs(np.diff(pts[:, 1])) > 20.0)[0] + 1
     strips = [s for s in np.split(pts, jumps) if len(s) > 1]
-    rec.log(f"phase/{source}", rr.LineStrips2D(strips, colors=[_color(source)], radii=0.4,
-                                               labels=[source] + [""] * (len(strips) - 1)), static=True)
+    rec.log(f"phase/{source}", rr.LineStrips2D(strips, colors=[_color(source)], radii=0.5), static=True)
 
 
 def _walk_of_gait(params, slope, gait, n_steps: int) -> tuple[Walk, np.ndarray]:
@@ -187,25 +188,27 @@ def blueprint(result) -> rrb.Blueprint:
     left = [
         rrb.Spatial3DView(
             origin="world", name="walker on the slope",
-            eye_controls=rrb.EyeControls3D(position=(0.0, -4.5, 1.0), look_target=(0.0, 0.0, 0.5),
+            eye_controls=rrb.EyeControls3D(position=(0.0, -2.6, 0.7), look_target=(0.0, 0.0, 0.0),
                                            eye_up=(0.0, 0.0, 1.0), tracking_entity=walker_entity),
             line_grid=False,
         ),
         rrb.TextDocumentView(origin="summary", name="summary"),
     ]
+    hidden = rrb.PlotLegend(visible=False)  # names show on hover; a legend would cover the curves
     middle = [
-        rrb.TimeSeriesView(origin="series/angles", name="leg angles [deg]"),
-        rrb.TimeSeriesView(origin="series/rates", name="leg rates [deg/s]"),
-        rrb.TimeSeriesView(origin="series/torques", name="torques ff / fb [N m]"),
+        rrb.TimeSeriesView(origin="series/angles", name="leg angles [deg]", plot_legend=hidden),
+        rrb.TimeSeriesView(origin="series/rates", name="leg rates [deg/s]", plot_legend=hidden),
+        rrb.TimeSeriesView(origin="series/torques", name="torques ff / fb [N m]", plot_legend=hidden),
     ]
     right = [
         rrb.Spatial2DView(origin="phase", name="phase portrait, leg 0 (deg vs deg/s)"),
         rrb.Spatial2DView(origin="multipliers", name="multipliers (unit circle)"),
     ]
     if has_sweep:
-        right.append(rrb.TimeSeriesView(origin="sweep", name="sweep metrics vs sweep_value_x1000"))
-    else:
-        right.append(rrb.TimeSeriesView(origin="convergence", name="100-step convergence (on step)"))
+        right.append(rrb.TimeSeriesView(origin="sweep", name="sweep metrics (timeline sweep_value_x1000)",
+                                        plot_legend=hidden))
+    elif result.passive is not None and result.passive.simulation is not None:
+        right.append(rrb.TimeSeriesView(origin="convergence", name="100-step convergence (timeline step)"))
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 2]), rrb.Vertical(*middle), rrb.Vertical(*right),
                        column_shares=[3, 2, 2]),
@@ -221,7 +224,8 @@ def write_recording(result, path: Path) -> Path:
     rec = rr.RecordingStream("spacetime_gait", recording_id=f"{cfg.name}-{cfg.config_hash()[:12]}")
     rec.save(str(path), default_blueprint=blueprint(result))
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    rec.log("phase", rr.Transform3D(scale=(1.0, -1.0, 1.0)), static=True)
+    # Drawn with angles x4 (similar extents for deg and deg/s) and y up; the data are unscaled.
+    rec.log("phase", rr.Transform3D(scale=(PHASE_X_SCALE, -1.0, 1.0)), static=True)
     rec.log("multipliers", rr.Transform3D(scale=(100.0, -100.0, 1.0)), static=True)
     rec.log("summary", rr.TextDocument(_summary(result), media_type=rr.MediaType.MARKDOWN), static=True)
 

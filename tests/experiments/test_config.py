@@ -1,0 +1,114 @@
+"""The config schema: defaults, units, and the error messages of bad input (fast)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from experiments.config import ConfigError, dump_yaml, from_dict, load, reference, with_value
+
+
+def error_of(data, overrides=()) -> str:
+    with pytest.raises(ConfigError) as info:
+        from_dict(data, overrides)
+    return str(info.value)
+
+
+def test_defaults_are_the_papers_walker_in_radians_inside():
+    cfg = from_dict({})
+    assert cfg.walker.mass_ratio == 0.5 and cfg.walker.mass_distribution == 0.5
+    assert cfg.slope_rad == pytest.approx(math.radians(3.0))
+    assert cfg.passive.initial_state == (15.0, -15.0, -60.0, 0.0)
+    assert cfg.name == "experiment"
+
+
+def test_unknown_key_gives_dotted_path_and_suggestion():
+    assert error_of({"optimizer": {"intervls": 40}}) == "optimizer.intervls: unknown key; did you mean intervals?"
+    assert "optimizer.constraints.swing_rate_limit_deg: unknown key; did you mean swing_rate_limit_deg_s?" in error_of(
+        {"optimizer": {"constraints": {"swing_rate_limit_deg": 50}}}
+    )
+
+
+def test_wrong_type_gives_key_expected_and_received():
+    msg = error_of({"walker": {"hip_mass": "heavy"}})
+    assert msg == "walker.hip_mass: expected a number [kg], received 'heavy' (str)"
+    assert "optimizer.intervals: expected an integer" in error_of({"optimizer": {"intervals": 40.5}})
+    assert "passive.enabled: expected true or false, received 'yes' (str)" in error_of({"passive": {"enabled": "yes"}})
+
+
+@pytest.mark.parametrize(
+    ("data", "expected"),
+    [
+        ({"walker": {"hip_mass": -1.0}}, "walker.hip_mass: expected a number > 0 [kg], received -1.0 (float)"),
+        ({"slope_deg": 90}, "slope_deg: expected a number in (-45, 45) [deg], received 90.0 (float)"),
+        ({"optimizer": {"intervals": 0}}, "optimizer.intervals: expected an integer in [4, 2000] [intervals]"),
+        ({"walker": {"mass_distribution": 1.5}}, "walker.mass_distribution: expected a number in (0, 1]"),
+        ({"optimizer": {"constraints": {"swing_angle_limits_deg": [20, -20]}}}, "expected (lo, hi) with lo < hi [deg]"),
+    ],
+)
+def test_out_of_range_values(data, expected):
+    assert expected in error_of(data)
+
+
+def test_choices_suggest_the_closest():
+    assert "did you mean open_loop?" in error_of({"mujoco": {"modes": ["openloop"]}})
+
+
+def test_every_error_is_reported_at_once():
+    with pytest.raises(ConfigError) as info:
+        from_dict({"walker": {"hip_mass": -1, "leg_lenght": 1}, "slope_deg": 90})
+    assert len(info.value.errors) == 3
+
+
+def test_overrides_use_the_same_validation():
+    cfg = from_dict({}, ["optimizer.intervals=20", "mujoco.modes=[tracking]", "mujoco.timestep_s=1e-4"])
+    assert cfg.optimizer.intervals == 20 and cfg.mujoco.modes == ("tracking",)
+    assert error_of({}, ["optimizer.intervls=20"]) == "--set optimizer.intervls: unknown key; did you mean intervals?"
+    assert "optimizer.intervals: expected an integer" in error_of({}, ["optimizer.intervals=many"])
+    assert "expected key=value" in error_of({}, ["optimizer.intervals"])
+
+
+def test_semantic_rules():
+    assert "optimizer.seed: 'passive' needs a downhill slope" in error_of({"slope_deg": -2.0})
+    assert "sweep.axes[0].key: slope_dg: unknown key; did you mean slope_deg?" in error_of(
+        {"sweep": {"axes": [{"key": "slope_dg", "values": [1.0]}]}}
+    )
+    assert "sweep.axes[0].values[1] -> slope_deg: expected a number in (-45, 45)" in error_of(
+        {"sweep": {"axes": [{"key": "slope_deg", "values": [1.0, 90.0]}]}}
+    )
+    assert "exactly one of values or range" in error_of({"sweep": {"axes": [{"key": "slope_deg"}]}})
+
+
+def test_sweep_range_and_point_configs():
+    cfg = from_dict({"sweep": {"axes": [{"key": "slope_deg", "range": {"start": 0.25, "stop": 8.0, "num": 32}}]}})
+    points = cfg.sweep.axes[0].points
+    assert len(points) == 32 and points[0] == 0.25 and points[-1] == 8.0 and points[1] == 0.5
+    point = with_value(cfg, "walker.mass_ratio", 0.25)
+    assert point.walker.mass_ratio == 0.25 and not point.sweep.enabled
+
+
+def test_file_errors(tmp_path):
+    with pytest.raises(ConfigError, match="config file not found"):
+        load(tmp_path / "nope.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("slope_deg: [1, 2\n")
+    with pytest.raises(ConfigError, match=r"invalid YAML \(line 2"):
+        load(bad)
+
+
+def test_resolved_yaml_round_trips(tmp_path):
+    cfg = from_dict({"optimizer": {"constraints": {"swing_rate_limit_deg_s": 50.0}}})
+    path = tmp_path / "resolved.yaml"
+    path.write_text(dump_yaml(cfg))
+    again = load(path)
+    assert again == cfg and again.config_hash() == cfg.config_hash()
+
+
+def test_every_key_is_documented_with_a_default():
+    rows = reference()
+    leaves = [r for r in rows if r[1]]
+    assert len(leaves) > 40
+    assert all(doc for _, _, _, doc in rows)
+    units = {key: unit for key, _, unit, _ in leaves}
+    assert units["slope_deg"] == "deg" and units["walker.hip_mass"] == "kg" and units["mujoco.timestep_s"] == "s"

@@ -1,0 +1,59 @@
+"""The Rerun recording, read back: the walker, time series, phase portraits, metrics."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+
+def read(path) -> dict[str, list]:
+    """entity path -> record batches (as dicts of columns)."""
+    out: dict[str, list] = {}
+    for chunk in RrdReader(str(path)).stream():
+        out.setdefault(str(chunk.entity_path), []).append(chunk.to_record_batch().to_pydict())
+    return out
+
+
+@pytest.mark.slow
+def test_recording_has_walker_series_phase_portraits_and_metrics(runs):
+    run = runs["uphill"]
+    paths = set(RrdReader(str(run / "recording.rrd")).store().schema().entity_paths())
+    for entity in ("/world/analytic/walker", "/world/analytic/walker/legs", "/world/mujoco_tracking/walker/legs",
+                   "/world/ground", "/series/angles/analytic/theta_s_deg", "/series/torques/mujoco_tracking/hip_fb_nm",
+                   "/series/torques/analytic/ankle_ff_nm", "/phase/optimized", "/phase/mujoco_tracking",
+                   "/multipliers/unit_circle", "/multipliers/optimized", "/summary",
+                   "/metrics/opt/step_period_s", "/metrics/mujoco/tracking/rms_error_deg"):
+        assert entity in paths, entity
+    data = read(run / "recording.rrd")
+    metrics = json.loads((run / "metrics.json").read_text())
+    for name in ("opt/step_period_s", "opt/step_length_m", "validate/max_multiplier", "mujoco/tracking/rms_error_deg"):
+        (batch,) = data[f"/metrics/{name}"]
+        assert batch["Scalars:scalars"][0][0] == pytest.approx(metrics[name], rel=1e-12), name
+    # The analytic stance angle starts at the optimized step angle, on the sim_time timeline.
+    series = data["/series/angles/analytic/theta_s_deg"]
+    values = np.concatenate([np.ravel(b["Scalars:scalars"]) for b in series])
+    assert "sim_time" in series[0]
+    assert values[0] == pytest.approx(metrics["opt/theta_s_deg"], abs=1e-9)
+    # The phase portrait holds (angle, rate) of leg 0 in degrees, unscaled.
+    (phase,) = data["/phase/optimized"]
+    strips = phase["LineStrips2D:strips"][0]
+    first = np.asarray(strips[0][0])
+    assert first[0] == pytest.approx(metrics["opt/theta_s_deg"], abs=1e-6)
+    assert first[1] == pytest.approx(metrics["opt/rate_s_deg_s"], abs=1e-6)
+    # Walker animation: one transform per frame.
+    frames = sum(len(b["rerun.controls.RowId"]) for b in data["/world/analytic/walker"])
+    assert frames > 100
+
+
+@pytest.mark.slow
+def test_sweep_recording_has_metrics_against_the_swept_value(runs):
+    data = read(runs["slope_sweep"] / "recording.rrd")
+    batches = data["/sweep/passive/step_period_s"]
+    assert "sweep_value_x1000" in batches[0] and "sweep_index" in batches[0]
+    assert sorted(np.concatenate([b["sweep_value_x1000"] for b in batches]))[:2] == [250, 500]
+    metrics = json.loads((runs["slope_sweep"] / "metrics.json").read_text())
+    values = np.concatenate([np.ravel(b["Scalars:scalars"]) for b in batches])
+    assert values[0] == pytest.approx(metrics["sweep/00/passive/step_period_s"])
