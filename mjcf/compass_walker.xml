@@ -70,8 +70,8 @@
   </worldbody>
 
   <equality>
-    <connect name="pin_0" site1="foot_0" site2="anchor_0" active="false" solref="-1e6 -1e4"/>
-    <connect name="pin_1" site1="foot_1" site2="anchor_1" active="false" solref="-1e6 -1e4"/>
+    <connect name="pin_0" site1="foot_0" site2="anchor_0" active="false" solref="-2.5e5 -1e4" solimp="0.9999 0.9999 0.001 0.5 2"/>
+    <connect name="pin_1" site1="foot_1" site2="anchor_1" active="false" solref="-2.5e5 -1e4" solimp="0.9999 0.9999 0.001 0.5 2"/>
   </equality>
 
   <tendon>

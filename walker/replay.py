@@ -210,9 +210,7 @@ class ReplayOptions:
             if len(value) != 2 or not all(math.isfinite(v) for v in value):
                 raise ValueError(f"ReplayOptions.{name} must be two finite numbers, got {value!r}")
         if not self.control_interval >= self.timestep:
-            raise ValueError(
-                f"ReplayOptions.control_interval must be >= timestep, got {self.control_interval!r} s"
-            )
+            raise ValueError(f"ReplayOptions.control_interval must be >= timestep, got {self.control_interval!r} s")
         for name in ("foot_radius", "friction", "settle_time", "min_hip_height", "max_slip"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"ReplayOptions.{name} must be > 0, got {getattr(self, name)!r}")
@@ -413,7 +411,9 @@ def verify_model(m: mujoco.MjModel, params: WalkerParams, slope: float, options:
     for name, actual, expected in checks:
         a, e = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
         if a.shape != e.shape or not np.allclose(a, e, rtol=1e-12, atol=1e-12 * max(1.0, float(np.max(np.abs(e))))):
-            raise ModelMismatchError(f"MuJoCo model does not match the walker: {name} is {a.tolist()}, expected {e.tolist()}")
+            raise ModelMismatchError(
+                f"MuJoCo model does not match the walker: {name} is {a.tolist()}, expected {e.tolist()}"
+            )
     # Rotational inertia must be negligible: the analytic legs are point masses.
     inertia = float(np.max(m.body_inertia))
     if inertia > 1e-10 * params.leg_mass * L**2:
@@ -695,9 +695,11 @@ def replay(
             if use_ff:
                 x_ref, u = reference.sample(0.5 * dt)
                 u_ff = np.asarray(u, dtype=float)
-                w.set_ctrl(stance, u_ff[0] + kp[0] * x_ref[THETA_S] + kd[0] * x_ref[RATE_S],
-                           u_ff[1] + kp[1] * (x_ref[THETA_N] - x_ref[THETA_S])
-                           + kd[1] * (x_ref[RATE_N] - x_ref[RATE_S]))
+                w.set_ctrl(
+                    stance,
+                    u_ff[0] + kp[0] * x_ref[THETA_S] + kd[0] * x_ref[RATE_S],
+                    u_ff[1] + kp[1] * (x_ref[THETA_N] - x_ref[THETA_S]) + kd[1] * (x_ref[RATE_N] - x_ref[RATE_S]),
+                )
             mujoco.mj_step(m, d, 1)
             mujoco.mj_kinematics(m, d)
             pending_post = True
@@ -750,8 +752,27 @@ def replay(
     slips.append(slip_max)
     if log_t[-1] != d.time:
         log()
-    return _result(w, mode, opts, log_t, log_q, log_v, log_leg, log_ff, log_f, log_site, log_ref,
-                   strikes, pre, post, analytic, slips, status, reason, fall_time)
+    return _result(
+        w,
+        mode,
+        opts,
+        log_t,
+        log_q,
+        log_v,
+        log_leg,
+        log_ff,
+        log_f,
+        log_site,
+        log_ref,
+        strikes,
+        pre,
+        post,
+        analytic,
+        slips,
+        status,
+        reason,
+        fall_time,
+    )
 
 
 def _back_extrapolate(w: _Walker, stance: int, t_strike: float, dyn: NumericFunction, p: np.ndarray) -> np.ndarray:
@@ -761,8 +782,27 @@ def _back_extrapolate(w: _Walker, stance: int, t_strike: float, dyn: NumericFunc
     return x - (w.d.time - t_strike) * dyn(x, np.array(w.role_torques(stance)), p)
 
 
-def _result(w, mode, opts, log_t, log_q, log_v, log_leg, log_ff, log_f, log_site, log_ref,
-            strikes, pre, post, analytic, slips, status, reason, fall_time) -> ReplayResult:
+def _result(
+    w,
+    mode,
+    opts,
+    log_t,
+    log_q,
+    log_v,
+    log_leg,
+    log_ff,
+    log_f,
+    log_site,
+    log_ref,
+    strikes,
+    pre,
+    post,
+    analytic,
+    slips,
+    status,
+    reason,
+    fall_time,
+) -> ReplayResult:
     """Turn the raw per-leg logs into role arrays."""
     Q, V = np.array(log_q), np.array(log_v)
     leg = np.array(log_leg, dtype=int)
