@@ -146,11 +146,12 @@ def test_swing_phase_follows_the_analytic_model(params, slope, cycle):
 
 @pytest.mark.slow
 def test_swing_error_shrinks_with_the_timestep(params, slope, cycle):
-    # Euler is first order; RK4 is already at the soft-pin floor (~2e-8 rad) at 2e-4.
+    # Euler is first order (measured 2.5e-4, 1.3e-4, 6e-5 rad; it diverges at 2e-4
+    # with the stiff pin); RK4 is at the soft-pin floor (~2e-8 rad) from 2e-4 down.
     euler = [
-        _swing_error(params, slope, cycle, ReplayOptions(timestep=h, integrator="Euler")) for h in (2e-4, 1e-4, 5e-5)
+        _swing_error(params, slope, cycle, ReplayOptions(timestep=h, integrator="Euler")) for h in (1e-4, 5e-5, 2.5e-5)
     ]
-    assert euler[0] > 1.5 * euler[1] > 2.25 * euler[2]
+    assert euler[0] > 1.7 * euler[1] > 1.7**2 * euler[2]
     rk4 = _swing_error(params, slope, cycle, ReplayOptions(timestep=2e-4))
     assert rk4 < 1e-3 * euler[2]
 
@@ -284,6 +285,22 @@ def test_non_finite_reference_is_reported(params, slope):
     res = replay(params, slope, "open_loop", reference=_BrokenReference(), options=ReplayOptions(n_steps=2))
     assert res.status == "error"
     assert "not finite" in res.reason
+
+
+def test_diverging_simulation_is_reported_not_logged(params, slope, cycle, tmp_path, monkeypatch):
+    """An unstable timestep (the stiff pin at 1e-3 s) ends in status "error" naming
+    MuJoCo's warning, and MuJoCo writes no MUJOCO_LOG.TXT."""
+    monkeypatch.chdir(tmp_path)
+    res = replay(
+        params,
+        slope,
+        "passive",
+        x0=cycle.state,
+        options=ReplayOptions(timestep=1e-3, n_steps=2, contact="pinned", max_slip=1e6),
+    )
+    assert res.status == "error"
+    assert "mjWARN_BADQACC" in res.reason
+    assert not list(tmp_path.iterdir())
 
 
 def test_bad_arguments_raise(params, slope, cycle):

@@ -62,11 +62,15 @@ Failures are data: a fall (hip below ``min_hip_height`` L, or no strike within
 ``max_step_time``), a slip above ``max_slip``, a MuJoCo warning (which covers NaN and
 diverging states) or a non-finite reference end the run with a status and a reason;
 they never raise. Bad arguments (an unknown mode, a missing reference) raise.
+MuJoCo's warning texts are captured while a replay runs (mju_user_warning), so
+MuJoCo neither prints them nor writes MUJOCO_LOG.TXT; the first one is in the reason.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from functools import cache
 from typing import Protocol, runtime_checkable
@@ -549,6 +553,19 @@ class _Walker:
         return bool(np.any(d.contact.geom[: d.ncon] == self.foot_geom[swing]))
 
 
+@contextmanager
+def _captured_warnings() -> Iterator[list[str]]:
+    """Collect MuJoCo's warning texts instead of letting its default handler print
+    them and append them to MUJOCO_LOG.TXT in the working directory (no file I/O)."""
+    texts: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(texts.append)
+    try:
+        yield texts
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
 def _check_x(x: np.ndarray, name: str) -> np.ndarray:
     x = np.asarray(x, dtype=float).reshape(-1)
     if x.shape != (4,) or not np.all(np.isfinite(x)):
@@ -593,7 +610,20 @@ def replay(
             raise ValueError("give x0 or a reference")
         x0 = reference.sample(0.0)[0]
     x0 = _check_x(x0, "x0")
+    with _captured_warnings() as texts:
+        return _run(params, slope, mode, x0, reference, opts, texts)
 
+
+def _run(
+    params: WalkerParams,
+    slope: float,
+    mode: str,
+    x0: np.ndarray,
+    reference: GaitReference | None,
+    opts: ReplayOptions,
+    texts: list[str],
+) -> ReplayResult:
+    """The replay loop (see ``replay``); MuJoCo's warning texts arrive in ``texts``."""
     w = _Walker(build_model(params, slope, opts), opts)
     m, d = w.m, w.d
     dt = m.opt.timestep
@@ -723,6 +753,8 @@ def replay(
             if warning is not None or d.time < t_strike:
                 status, fall_time = "error", d.time
                 reason = warning or f"MuJoCo reset its data at t = {t_strike:.4f} s"
+                if texts:
+                    reason += f": {texts[0].strip()}"
                 break
         swing = 1 - stance
         if not armed:
@@ -746,7 +778,7 @@ def replay(
                 reason = f"stance foot slipped {slip * 1e3:.1f} mm at t = {d.time:.3f} s"
                 break
     if status == "completed" and (warning := w.warning()) is not None:
-        status, reason, fall_time = "error", warning, d.time
+        status, reason, fall_time = "error", warning + (f": {texts[0].strip()}" if texts else ""), d.time
     if pending_post:
         post.append(_back_extrapolate(w, stance, t_strike, dyn, p))
     slips.append(slip_max)
@@ -881,8 +913,11 @@ def swing_phase(
     w.place(0, _check_x(x0, "x0"))
     n = round(duration / m.opt.timestep)
     ts, xs = [d.time], [w.state(0)]
-    for _ in range(n):
-        mujoco.mj_step(m, d, 1)
-        ts.append(d.time)
-        xs.append(w.state(0))
+    with _captured_warnings() as texts:
+        for _ in range(n):
+            mujoco.mj_step(m, d, 1)
+            if texts:  # a diverging pin: report what was reached
+                break
+            ts.append(d.time)
+            xs.append(w.state(0))
     return np.array(ts), np.array(xs)
