@@ -112,7 +112,7 @@ def _variational_flow(tol: float = 1e-12) -> NumericFunction:
     zero = ca.DM.zeros(2)
     ode = ca.vertcat(T * m.dynamics(x, zero, p), ca.vec(T * (m.dynamics_jacobian(x, zero, p) @ Y)))
     dae = {"x": ca.vertcat(x, ca.vec(Y)), "p": ca.vertcat(T, p), "ode": ode}
-    opts = {"abstol": tol, "reltol": tol, "linear_multistep_method": "adams"}
+    opts = {"abstol": tol, "reltol": tol, "linear_multistep_method": "adams", "disable_internal_warnings": True}
     F = ca.integrator("variational_flow", "cvodes", dae, 0.0, 1.0, opts)
     x0, Tm, pm = ca.MX.sym("x0", 4), ca.MX.sym("T"), ca.MX.sym("p", N_PARAMS)
     xf = F(x0=ca.vertcat(x0, ca.vec(ca.DM.eye(4))), p=ca.vertcat(Tm, pm))["xf"]
@@ -157,6 +157,7 @@ def _newton(
     """
     z = np.array(z0, dtype=float)
     flow_tol = 1e-9
+    rate_cap = 40.0 * math.sqrt(p[1] / p[4])
 
     def evaluate(zz: np.ndarray):
         try:
@@ -182,7 +183,10 @@ def _newton(
         step = 1.0
         while step > 1e-3:
             zn = z + step * dz
-            if 0.1 * z[3] < zn[3] < t_max and abs(zn[0]) < 1.4:
+            # Keep trial points physical: step time positive and bounded, angles below
+            # 80 deg, rates below 40 rad/s in the L = g units (wild trials only waste
+            # integrations).
+            if 0.1 * z[3] < zn[3] < t_max and abs(zn[0]) < 1.4 and np.max(np.abs(zn[1:3])) < rate_cap:
                 rn, Jn, dPn = evaluate(zn)
                 nn = float(np.max(np.abs(rn)))
                 if np.isfinite(nn) and (nn < (1.0 - 1e-4 * step) * norm or nn < tol):

@@ -165,7 +165,7 @@ def _casadi_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFunc
     T = ca.SX.sym("T")
     p = ca.SX.sym("p", N_PARAMS)
     dae = {"x": x, "p": ca.vertcat(T, p), "ode": T * m.dynamics(x, ca.DM.zeros(2), p)}
-    opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams"}
+    opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams", "disable_internal_warnings": True}
     grid = np.linspace(0.0, 1.0, _GRID_POINTS + 1)[1:]
     G = ca.integrator("swing_grid", "cvodes", dae, 0.0, grid, opts)
     F = ca.integrator("swing_end", "cvodes", dae, 0.0, 1.0, opts)
@@ -192,7 +192,7 @@ def _poly_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFuncti
     local = s0 + tau * T
     u = sum(c[j, :].T * local**j for j in range(_POLY_DEGREE + 1))
     dae = {"x": x, "t": tau, "p": ca.vertcat(T, s0, ca.vec(c), p), "ode": T * m.dynamics(x, u, p)}
-    opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams"}
+    opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams", "disable_internal_warnings": True}
     grid = np.linspace(0.0, 1.0, _POLY_GRID + 1)[1:]
     G = ca.integrator("poly_grid", "cvodes", dae, 0.0, grid, opts)
     F = ca.integrator("poly_end", "cvodes", dae, 0.0, 1.0, opts)
