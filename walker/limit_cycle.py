@@ -157,7 +157,9 @@ def _newton(
     """
     z = np.array(z0, dtype=float)
     flow_tol = 1e-9
-    rate_cap = 40.0 * math.sqrt(p[1] / p[4])
+    rate_cap = 6.0 * math.sqrt(p[1] / p[4])  # passive gaits stay below about 1 sqrt(g/L)
+    if np.max(np.abs(z[1:3])) >= rate_cap:
+        return z, 0, math.inf, None
 
     def evaluate(zz: np.ndarray):
         try:
@@ -184,8 +186,8 @@ def _newton(
         while step > 1e-3:
             zn = z + step * dz
             # Keep trial points physical: step time positive and bounded, angles below
-            # 80 deg, rates below 40 rad/s in the L = g units (wild trials only waste
-            # integrations).
+            # 80 deg, rates below 6 sqrt(g/L). Wild trials only waste integrations, and
+            # CVODES prints its inputs to stderr when one gives up.
             if 0.1 * z[3] < zn[3] < t_max and abs(zn[0]) < 1.4 and np.max(np.abs(zn[1:3])) < rate_cap:
                 rn, Jn, dPn = evaluate(zn)
                 nn = float(np.max(np.abs(rn)))
