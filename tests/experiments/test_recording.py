@@ -5,15 +5,22 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
 
 def read(path) -> dict[str, list]:
-    """entity path -> record batches (as dicts of columns)."""
+    """entity path -> record batches (as dicts of columns; durations as int ns)."""
     out: dict[str, list] = {}
     for chunk in RrdReader(str(path)).stream():
-        out.setdefault(str(chunk.entity_path), []).append(chunk.to_record_batch().to_pydict())
+        batch = chunk.to_record_batch()
+        cols = {}
+        for name, col in zip(batch.schema.names, batch.columns):
+            if pa.types.is_duration(col.type) or pa.types.is_timestamp(col.type):
+                col = col.cast(pa.int64())
+            cols[name] = col.to_pylist()
+        out.setdefault(str(chunk.entity_path), []).append(cols)
     return out
 
 
@@ -33,7 +40,7 @@ def test_recording_has_walker_series_phase_portraits_and_metrics(runs):
         (batch,) = data[f"/metrics/{name}"]
         assert batch["Scalars:scalars"][0][0] == pytest.approx(metrics[name], rel=1e-12), name
     # The analytic stance angle starts at the optimized step angle, on the sim_time timeline.
-    series = data["/series/angles/analytic/theta_s_deg"]
+    series = [b for b in data["/series/angles/analytic/theta_s_deg"] if "Scalars:scalars" in b]
     values = np.concatenate([np.ravel(b["Scalars:scalars"]) for b in series])
     assert "sim_time" in series[0]
     assert values[0] == pytest.approx(metrics["opt/theta_s_deg"], abs=1e-9)
@@ -41,8 +48,8 @@ def test_recording_has_walker_series_phase_portraits_and_metrics(runs):
     (phase,) = data["/phase/optimized"]
     strips = phase["LineStrips2D:strips"][0]
     first = np.asarray(strips[0][0])
-    assert first[0] == pytest.approx(metrics["opt/theta_s_deg"], abs=1e-6)
-    assert first[1] == pytest.approx(metrics["opt/rate_s_deg_s"], abs=1e-6)
+    assert first[0] == pytest.approx(metrics["opt/theta_s_deg"], rel=1e-6)  # float32 in Rerun
+    assert first[1] == pytest.approx(metrics["opt/rate_s_deg_s"], rel=1e-6)
     # Walker animation: one transform per frame.
     frames = sum(len(b["rerun.controls.RowId"]) for b in data["/world/analytic/walker"])
     assert frames > 100
@@ -51,7 +58,7 @@ def test_recording_has_walker_series_phase_portraits_and_metrics(runs):
 @pytest.mark.slow
 def test_sweep_recording_has_metrics_against_the_swept_value(runs):
     data = read(runs["slope_sweep"] / "recording.rrd")
-    batches = data["/sweep/passive/step_period_s"]
+    batches = [b for b in data["/sweep/passive/step_period_s"] if "Scalars:scalars" in b]
     assert "sweep_value_x1000" in batches[0] and "sweep_index" in batches[0]
     assert sorted(np.concatenate([b["sweep_value_x1000"] for b in batches]))[:2] == [250, 500]
     metrics = json.loads((runs["slope_sweep"] / "metrics.json").read_text())
