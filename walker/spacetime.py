@@ -43,9 +43,11 @@ Objectives (torques normalized by M_H L^2, rad/s^2, as in the paper's note):
 * ``"effort"``: paper eq. 13, sum of squared torques;
 * ``"effort_per_length"``: eq. 14, the same divided by the step length 2 L sin(theta_S+).
 
-With dt free, a sum over the nodes (``objective_form="sum"``, the paper's eq. 13 as
-written, and the default) and a time integral (``"integral"``, the quadrature of the
-transcription) are different objectives: the integral also rewards short steps.
+With dt free, a sum over the torque samples (``objective_form="sum"``, the paper's
+eq. 13 as written, and the default) and a time integral (``"integral"``) are
+different objectives: the integral also rewards short steps. Both use the
+transcription's quadrature weights (the sum is the integral divided by dt), so that
+the Hermite-Simpson midpoint torques are not favoured over the node torques.
 
 The default upper bound on the step period is 2 pi sqrt(L/g), one full swing of a
 pendulum of the leg's length: the paper bounds dt so that "the total swing period
@@ -455,15 +457,19 @@ class _Problem:
 
         # Objective on normalized torques.
         un = [us / torque_scale for us in samples_u]
-        if form == "sum":
-            effort = sum(ca.sumsqr(v) for v in un)
+        # The transcription's quadrature of |u|^2 in units of dt: Simpson weights
+        # (1, 4, 1) / 6 per interval for Hermite-Simpson, (1, 1) / 2 for the
+        # trapezoid, and equal node weights for the paper's scheme (its eq. 13).
+        # "sum" is this quadrature; "integral" multiplies it by dt. Weighting the
+        # midpoint torques as the dynamics do matters: with equal weights the
+        # midpoints are 4x as effective per unit of cost, and the torques zig-zag.
+        if transcription == "hermite_simpson":
+            quad = sum((ca.sumsqr(un[k]) + 4 * ca.sumsqr(un[N + 1 + k]) + ca.sumsqr(un[k + 1])) / 6 for k in range(N))
+        elif transcription == "trapezoidal":
+            quad = sum((ca.sumsqr(un[k]) + ca.sumsqr(un[k + 1])) / 2 for k in range(N))
         else:
-            if transcription == "hermite_simpson":
-                effort = sum(
-                    dt / 6 * (ca.sumsqr(un[k]) + 4 * ca.sumsqr(un[N + 1 + k]) + ca.sumsqr(un[k + 1])) for k in range(N)
-                )
-            else:
-                effort = sum(dt / 2 * (ca.sumsqr(un[k]) + ca.sumsqr(un[k + 1])) for k in range(N))
+            quad = sum(ca.sumsqr(un[k]) for k in range(N + 1))
+        effort = quad if form == "sum" else dt * quad
         J = effort / step_length if objective == "effort_per_length" else effort
 
         parts = [("dynamics", dynamics), ("impact", impact), ("strike", strike), ("early_strike", early)]
