@@ -13,7 +13,7 @@ Entity layout (degrees in logged values, as at every report boundary):
                              (torques: ``*_ff`` feedforward, ``*_fb`` feedback [N m]);
 * ``convergence/<name>``     post-impact states of the 100-step simulation on ``step``;
 * ``phase/<source>``         phase portraits of leg 0 (paper Fig. 1), LineStrips2D of
-                             (angle [deg], rate [deg/s]); ``phase`` carries a
+                             (angle [deg], -rate x sqrt(L/g) [deg], y up); ``phase`` carries a
                              transform (angle drawn x4, y flipped so that a positive
                              rate is up); the logged values are unscaled;
 * ``multipliers/``           unit circle and multipliers (LineStrips2D, Points2D);
@@ -46,7 +46,6 @@ COLORS = {
     "mujoco_open_loop": (148, 103, 189),
     "mujoco_tracking": (255, 127, 14),
 }
-PHASE_X_SCALE = 4.0  # drawing scale of the phase portraits' angle axis
 FRAME_RATE = 50.0  # [Hz] of the 3D animation
 LEG_Y = (0.06, -0.06)  # [m] legs drawn side by side so that they do not overlap
 
@@ -126,10 +125,14 @@ def _leg0(x: np.ndarray, stance_leg: np.ndarray) -> np.ndarray:
     return np.rad2deg(np.stack([np.where(own, x[:, 0], x[:, 1]), np.where(own, x[:, 2], x[:, 3])], 1))
 
 
-def _log_phase(rec, source: str, x, stance_leg) -> None:
+def _log_phase(rec, source: str, x, stance_leg, time_scale: float) -> None:
+    """Leg 0's (angle [deg], rate x sqrt(L/g) [deg]) with y up. The rate is in the
+    pendulum's time unit so that both axes span similar ranges in a 2D view, which
+    draws x and y to the same scale (deg and deg/s differ about five-fold)."""
     pts = _leg0(np.asarray(x), stance_leg)
     # Split at the impact jumps so that each strip is one continuous phase.
     jumps = np.nonzero(np.abs(np.diff(pts[:, 1])) > 20.0)[0] + 1
+    pts = np.c_[pts[:, 0], -pts[:, 1] * time_scale]  # image y points down
     strips = [s for s in np.split(pts, jumps) if len(s) > 1]
     rec.log(f"phase/{source}", rr.LineStrips2D(strips, colors=[_color(source)], radii=0.5), static=True)
 
@@ -201,7 +204,7 @@ def blueprint(result) -> rrb.Blueprint:
         rrb.TimeSeriesView(origin="series/torques", name="torques ff / fb [N m]", plot_legend=hidden),
     ]
     right = [
-        rrb.Spatial2DView(origin="phase", name="phase portrait, leg 0 (deg vs deg/s)"),
+        rrb.Spatial2DView(origin="phase", name="phase portrait, leg 0: angle [deg] vs rate x sqrt(L/g) [deg]"),
         rrb.Spatial2DView(origin="multipliers", name="multipliers (unit circle)"),
     ]
     if has_sweep:
@@ -224,8 +227,6 @@ def write_recording(result, path: Path) -> Path:
     rec = rr.RecordingStream("spacetime_gait", recording_id=f"{cfg.name}-{cfg.config_hash()[:12]}")
     rec.save(str(path), default_blueprint=blueprint(result))
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    # Drawn with angles x4 (similar extents for deg and deg/s) and y up; the data are unscaled.
-    rec.log("phase", rr.Transform3D(scale=(PHASE_X_SCALE, -1.0, 1.0)), static=True)
     rec.log("multipliers", rr.Transform3D(scale=(100.0, -100.0, 1.0)), static=True)
     rec.log("summary", rr.TextDocument(_summary(result), media_type=rr.MediaType.MARKDOWN), static=True)
 
@@ -253,7 +254,7 @@ def write_recording(result, path: Path) -> Path:
         _log_walk(rec, source, w, radius=0.012)
         walks.append(w)
         _log_state_series(rec, source, res.t, res.x, u_ff=getattr(res, "u_ff", None), u_fb=getattr(res, "u_fb", None))
-        _log_phase(rec, source, np.asarray(res.x), np.asarray(res.stance_leg))
+        _log_phase(rec, source, np.asarray(res.x), np.asarray(res.stance_leg), params.time_scale)
 
     # Ground under the whole walk.
     if walks:
@@ -269,12 +270,12 @@ def write_recording(result, path: Path) -> Path:
     # Phase portraits.
     if passive is not None and passive.cycle is not None:
         tr = passive.cycle_trajectory
-        _log_phase(rec, "passive", tr.x, tr.stance_leg)
+        _log_phase(rec, "passive", tr.x, tr.stance_leg, params.time_scale)
     if opt is not None:
         for source, sol in (("optimized", opt.solution), ("unconstrained", opt.unconstrained)):
             if sol is not None and sol.success:
                 _, x, _, step = periodic_samples(sol, 2)
-                _log_phase(rec, source, x, step % 2)
+                _log_phase(rec, source, x, step % 2, params.time_scale)
 
     # Multipliers on the complex plane (the transform scales 1 -> 100 px).
     th = np.linspace(0.0, 2.0 * np.pi, 181)

@@ -44,12 +44,12 @@ def test_recording_has_walker_series_phase_portraits_and_metrics(runs):
     values = np.concatenate([np.ravel(b["Scalars:scalars"]) for b in series])
     assert "sim_time" in series[0]
     assert values[0] == pytest.approx(metrics["opt/theta_s_deg"], abs=1e-9)
-    # The phase portrait holds (angle, rate) of leg 0 in degrees, unscaled.
+    # The phase portrait holds leg 0's (angle [deg], -rate sqrt(L/g) [deg]) (y up).
     (phase,) = data["/phase/optimized"]
     strips = phase["LineStrips2D:strips"][0]
     first = np.asarray(strips[0][0])
     assert first[0] == pytest.approx(metrics["opt/theta_s_deg"], rel=1e-6)  # float32 in Rerun
-    assert first[1] == pytest.approx(metrics["opt/rate_s_deg_s"], rel=1e-6)
+    assert first[1] == pytest.approx(-metrics["opt/rate_s_deg_s"] * np.sqrt(1.0 / 9.81), rel=1e-6)
     # Walker animation: one transform per frame.
     frames = sum(len(b["rerun.controls.RowId"]) for b in data["/world/analytic/walker"])
     assert frames > 100
