@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from experiments import baseline as bl
+from experiments import reproduce as rp
 from experiments.config import ConfigError, load, reference
 from experiments.rundir import default_run_dir, is_complete
 
@@ -82,6 +83,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--reset-tolerances", action="store_true", help="replace kept tolerances by the defaults")
 
     sub.add_parser("keys", help="print every config key with its default, unit and meaning")
+    rp.add_parser(sub)
     return ap
 
 
@@ -209,6 +211,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_baseline(args)
         if args.command == "keys":
             return cmd_keys()
+        if args.command == "reproduce":
+            return rp.cmd_reproduce(args)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -1,0 +1,14 @@
+# Paper Fig. 3: 2 deg uphill with eq. 14 from the paper's small seed. Both torques, the step
+# period against its bound (2 pi sqrt(L/g) = 2.006 s), forward-integration validation with the
+# multipliers of the feedforward-only gait, MuJoCo open loop and with tracking.
+description: "paper Fig. 3: 2 deg uphill, eq. 14, validation + feedforward multipliers, MuJoCo x2"
+slope_deg: -2.0
+passive: {enabled: false}
+optimizer:
+  objective: effort_per_length
+  seed: paper_small
+validation: {multipliers: true}
+mujoco:
+  modes: [open_loop, tracking]
+  steps: 10
+  require_walking: [tracking]
