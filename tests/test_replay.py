@@ -2,7 +2,7 @@
 
 Invariants first (mass matrix, torque signs, model checks), then the swing phase
 against walker.simulate with its timestep convergence, then whole walks. The walks
-are slow (a MuJoCo step of the walk is ~7,400 RK4 steps) and marked so.
+are slow (a MuJoCo step of the walk is ~7,400 steps) and marked so.
 """
 
 from __future__ import annotations
@@ -141,7 +141,7 @@ def _swing_error(params, slope, cycle, options: ReplayOptions) -> float:
 
 
 def test_swing_phase_follows_the_analytic_model(params, slope, cycle):
-    assert _swing_error(params, slope, cycle, ReplayOptions(timestep=1e-4)) < 1e-5
+    assert _swing_error(params, slope, cycle, ReplayOptions(timestep=1e-4, integrator="RK4")) < 1e-5
 
 
 @pytest.mark.slow
@@ -152,7 +152,7 @@ def test_swing_error_shrinks_with_the_timestep(params, slope, cycle):
         _swing_error(params, slope, cycle, ReplayOptions(timestep=h, integrator="Euler")) for h in (1e-4, 5e-5, 2.5e-5)
     ]
     assert euler[0] > 1.7 * euler[1] > 1.7**2 * euler[2]
-    rk4 = _swing_error(params, slope, cycle, ReplayOptions(timestep=2e-4))
+    rk4 = _swing_error(params, slope, cycle, ReplayOptions(timestep=2e-4, integrator="RK4"))
     assert rk4 < 1e-3 * euler[2]
 
 
@@ -180,6 +180,42 @@ def test_passive_walk_at_other_slopes(params, slope_deg):
     slope = np.deg2rad(slope_deg)
     lc = find_limit_cycle(params, slope)
     _check_passive(replay(params, slope, "passive", x0=lc.state, options=ReplayOptions(n_steps=10)), lc, 10)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("integrator", ["RK4", "implicitfast"])
+def test_passive_walk_with_other_integrators(params, slope, cycle, integrator):
+    res = replay(params, slope, "passive", x0=cycle.state, options=ReplayOptions(n_steps=10, integrator=integrator))
+    _check_passive(res, cycle, 10)
+
+
+def test_batched_passive_walk_equals_per_interval_checks(params, slope, cycle):
+    """Passive mode advances one log interval per mj_step call and redoes a batch
+    per control interval when something may have happened in it; the contact of
+    the swing foot is switched on at the end of a batch instead of a control
+    interval. Against per-interval checks (log_interval = control_interval) the
+    strikes and the states around them are the same to the bit."""
+    per_interval = replay(params, slope, "passive", x0=cycle.state, options=ReplayOptions(n_steps=3, log_interval=1e-3))
+    batched = replay(params, slope, "passive", x0=cycle.state, options=ReplayOptions(n_steps=3, log_interval=2e-2))
+    assert per_interval.steps_completed == batched.steps_completed == 3
+    assert np.max(np.abs(batched.strike_times - per_interval.strike_times)) < 1e-4  # one timestep
+    np.testing.assert_array_equal(batched.strike_times, per_interval.strike_times)
+    np.testing.assert_array_equal(batched.pre_impact_states, per_interval.pre_impact_states)
+    np.testing.assert_array_equal(batched.post_impact_states, per_interval.post_impact_states)
+    # the batched log is a subsample of the per-interval one, state for state
+    common, i, j = np.intersect1d(per_interval.t, batched.t, return_indices=True)
+    assert len(common) >= 0.9 * len(batched.t)
+    np.testing.assert_array_equal(per_interval.x[i], batched.x[j])
+    assert np.all(np.diff(batched.t) <= 2e-2 + 1e-3 + 1e-9)  # + one control interval after a strike
+
+
+def test_a_fall_inside_a_batch_is_timed_per_control_interval(params, slope, cycle):
+    x0 = np.array([cycle.state[0], cycle.state[1], 0.0, 0.0])
+    a = replay(params, slope, "passive", x0=x0, options=ReplayOptions(n_steps=5, log_interval=1e-3))
+    b = replay(params, slope, "passive", x0=x0, options=ReplayOptions(n_steps=5, log_interval=5e-2))
+    assert a.status == b.status == "fell"
+    assert a.fall_time == b.fall_time
+    assert a.reason == b.reason
 
 
 @pytest.mark.slow
@@ -289,14 +325,16 @@ def test_non_finite_reference_is_reported(params, slope):
 
 def test_diverging_simulation_is_reported_not_logged(params, slope, cycle, tmp_path, monkeypatch):
     """An unstable timestep (the stiff pin at 1e-3 s) ends in status "error" naming
-    MuJoCo's warning, and MuJoCo writes no MUJOCO_LOG.TXT."""
+    MuJoCo's warning, and MuJoCo writes no MUJOCO_LOG.TXT. (RK4 blows up into a
+    bad acceleration within a step; Euler first throws the hip through the floor,
+    which is reported as a fall.)"""
     monkeypatch.chdir(tmp_path)
     res = replay(
         params,
         slope,
         "passive",
         x0=cycle.state,
-        options=ReplayOptions(timestep=1e-3, n_steps=2, contact="pinned", max_slip=1e6),
+        options=ReplayOptions(timestep=1e-3, n_steps=2, contact="pinned", max_slip=1e6, integrator="RK4"),
     )
     assert res.status == "error"
     assert "mjWARN_BADQACC" in res.reason

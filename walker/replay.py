@@ -47,8 +47,21 @@ Contact handling (LIBRARY-NOTES, MuJoCo section):
   advance. When the armed swing foot shows up in the contact list, the state is
   restored, the old stance foot's contact is switched off, and the step is taken
   again, so the old stance foot takes no share of the impulse (without this, the
-  step is about 5% too long). Far from the floor the walker advances one control
-  interval per call (mj_step with nstep); near it, one step at a time.
+  step is about 5% too long). The impact step is found by redoing the advance in
+  which the strike showed up, one control interval and then one step at a time.
+* Batches (speed): torque modes advance one control interval per mj_step call
+  (nstep), since the ctrl changes between them. Passive mode advances to the next
+  log time (``log_interval``, 10 ms) in one call, keeping Python out of the step
+  loop. A batch after which the armed swing foot is within 1 mm of the floor is
+  searched for the impact step as above; one after which the hip is too low, the
+  step too long, the slip too large or MuJoCo has reset its data is redone from
+  its saved start one control interval at a time, so falls and slips are timed
+  and reported as without batches. The swing foot's contact is switched on at
+  the end of the batch in which it emerged rather than of the control interval:
+  the contact has no effect while the foot is above the floor (margin 0), and
+  the result is bit for bit that of per-interval checks (tests/test_replay.py).
+  Only the slip maximum is sampled at the batch ends. After a strike, and until
+  the post-impact state is measured, the walker advances per control interval.
 * Pinned variant (``contact="pinned"``): no contacts at all; the stance foot is held
   by an equality ``connect`` to a mocap anchor, moved to the striking foot and
   switched over at the strike (the strike is when the armed swing foot's tip reaches
@@ -72,7 +85,6 @@ import math
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
-from functools import cache
 from typing import Protocol, runtime_checkable
 
 import mujoco
@@ -81,7 +93,7 @@ from scipy.interpolate import CubicHermiteSpline
 
 import mjcf
 from walker.limit_cycle import LimitCycle
-from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, NumericFunction, model
+from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, NumericFunction, numeric
 from walker.params import WalkerParams
 from walker.simulate import simulate
 
@@ -97,6 +109,15 @@ _INTEGRATORS = {
 _STATE_SIG = mujoco.mjtState.mjSTATE_INTEGRATION
 _WARNINGS = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNING"]
 _FOOT_CONTYPE, _FOOT_CONAFFINITY = 2, 1  # feet touch the floor only (see the MJCF)
+# Features the walker has none of (no springs, damping, joint limits, friction loss
+# or meshes; verify_model checks damping and armature): skipping them is exact.
+_UNUSED = (
+    mujoco.mjtDisableBit.mjDSBL_SPRING
+    | mujoco.mjtDisableBit.mjDSBL_DAMPER
+    | mujoco.mjtDisableBit.mjDSBL_LIMIT
+    | mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
+    | mujoco.mjtDisableBit.mjDSBL_MIDPHASE
+)
 
 
 @runtime_checkable
@@ -152,7 +173,7 @@ def passive_reference(params: WalkerParams, slope: float, cycle: LimitCycle) -> 
         raise ValueError(f"the cycle's state does not complete a step: {sim.reason}")
     t, keep = np.unique(sim.t, return_index=True)
     x = sim.x[keep]
-    dyn = _numeric("dynamics")
+    dyn = numeric("dynamics")
     p = params.vector(slope)
     xdot = np.array([dyn(xi, np.zeros(2), p) for xi in x])
     return PassiveReference(step_period=float(sim.strike_times[0]), t=t, x=x, xdot=xdot)
@@ -165,16 +186,27 @@ class ReplayOptions:
     Attributes:
         timestep: MuJoCo timestep [s]; the stiff contact is unstable at >= 5e-4.
         n_steps: foot strikes to replay (>= 1).
-        integrator: "RK4" (default; removes the 0.2 ms step-time error of Euler),
-            "Euler", "implicit" or "implicitfast".
+        integrator: "Euler" (default), "implicitfast", "implicit" or "RK4". At
+            timestep 1e-4 the passive walks at 1/3/4 deg meet the issue's figures
+            with Euler as with RK4 (step period within 0.005%, strike angle within
+            0.04 deg, post-impact rates within 1.3%; benchmarks/bench_mujoco.py),
+            and Euler is ~4x faster (RK4 evaluates the forces four times a step)
+            and ~7% faster than implicitfast; only Euler reaches 15x real time
+            here. RK4 remains the accurate choice for the contact-free swing alone
+            (1e-8 against 2.5e-4 rad for Euler over one step).
         contact: "contact" (feet on the floor; the primary cross-check) or "pinned"
             (stance foot held by an equality constraint, no contact).
         kp: (ankle on θ_S, hip on θ_N - θ_S) PD stiffness [N m/rad], tracking only.
             The defaults suit the reference walker (M_H L² = 10 kg m²): the ankle
             gain beats the toppling stiffness (M_H + 2 m_L) g L ≈ 200 N m/rad.
         kd: (ankle, hip) PD damping [N m s/rad], tracking only.
-        control_interval: how long the reference sample and the ctrl are held, and
-            the spacing of the log [s]; rounded to a multiple of timestep.
+        control_interval: how long the reference sample and the ctrl are held [s];
+            rounded to a multiple of timestep.
+        log_interval: spacing of the log [s], rounded up to a multiple of the
+            control interval. In passive mode it is also the longest advance between
+            Python checks (one ``mj_step(nstep)`` call in C); a batch in which an
+            event may have happened is redone per control interval (see replay).
+            Set it to control_interval for per-interval checks throughout.
         foot_radius: radius of the foot spheres [m]; the walker rolls on them, so
             the pivot moves by foot_radius per radian (0.05% of L by default).
         friction: sliding friction coefficient of the feet [-].
@@ -187,11 +219,12 @@ class ReplayOptions:
 
     timestep: float = 1e-4
     n_steps: int = 50
-    integrator: str = "RK4"
+    integrator: str = "Euler"
     contact: str = "contact"
     kp: tuple[float, float] = (400.0, 100.0)
     kd: tuple[float, float] = (60.0, 10.0)
     control_interval: float = 1e-3
+    log_interval: float = 1e-2
     foot_radius: float = 5e-4
     friction: float = 1.0
     contact_solref: tuple[float, float] = (-2.5e5, -1e4)
@@ -215,7 +248,7 @@ class ReplayOptions:
                 raise ValueError(f"ReplayOptions.{name} must be two finite numbers, got {value!r}")
         if not self.control_interval >= self.timestep:
             raise ValueError(f"ReplayOptions.control_interval must be >= timestep, got {self.control_interval!r} s")
-        for name in ("foot_radius", "friction", "settle_time", "min_hip_height", "max_slip"):
+        for name in ("log_interval", "foot_radius", "friction", "settle_time", "min_hip_height", "max_slip"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"ReplayOptions.{name} must be > 0, got {getattr(self, name)!r}")
         if self.max_step_time is not None and not self.max_step_time > 0.0:
@@ -341,11 +374,6 @@ class PinnedDynamics:
 
 class ModelMismatchError(ValueError):
     """The compiled MuJoCo model does not match WalkerParams / ReplayOptions."""
-
-
-@cache
-def _numeric(name: str) -> NumericFunction:
-    return NumericFunction(getattr(model(), name))
 
 
 def build_model(params: WalkerParams, slope: float, options: ReplayOptions | None = None) -> mujoco.MjModel:
@@ -566,6 +594,17 @@ def _captured_warnings() -> Iterator[list[str]]:
         mujoco.set_mju_user_warning(previous)
 
 
+def _disable_unused(m: mujoco.MjModel, mode: str, contact: str) -> None:
+    """Switch off what the walker does not use in this mode (results are bit for bit
+    the same, steps ~10% faster): _UNUSED always, the actuators in passive mode
+    (zero ctrl and gains), the equality pins with the contact model."""
+    m.opt.disableflags |= _UNUSED
+    if mode == "passive":
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_ACTUATION
+    if contact != "pinned":
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EQUALITY
+
+
 def _check_x(x: np.ndarray, name: str) -> np.ndarray:
     x = np.asarray(x, dtype=float).reshape(-1)
     if x.shape != (4,) or not np.all(np.isfinite(x)):
@@ -628,6 +667,12 @@ def _run(
     m, d = w.m, w.d
     dt = m.opt.timestep
     chunk = max(1, round(opts.control_interval / dt))
+    log_every = chunk * max(1, math.ceil(opts.log_interval / (chunk * dt) - 1e-9))  # steps
+    # Passive: nothing changes between control intervals, so the walker advances to
+    # the next log time in one mj_step call (batch); torque modes update the ctrl
+    # every control interval.
+    batched = mode == "passive"
+    _disable_unused(m, mode, opts.contact)
     period = float(reference.step_period) if reference is not None else math.inf
     kp = opts.kp if mode == "tracking" else (0.0, 0.0)
     kd = opts.kd if mode == "tracking" else (0.0, 0.0)
@@ -635,7 +680,7 @@ def _run(
     max_step_time = opts.max_step_time or 6.0 * params.time_scale
     min_hip = opts.min_hip_height * params.leg_length
     p = params.vector(slope)
-    impact, dyn = _numeric("impact"), _numeric("dynamics")
+    impact, dyn = numeric("impact"), numeric("dynamics")
 
     stance = 0
     w.place(stance, x0)
@@ -651,8 +696,8 @@ def _run(
     strikes, pre, post, analytic, slips = [], [], [x0.copy()], [], []
     pending_post = False
     status, reason, fall_time = "completed", "", math.nan
-    next_log = 0.0
     advances = 0
+    careful_until = -math.inf  # redo a batch per control interval up to this time
 
     def log() -> None:
         log_t.append(d.time)
@@ -661,11 +706,15 @@ def _run(
         log_leg.append(stance)
         log_ff.append(u_ff.copy())
         log_f.append(d.actuator_force.copy())
-        log_site.append(d.site_xpos[w.foot_site].copy())
+        log_site.append(d.site_xpos.copy())  # all sites; the feet are picked in _result
         log_ref.append(reference.sample(min(d.time - t_strike, period))[0] if reference is not None else nan4)
 
+    def restore(state: np.ndarray) -> None:
+        mujoco.mj_setState(m, d, state, _STATE_SIG)
+        mujoco.mj_kinematics(m, d)
+
     def strike_now() -> bool:
-        """After a step: has the armed swing foot struck?"""
+        """After an advance: has the armed swing foot struck?"""
         if not armed:
             return False
         if w.pinned:
@@ -674,13 +723,37 @@ def _run(
         # (plastic contact does not bounce); the contact list is slower to read.
         return w.clearance(1 - stance) < 1e-3 and w.swing_in_contact(1 - stance)
 
+    def find_impact(n: int) -> bool:
+        """d has advanced n steps from w.saved and the swing foot may have struck.
+        Redo the advance per control interval, then the struck interval one step at
+        a time, testing strike_now after each: True with d just before the impact
+        step; False (d back at the end of the advance) if there was no strike."""
+        for unit in (chunk, 1):
+            if unit >= n:
+                continue
+            restore(w.saved)
+            for _ in range(n // unit):
+                mujoco.mj_getState(m, d, w.saved, _STATE_SIG)
+                mujoco.mj_step(m, d, unit)
+                mujoco.mj_kinematics(m, d)
+                if strike_now():
+                    break
+            else:
+                return False
+            n = unit
+        restore(w.saved)
+        return True
+
     log()
+    next_log = log_every * dt
     while True:
         swing = 1 - stance
         phase = d.time - t_strike
-        # Always a whole control interval: a strike inside it is found afterwards
-        # and the interval is redone one step at a time from the saved state.
-        n = chunk
+        if batched and not pending_post and d.time >= careful_until - 0.5 * dt:
+            # to the first control-interval boundary at or after the next log time
+            n = chunk * max(1, math.ceil((next_log - d.time - 0.5 * dt) / (chunk * dt)))
+        else:
+            n = chunk
         if use_ff:
             x_ref, u = reference.sample(min(phase + 0.5 * n * dt, period))
             u_ff = np.asarray(u, dtype=float)
@@ -690,21 +763,33 @@ def _run(
             c_ankle = u_ff[0] + kp[0] * x_ref[THETA_S] + kd[0] * x_ref[RATE_S]
             c_hip = u_ff[1] + kp[1] * (x_ref[THETA_N] - x_ref[THETA_S]) + kd[1] * (x_ref[RATE_N] - x_ref[RATE_S])
             w.set_ctrl(stance, c_ankle, c_hip)
+        t_start = d.time
         mujoco.mj_getState(m, d, w.saved, _STATE_SIG)
         mujoco.mj_step(m, d, n)
         mujoco.mj_kinematics(m, d)  # mj_step leaves the kinematics of the last stage
-        if strike_now():
-            mujoco.mj_setState(m, d, w.saved, _STATE_SIG)
-            mujoco.mj_kinematics(m, d)
-            if n > 1:  # find the impact step one step at a time
-                for _ in range(n):
-                    mujoco.mj_getState(m, d, w.saved, _STATE_SIG)
-                    mujoco.mj_step(m, d, 1)
-                    mujoco.mj_kinematics(m, d)
-                    if strike_now():
-                        mujoco.mj_setState(m, d, w.saved, _STATE_SIG)
-                        mujoco.mj_kinematics(m, d)
-                        break
+        reset = d.time < t_start + 0.5 * dt  # MuJoCo reset its data after a bad state
+        if n > chunk:
+            # A batch: anything that the per-interval checks below would have caught
+            # inside it (a fall, a late strike, a slip, a MuJoCo reset) sends the
+            # walker back to its start, to redo it per control interval.
+            q = d.qpos
+            if (
+                reset
+                or q[w.hip_q[1]] < min_hip
+                or d.time - t_strike > max_step_time
+                or abs(w.rolling_anchor(stance, q[w.hinge_q[stance]]) - slip_anchor) > opts.max_slip
+            ):
+                careful_until = t_start + n * dt
+                restore(w.saved)
+                continue
+            # A strike inside the batch leaves the foot on the floor (plastic
+            # contact); the looser test also catches a foot that is momentarily
+            # out of the contact list at the end.
+            suspect = armed and (w.clearance(swing) <= 0.0 if w.pinned else w.clearance(swing) < 1e-3)
+            struck = suspect and find_impact(n)
+        else:
+            struck = strike_now() and find_impact(n)
+        if struck:
             # d holds the state just before the impact step.
             if pending_post:  # a very short step: measure the last post-impact state now
                 post.append(_back_extrapolate(w, stance, t_strike, dyn, p))
@@ -744,15 +829,15 @@ def _run(
                 break
         if d.time >= next_log - 0.5 * dt:
             log()
-            next_log = d.time + chunk * dt
+            next_log = d.time + log_every * dt
         # MuJoCo resets the data (time -> 0) after a bad state; full warning scans
         # cost 20 us, so they run every 16 advances and at the end.
         advances += 1
-        if d.time < t_strike or advances % 16 == 0:
+        if reset or advances % 16 == 0:
             warning = w.warning()
-            if warning is not None or d.time < t_strike:
+            if warning is not None or reset:
                 status, fall_time = "error", d.time
-                reason = warning or f"MuJoCo reset its data at t = {t_strike:.4f} s"
+                reason = warning or f"MuJoCo reset its data at t = {t_start:.4f} s"
                 if texts:
                     reason += f": {texts[0].strip()}"
                 break
@@ -856,7 +941,7 @@ def _result(
         u_ff=u_ff,
         u_fb=u - u_ff,
         hip_pos=hip,
-        foot_pos=np.array(log_site),
+        foot_pos=np.array(log_site)[:, w.foot_site],
         strike_times=np.array(strikes),
         pre_impact_states=np.array(pre).reshape(-1, 4),
         post_impact_states=np.array(post).reshape(-1, 4),
