@@ -60,8 +60,8 @@ Contact handling (LIBRARY-NOTES, MuJoCo section):
   the end of the batch in which it emerged rather than of the control interval:
   the contact has no effect while the foot is above the floor (margin 0), and
   the result is bit for bit that of per-interval checks (tests/test_replay.py).
-  Only the slip maximum is sampled at the batch ends. After a strike, and until
-  the post-impact state is measured, the walker advances per control interval.
+  Only the slip maximum is sampled at the batch ends. After a strike, a batch
+  ends when the post-impact state is due (``settle_time``).
 * Pinned variant (``contact="pinned"``): no contacts at all; the stance foot is held
   by an equality ``connect`` to a mocap anchor, moved to the striking foot and
   switched over at the strike (the strike is when the armed swing foot's tip reaches
@@ -749,9 +749,19 @@ def _run(
     while True:
         swing = 1 - stance
         phase = d.time - t_strike
-        if batched and not pending_post and d.time >= careful_until - 0.5 * dt:
+        if batched and d.time >= careful_until - 0.5 * dt:
             # to the first control-interval boundary at or after the next log time
-            n = chunk * max(1, math.ceil((next_log - d.time - 0.5 * dt) / (chunk * dt)))
+            # (or, just after a strike, the time to measure the post-impact state)
+            target = min(next_log, t_strike + opts.settle_time) if pending_post else next_log
+            n = chunk * max(1, math.ceil((target - d.time - 0.5 * dt) / (chunk * dt)))
+            if armed and n > chunk:
+                # end the batch before the armed swing foot is due on the floor
+                # (leg tip speed; a batch that still catches the strike is searched)
+                q, v = d.qpos, d.qvel
+                k = w.hinge_q[swing]
+                sink = -(v[w.hip_v[1]] + params.leg_length * math.sin(q[k]) * v[w.hinge_v[swing]])
+                if sink > 0.0:
+                    n = min(n, chunk * max(1, math.floor(0.8 * w.clearance(swing) / (sink * chunk * dt))))
         else:
             n = chunk
         if use_ff:
@@ -777,7 +787,10 @@ def _run(
                 reset
                 or q[w.hip_q[1]] < min_hip
                 or d.time - t_strike > max_step_time
-                or abs(w.rolling_anchor(stance, q[w.hinge_q[stance]]) - slip_anchor) > opts.max_slip
+                or (
+                    not pending_post
+                    and abs(w.rolling_anchor(stance, q[w.hinge_q[stance]]) - slip_anchor) > opts.max_slip
+                )
             ):
                 careful_until = t_start + n * dt
                 restore(w.saved)
