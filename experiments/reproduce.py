@@ -157,7 +157,7 @@ def fit_grid(mus=None, betas=None, slopes_deg=None) -> tuple[np.ndarray, list[st
 
     mus = np.geomspace(0.02, 5.0, 8) if mus is None else mus
     betas = np.linspace(0.2, 0.9, 8) if betas is None else betas
-    slopes_deg = np.arange(0.5, 8.01, 0.5) if slopes_deg is None else slopes_deg
+    slopes_deg = np.arange(0.5, 4.01, 0.5) if slopes_deg is None else slopes_deg
     rows, errors = [], []
     for mu in mus:
         for beta in betas:
@@ -170,7 +170,8 @@ def fit_grid(mus=None, betas=None, slopes_deg=None) -> tuple[np.ndarray, list[st
                 except Exception as err:  # no gait, or a solver error: recorded, the grid goes on
                     if type(err).__name__ != "NoLimitCycleError":
                         errors.append(f"mu={mu:.4g} beta={beta:.4g} slope={s:g} deg: {type(err).__name__}: {err}")
-                    prev = None
+                    if prev is not None:
+                        break  # the gait is lost along the slope: the rest would be cold searches
                     continue
                 prev = lc
                 rows.append((mu, beta, s, float(np.linalg.norm(_eigen_residual(lc.multipliers)))))
@@ -246,7 +247,8 @@ def theory_numbers(sw, params) -> Numbers:
 
 
 def period2_numbers(params, slope_deg: float, steps: int = 100) -> Numbers:
-    from walker import classify_gait, simulate
+    from walker import simulate
+    from walker.limit_cycle import classify_gait
 
     x0 = np.deg2rad([15.0, -15.0, -60.0, 0.0])
     sim = simulate(params, math.radians(slope_deg), x0, steps)
@@ -509,9 +511,11 @@ def analyses(quick: bool = False, log: Callable[[str], None] = print) -> tuple[N
         rn = np.rad2deg(sw.rate_swing)
         n[f"{tag}/trend/swing_rate_first_deg_s"] = float(rn[0])
         n[f"{tag}/trend/swing_rate_last_deg_s"] = float(rn[-1])
+        up = np.nonzero((rn[:-1] < 0) & (rn[1:] >= 0))[0]
+        sd = np.rad2deg(sw.slopes)
         n[f"{tag}/trend/swing_rate_zero_slope_deg"] = (
-            float(np.interp(0.0, rn, np.rad2deg(sw.slopes))) if rn[0] < 0 < rn[-1] and np.all(np.diff(rn) > 0)
-            else math.nan)
+            float(sd[up[-1]] - rn[up[-1]] * (sd[up[-1] + 1] - sd[up[-1]]) / (rn[up[-1] + 1] - rn[up[-1]]))
+            if len(up) else -1.0)
         n[f"{tag}/trend/max_multiplier_first"] = float(sw.max_multiplier[0])
         n[f"{tag}/trend/max_multiplier_min"] = float(np.min(sw.max_multiplier))
         n[f"{tag}/trend/max_multiplier_min_slope_deg"] = float(np.rad2deg(sw.slopes[np.argmin(sw.max_multiplier)]))
