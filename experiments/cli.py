@@ -69,6 +69,20 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--runs-root", default="runs", metavar="DIR", help="root of default run directories (runs)")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bars and no summary")
 
+    s = sub.add_parser("sweep", help="run a config's sweep as resumable parallel jobs (experiments/sweeps.py)",
+                       description="Compute every point of CONFIG's sweep section as an independent job and write "
+                       "runs/<name>/sweep-<hash>/ (sweep.csv, sweep.parquet, recording.rrd, maps/). Running the same "
+                       "command again computes only the missing and failed points.")
+    s.add_argument("config", help="YAML config file with a sweep section")
+    s.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a key, as for run (changes the sweep's hash, hence its directory)")
+    s.add_argument("--out", metavar="DIR", help="sweep directory (default runs/<name>/sweep-<config hash>)")
+    s.add_argument("--backend", choices=("serial", "local", "dask"), default="local", help="default local")
+    s.add_argument("--workers", type=int, metavar="N", help="processes (local) or LocalCluster workers (dask); "
+                   "default: the CPU count")
+    s.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address (default: a LocalCluster)")
+    s.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
+
     sub.add_parser("list", help="list the configs in configs/ and what each does")
 
     c = sub.add_parser("check", help="compare a run's metrics with a baseline (per-metric tolerances)")
@@ -145,6 +159,31 @@ def cmd_run(args) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args) -> int:
+    cfg = load(args.config, args.overrides)
+    if not cfg.sweep.enabled:
+        raise BadInputError(f"{args.config}: no sweep section (sweep.axes is empty); use `run`")
+    if args.workers is not None and args.workers < 1:
+        raise BadInputError(f"--workers {args.workers}: expected at least 1")
+    from experiments import sweeps
+
+    argv = ["python", "-m", "experiments", "sweep", args.config, *(x for o in args.overrides for x in ("--set", o))]
+    try:
+        res = sweeps.run_sweep(cfg, args.out, backend=args.backend, workers=args.workers, scheduler=args.scheduler,
+                               progress=not args.quiet and sys.stderr.isatty(), argv=argv)
+    except FileExistsError as err:
+        raise BadInputError(str(err)) from None
+    if not args.quiet:
+        print(f"{cfg.name}: {res.points} points ({res.computed} computed, {res.reused} reused), "
+              f"{res.failed} failed, {res.missing} missing in {res.wall_time_s:.1f} s -> {res.out_dir}")
+    for err in res.errors:
+        print(f"error: {err}", file=sys.stderr)
+    if res.missing:
+        print(f"{res.missing} points missing; run the same command again to compute them", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
 def _read_metrics(run_dir: str) -> tuple[dict, str]:
     path = Path(run_dir)
     if not path.is_dir():
@@ -203,6 +242,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return cmd_run(args)
+        if args.command == "sweep":
+            return cmd_sweep(args)
         if args.command == "list":
             return cmd_list()
         if args.command == "check":
@@ -220,6 +261,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+        print("interrupted" + ("; finished sweep points are kept, rerun to resume" if args.command == "sweep" else ""),
+              file=sys.stderr)
         return 130
     return EXIT_BAD_INPUT  # pragma: no cover

@@ -22,6 +22,7 @@ import copy
 import dataclasses
 import difflib
 import hashlib
+import itertools
 import json
 import math
 import types
@@ -216,14 +217,35 @@ class SweepSection:
     stages: tuple[Literal["passive", "optimizer", "validation"], ...] = _key(
         ["passive"], "stages rerun at each sweep point"
     )
+    grid: bool = _key(False, "combine the axes as a grid (every combination, last axis fastest) instead of zipping")
+    chain: str | None = _key(
+        None, "swept key walked in order inside one job, each point warm-started from the previous one "
+        "(points differing only in it form a chain; `experiments sweep`); null: one job per point"
+    )
+    period_doubling_deg: Range | None = _key(
+        None, "per chain, locate the slope where the long gait period-doubles, scanning this (lo, hi) slope range "
+        "(`experiments sweep`); null: off", "deg", 0.0, 45.0, lo_open=True, hi_open=True, ordered=True
+    )
+    period_doubling_step_deg: float = _key(
+        0.5, "scan step of that search, then bisection to 1e-6 rad", "deg", 0.0, 5.0, lo_open=True
+    )
 
     @property
     def enabled(self) -> bool:
         return len(self.axes) > 0
 
+    def rows(self) -> list[tuple[float, ...]]:
+        """Swept values of every point, one tuple per point in axis order: zipped, or
+        the grid (itertools.product order, last axis fastest)."""
+        if not self.axes:
+            return []
+        if self.grid:
+            return list(itertools.product(*(a.points for a in self.axes)))
+        return list(zip(*(a.points for a in self.axes)))
+
     @property
     def n_points(self) -> int:
-        return len(self.axes[0].points) if self.axes else 0
+        return len(self.rows())
 
 
 @dataclass(frozen=True)
@@ -567,8 +589,15 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
             tp, meta = _numeric_leaf(axis.key)
             sub.value(tp, v, axis.key, meta)
             errors.extend(f"{where}.values[{j}] -> {e}" for e in sub.errors)
-    if len(lengths) > 1:
+    if len(lengths) > 1 and not cfg.sweep.grid:
         errors.append(f"sweep.axes: zipped axes need equal lengths, received {sorted(lengths)}")
+    keys = [a.key for a in cfg.sweep.axes]
+    if cfg.sweep.chain is not None and cfg.sweep.chain not in keys:
+        errors.append(f"sweep.chain: expected one of the swept keys {keys}, received {cfg.sweep.chain!r}")
+    if cfg.sweep.period_doubling_deg is not None and cfg.sweep.chain != "slope_deg":
+        errors.append("sweep.period_doubling_deg: needs sweep.chain: slope_deg (one search per walker)")
+    if len(set(keys)) < len(keys):
+        errors.append(f"sweep.axes: a key is swept twice: {keys}")
     return errors
 
 

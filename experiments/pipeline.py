@@ -376,7 +376,7 @@ def _sweep_configs(cfg: ExperimentConfig, keys: tuple[str, ...], values: np.ndar
 def _run_sweep(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResult]:
     axes = cfg.sweep.axes
     keys = tuple(a.key for a in axes)
-    values = np.array([a.points for a in axes], dtype=float).T  # (n, n_axes)
+    values = np.array(cfg.sweep.rows(), dtype=float).reshape(-1, len(axes))  # (n, n_axes)
     stages = cfg.sweep.stages
     point_metrics: list[Metrics] = [{key: float(v) for key, v in zip(keys, row)} for row in values]
     extra: Metrics = {}

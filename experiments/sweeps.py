@@ -1,0 +1,783 @@
+"""Sweeps at scale: resumable parameter studies on a local pool or a Dask cluster.
+
+``python -m experiments sweep CONFIG [--backend serial|local|dask]`` runs the
+config's ``sweep`` section point by point (DESIGN.md: walker conventions, metric
+names). Unlike ``run``, which computes an in-process sweep inside one run
+directory, this module treats every point as an independent job:
+
+* **A point** is a resolved config (the base config with the swept keys set). Its
+  record is a pure function of that config and of its warm start: the swept
+  values, a status (``ok``; ``failed``: no gait, a solver failure, data; ``error``:
+  an exception, with its text), every metric, the wall time, the config hash and a
+  seed derived from it (``int(hash[:8], 16)``; the global NumPy and ``random``
+  generators are seeded with it, so a point gives the same record anywhere).
+* **A chain** is the points that differ only in ``sweep.chain`` (e.g. the slopes
+  of one walker), run in order inside one job; each point's passive gait is
+  warm-started from the previous successful point of the chain with
+  ``find_limit_cycle(guess=...)`` and falls back to the cold search. With
+  ``sweep.period_doubling_deg`` a chain also locates the slope where its long
+  gait period-doubles (scan, then bisection: ``period_doubling_slope``).
+  Chains run in parallel: ``serial`` (in process), ``local`` (a
+  ``concurrent.futures.ProcessPoolExecutor``) or ``dask`` (``dask.distributed``,
+  an existing scheduler or a ``LocalCluster``). No scheduling is done here.
+* **Resume.** Each record is written, as soon as its point finishes, to
+  ``points/<index>-<hash>.json`` (temporary file, fsync, rename: never torn) by
+  the process that computed it, and again by the driver when its chain returns.
+  The warm start is part of the record (the post-impact state and step time as
+  exact JSON floats), so a chain cut short resumes from its last finished point
+  and gives bit-for-bit the records of an uninterrupted run. Running the same
+  command again computes only the missing points and those with status
+  ``failed`` or ``error``. (The optimizer's warm start is kept in memory only: a
+  resumed chain restarts it cold.)
+
+The sweep directory (default ``runs/<name>/sweep-<config hash[:12]>``, so that the
+same command finds it again) holds ``config.yaml``, ``provenance.json``,
+``points/``, ``chains/`` and, rewritten atomically after every invocation,
+``sweep.csv`` (and ``sweep.parquet`` when pyarrow is importable), ``recording.rrd``,
+``maps/*.png`` (two-dimensional sweeps) and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import csv
+import hashlib
+import json
+import logging
+import math
+import multiprocessing
+import os
+import random
+import time
+import traceback
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from experiments.config import ExperimentConfig, dump_yaml
+from experiments.pipeline import (
+    _clean,
+    _sweep_configs,
+    gait_options,
+    params_of,
+    passive_metrics,
+    solution_metrics,
+    validation_metrics,
+)
+from experiments.rundir import provenance
+from walker import NoLimitCycleError, find_limit_cycle
+from walker.limit_cycle import _flip_margin, period_doubling_slope
+
+BACKENDS = ("serial", "local", "dask")
+PD_TOL = 1e-6  # [rad] bisection tolerance of the period-doubling slope (5.7e-5 deg)
+Record = dict[str, Any]
+
+
+# ----------------------------------------------------------------------------- jobs
+
+
+@dataclass(frozen=True)
+class Point:
+    """One sweep point: its position, swept values (config units) and resolved config."""
+
+    index: int
+    chain: int
+    values: tuple[float, ...]
+    config: ExperimentConfig
+    config_hash: str
+
+    @property
+    def seed(self) -> int:
+        return int(self.config_hash[:8], 16)
+
+    @property
+    def name(self) -> str:
+        """File stem of its record."""
+        return f"{self.index:05d}-{self.config_hash[:12]}"
+
+
+@dataclass(frozen=True)
+class ChainJob:
+    """Points run in order inside one job, with the records already finished.
+
+    ``period_doubling``: (lo, hi, step) [rad] of the period-doubling search, or None.
+    ``store``: the sweep directory, where records are written as points finish
+    (None: the driver writes them when the job returns, e.g. remote Dask workers).
+    """
+
+    index: int
+    key: str
+    keys: tuple[str, ...]
+    stages: tuple[str, ...]
+    points: tuple[Point, ...]
+    done: tuple[Record, ...]
+    period_doubling: tuple[float, float, float] | None
+    store: str | None
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _persist(store: str | Path, record: Record) -> None:
+    folder = Path(store) / ("points" if record["kind"] == "point" else "chains")
+    folder.mkdir(parents=True, exist_ok=True)
+    _atomic_write(folder / f"{record['name']}.json", json.dumps(record, sort_keys=True) + "\n")
+
+
+def _passive(point: Point, warm: dict | None) -> tuple[str, str, dict, dict | None]:
+    """Status, reason, metrics and warm start of the passive stage at one point."""
+    cfg = point.config
+    params = params_of(cfg)
+    slope = cfg.slope_rad
+    m: dict[str, Any] = {}
+    cycle = None
+    if warm is not None and slope > 0:
+        try:
+            cycle = find_limit_cycle(params, slope, guess=np.asarray(warm["state"], float),
+                                     step_period_guess=float(warm["step_period"]))
+        except (NoLimitCycleError, RuntimeError):
+            cycle = None
+        if cycle is not None and cycle.gait != cfg.passive.gait:
+            cycle = None
+        m["passive/warm_started"] = cycle is not None
+    try:
+        cycle = cycle or find_limit_cycle(params, slope, gait=cfg.passive.gait)
+    except NoLimitCycleError as err:
+        m.update({"passive/exists": False, "passive/status": "failed", "passive/reason": str(err)})
+        return "failed", str(err), m, None
+    m.update(passive_metrics(cycle))
+    m.update({"passive/exists": True, "passive/status": "ok", "passive/gait": cycle.gait})
+    return "ok", "", m, {"state": [float(v) for v in cycle.state], "step_period": float(cycle.step_period)}
+
+
+def compute_point(point: Point, stages: tuple[str, ...], warm: dict | None = None, opt_warm=None) -> tuple[Record, Any]:
+    """The record of one point (and the optimized gait, for the next point's warm
+    start). Never raises: an exception becomes status ``error`` with its text."""
+    t0 = time.perf_counter()
+    random.seed(point.seed)
+    np.random.seed(point.seed)
+    status, reason, metrics, warm_out, sol = "ok", "", {}, None, None
+    try:
+        if "passive" in stages:
+            status, reason, m, warm_out = _passive(point, warm)
+            metrics.update(m)
+        if "optimizer" in stages:
+            from walker import spacetime as st
+
+            cfg, params = point.config, params_of(point.config)
+            opts = gait_options(cfg)
+            if opt_warm is not None:
+                sol = st.optimize_gait(params, cfg.slope_rad, opts, initial=opt_warm)
+            if sol is None or not sol.success:
+                sol = st.optimize_gait(params, cfg.slope_rad, opts)
+            metrics.update(solution_metrics(sol, "opt"))
+            if not sol.success and status == "ok":
+                status, reason = "failed", f"optimizer: {sol.status}: {sol.reason}"
+            if "validation" in stages and sol.success:
+                val = st.validate(sol, multipliers=cfg.validation.multipliers)
+                metrics.update(validation_metrics(val))
+                if not val.ok and status == "ok":
+                    status, reason = "failed", f"validation: {val.reason}"
+    except Exception as err:  # a point that raises is data; the sweep goes on
+        status = "error"
+        reason = f"{type(err).__name__}: {err}"
+        metrics["error/traceback"] = traceback.format_exc(limit=6)
+    record = {
+        "kind": "point", "name": point.name, "index": point.index, "chain": point.chain,
+        "values": list(point.values), "status": status, "reason": reason,
+        "metrics": {k: _clean(v) for k, v in metrics.items()},
+        "wall_time_s": time.perf_counter() - t0, "seed": point.seed, "config_hash": point.config_hash,
+        "warm": warm_out,
+    }
+    return record, (sol if sol is not None and sol.success else opt_warm)
+
+
+def _period_doubling(point: Point, lo: float, hi: float, step: float) -> tuple[float, str]:
+    """Slope [rad] where the long gait's multiplier passes -1 (NaN and why if not
+    found): continuation up the slope from lo in ``step``, then bisection."""
+    params = params_of(point.config)
+    slopes = [*np.arange(lo, hi, step), hi]
+    prev = None
+    for s in slopes:
+        lc = None
+        if prev is not None:
+            try:
+                lc = find_limit_cycle(params, s, guess=prev)
+                lc = lc if lc.gait == "long" else None
+            except (NoLimitCycleError, RuntimeError):
+                lc = None
+        if lc is None:
+            try:
+                lc = find_limit_cycle(params, s)
+            except NoLimitCycleError:
+                where = f"{math.degrees(s):.4g} deg"
+                if prev is None:
+                    return math.nan, f"no long-period gait at {where}, the start of the scan"
+                return math.nan, f"long-period gait lost at {where} without a period doubling"
+        if _flip_margin(lc) <= 0:
+            if prev is None:
+                return math.nan, f"already period-doubled at {math.degrees(s):.4g} deg, the start of the scan"
+            try:
+                return period_doubling_slope(params, prev.slope, s, prev, tol=PD_TOL), ""
+            except (NoLimitCycleError, RuntimeError, ValueError) as err:
+                return math.nan, f"bisection failed: {err}"
+        prev = lc
+    return math.nan, f"no period doubling up to {math.degrees(hi):.4g} deg"
+
+
+def run_chain(job: ChainJob, on_record: Callable[[Record], None] | None = None) -> list[Record]:
+    """Records of the chain's unfinished points (in order) and of its chain-level
+    results. The unit of work of every backend."""
+    done = {r["name"]: r for r in job.done}
+    out: list[Record] = []
+    warm, opt_warm = None, None
+    for point in job.points:
+        rec = done.get(point.name)
+        if rec is None or rec["status"] != "ok":
+            rec, opt_warm = compute_point(point, job.stages, warm, opt_warm)
+            if job.store is not None:
+                _persist(job.store, rec)
+            out.append(rec)
+            if on_record is not None:
+                on_record(rec)
+        warm = rec["warm"] or warm  # a failed point keeps the previous warm start
+    if job.period_doubling is not None and (job.key not in done or done[job.key]["status"] != "ok"):
+        t0 = time.perf_counter()
+        try:
+            pd, why = _period_doubling(job.points[0], *job.period_doubling)
+            metrics = {"passive/period_doubling_slope_deg": _clean(math.degrees(pd))}
+            if why:
+                metrics["passive/period_doubling_reason"] = why
+            status, reason = "ok", ""
+        except Exception as err:
+            metrics, status, reason = {}, "error", f"{type(err).__name__}: {err}"
+        rec = {"kind": "chain", "name": job.key, "chain": job.index, "status": status, "reason": reason,
+               "metrics": metrics, "wall_time_s": time.perf_counter() - t0}
+        if job.store is not None:
+            _persist(job.store, rec)
+        out.append(rec)
+        if on_record is not None:
+            on_record(rec)
+    return out
+
+
+# ----------------------------------------------------------------------------- plan
+
+
+@dataclass(frozen=True)
+class Plan:
+    config: ExperimentConfig
+    keys: tuple[str, ...]
+    points: tuple[Point, ...]
+    chains: tuple[tuple[Point, ...], ...]
+    chain_keys: tuple[str, ...]
+
+    @property
+    def period_doubling(self) -> tuple[float, float, float] | None:
+        sw = self.config.sweep
+        if sw.period_doubling_deg is None:
+            return None
+        lo, hi = sw.period_doubling_deg
+        return math.radians(lo), math.radians(hi), math.radians(sw.period_doubling_step_deg)
+
+
+def plan(cfg: ExperimentConfig) -> Plan:
+    """Every point (resolved and hashed) and their grouping into chains."""
+    if not cfg.sweep.enabled:
+        raise ValueError(f"{cfg.name}: the config has no sweep section (sweep.axes is empty)")
+    keys = tuple(a.key for a in cfg.sweep.axes)
+    rows = cfg.sweep.rows()
+    configs = _sweep_configs(cfg, keys, np.array(rows, dtype=float).reshape(-1, len(keys)))
+    chain_of: dict[tuple, int] = {}
+    raw = []
+    for i, (row, pc) in enumerate(zip(rows, configs)):
+        group = tuple(v for k, v in zip(keys, row) if k != cfg.sweep.chain) if cfg.sweep.chain else (i,)
+        c = chain_of.setdefault(group, len(chain_of))
+        raw.append(Point(i, c, tuple(float(v) for v in row), pc, pc.config_hash()))
+    chains = tuple(tuple(p for p in raw if p.chain == c) for c in range(len(chain_of)))
+    extra = json.dumps(cfg.sweep.period_doubling_deg) + str(cfg.sweep.period_doubling_step_deg)
+    chain_keys = tuple(
+        f"chain{c:04d}-" + hashlib.sha256(("".join(p.config_hash for p in ch) + extra).encode()).hexdigest()[:12]
+        for c, ch in enumerate(chains)
+    )
+    return Plan(cfg, keys, tuple(raw), chains, chain_keys)
+
+
+def default_sweep_dir(cfg: ExperimentConfig, root: str | Path = "runs") -> Path:
+    """runs/<name>/sweep-<config hash[:12]>: the same command finds the same directory."""
+    return Path(root) / cfg.name / f"sweep-{cfg.config_hash()[:12]}"
+
+
+def load_records(out: Path) -> dict[str, Record]:
+    """Finished records in a sweep directory, by name (points and chains)."""
+    records = {}
+    for sub in ("points", "chains"):
+        for f in sorted((out / sub).glob("*.json")) if (out / sub).is_dir() else []:
+            with contextlib.suppress(json.JSONDecodeError, OSError):  # never torn, but be tolerant
+                rec = json.loads(f.read_text())
+                records[rec["name"]] = rec
+    return records
+
+
+# ----------------------------------------------------------------------------- backends
+
+
+@dataclass
+class SweepOutcome:
+    """What one invocation did. ``computed``: point records computed now."""
+
+    out_dir: Path
+    points: int
+    computed: int
+    reused: int
+    failed: int
+    missing: int
+    wall_time_s: float
+    table: list[dict]
+    errors: list[str]
+
+    @property
+    def complete(self) -> bool:
+        return self.missing == 0
+
+
+class _Progress:
+    """tqdm bar over the points to compute: done, failed, remaining and ETA."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, desc="sweep", unit="pt", disable=not enabled, smoothing=0.1, dynamic_ncols=True)
+        self.seen: set[str] = set()
+        self.failed = 0
+        self.total = total
+
+    def record(self, rec: Record) -> None:
+        if rec["kind"] != "point" or rec["name"] in self.seen:
+            return
+        self.seen.add(rec["name"])
+        self.failed += rec["status"] != "ok"
+        self.bar.update(1)
+        self.bar.set_postfix(failed=self.failed, remaining=self.total - len(self.seen), refresh=False)
+
+    def poll(self, store: Path, wanted: set[str]) -> None:
+        folder = store / "points"
+        if not folder.is_dir():
+            return
+        for f in folder.glob("*.json"):
+            if f.stem in wanted and f.stem not in self.seen:
+                with contextlib.suppress(json.JSONDecodeError, OSError):
+                    self.record(json.loads(f.read_text()))
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _run_serial(jobs, progress, collect) -> None:
+    for job in jobs:
+        collect(run_chain(job, on_record=progress.record))
+
+
+def _run_futures(futures: dict, wait_any, progress, store, wanted, collect, errors) -> None:
+    """Drain futures (concurrent.futures or Dask), polling the store for progress."""
+    pending = set(futures)
+    while pending:
+        finished, pending = wait_any(pending)
+        progress.poll(store, wanted)
+        for fut in finished:
+            try:
+                collect(fut.result())
+            except Exception as err:  # a lost worker: its chain's unfinished points stay missing
+                errors.append(f"chain {futures[fut]}: {type(err).__name__}: {err}")
+
+
+def _run_local(jobs, workers, progress, store, wanted, collect, errors) -> None:
+    # fork: workers inherit the imported modules and CasADi functions (spawn costs ~2 s each).
+    ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else None)
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        try:
+            futures = {pool.submit(run_chain, job): job.index for job in jobs}
+
+            def wait_any(pending):
+                return cf.wait(pending, timeout=0.5, return_when=cf.FIRST_COMPLETED)
+
+            _run_futures(futures, wait_any, progress, store, wanted, collect, errors)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+def _run_dask(jobs, workers, scheduler, progress, store, wanted, collect, errors) -> None:
+    try:
+        from dask.distributed import Client, LocalCluster, wait
+    except ImportError as err:  # pragma: no cover - depends on the install
+        raise RuntimeError("the dask backend needs dask.distributed: pip install -e .[distributed]") from err
+    with contextlib.ExitStack() as stack:
+        if scheduler:
+            client = stack.enter_context(Client(scheduler))
+        else:
+            cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                       dashboard_address=None, silence_logs=logging.WARNING))
+            client = stack.enter_context(Client(cluster))
+        futures = {client.submit(run_chain, job, key=f"{job.key}-{os.getpid()}-{time.time_ns()}", pure=False):
+                   job.index for job in jobs}
+
+        def wait_any(pending):
+            try:
+                res = wait(list(pending), timeout=0.5, return_when="FIRST_COMPLETED")
+            except TimeoutError:  # dask raises on timeout
+                return set(), pending
+            return set(res.done), set(res.not_done)
+
+        _run_futures(futures, wait_any, progress, store, wanted, collect, errors)
+
+
+# ----------------------------------------------------------------------------- driver
+
+
+def run_sweep(cfg: ExperimentConfig, out_dir: str | Path | None = None, *, backend: str = "local",
+              workers: int | None = None, scheduler: str | None = None, progress: bool = False,
+              argv: list[str] | None = None, write_outputs: bool = True) -> SweepOutcome:
+    """Compute the missing or failed points of the sweep into ``out_dir`` (default
+    ``default_sweep_dir``) and rewrite its table, recording and maps."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    t0 = time.perf_counter()
+    pl = plan(cfg)
+    out = Path(out_dir) if out_dir is not None else default_sweep_dir(cfg)
+    marker = out / "config.yaml"
+    if marker.is_file():
+        first = marker.read_text().splitlines()[0]
+        if cfg.config_hash()[:16] not in first:
+            raise FileExistsError(f"{out}: holds a sweep of another config ({first}); choose another --out")
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        _atomic_write(out / "provenance.json", json.dumps(provenance(cfg.config_hash(), argv), indent=2) + "\n")
+        _atomic_write(marker, dump_yaml(cfg))
+    records = load_records(out)
+    before = dict(records)
+    jobs, wanted = [], set()
+    for c, (chain, key) in enumerate(zip(pl.chains, pl.chain_keys)):
+        todo = [p for p in chain if records.get(p.name, {}).get("status") != "ok"]
+        pd_todo = pl.period_doubling is not None and records.get(key, {}).get("status") != "ok"
+        if not todo and not pd_todo:
+            continue
+        wanted.update(p.name for p in todo)
+        done = tuple(records[p.name] for p in chain if p.name in records and p not in todo)
+        done += (records[key],) if key in records and not pd_todo else ()
+        remote = backend == "dask" and scheduler
+        jobs.append(ChainJob(c, key, pl.keys, cfg.sweep.stages, chain, done, pl.period_doubling,
+                             None if remote else str(out)))
+    reused = len(pl.points) - len(wanted)
+    errors: list[str] = []
+    bar = _Progress(len(wanted), progress)
+
+    def collect(recs: Iterable[Record]) -> None:
+        for rec in recs:
+            stored = records.get(rec["name"])
+            if stored != rec:
+                _persist(out, rec)  # remote workers; a no-op rewrite of the same content otherwise
+            records[rec["name"]] = rec
+            bar.record(rec)
+
+    try:
+        if backend == "serial":
+            _run_serial(jobs, bar, collect)
+        elif backend == "local":
+            _run_local(jobs, workers or os.cpu_count() or 1, bar, out, wanted, collect, errors)
+        else:
+            _run_dask(jobs, workers or os.cpu_count() or 1, scheduler, bar, out, wanted, collect, errors)
+    finally:
+        bar.close()
+    records = load_records(out)  # what is on disk is the truth (workers wrote as they went)
+    table = build_table(pl, records)
+    missing = sum(1 for r in table if r["status"] == "missing")
+    failed = sum(1 for r in table if r["status"] in ("failed", "error"))
+    recomputed = sum(1 for n in wanted if n in records and records[n] != before.get(n))
+    outcome = SweepOutcome(out, len(pl.points), recomputed, reused, failed, missing, time.perf_counter() - t0,
+                           table, errors)
+    if write_outputs:
+        write_outputs_of(pl, outcome)
+    return outcome
+
+
+# ----------------------------------------------------------------------------- outputs
+
+
+def build_table(pl: Plan, records: dict[str, Record]) -> list[dict]:
+    """One row per point: index, chain, swept values, status, reason, every metric
+    (chain-level ones repeated on each of its points), wall time, seed, hash."""
+    rows = []
+    for p in pl.points:
+        rec = records.get(p.name)
+        row: dict[str, Any] = {"point": p.index, "chain": p.chain}
+        row.update(dict(zip(pl.keys, p.values)))
+        if rec is None:
+            row.update({"status": "missing", "reason": "not computed yet"})
+        else:
+            row.update({"status": rec["status"], "reason": rec["reason"]})
+            row.update({k: v for k, v in rec["metrics"].items() if k != "error/traceback"})
+        chain = records.get(pl.chain_keys[p.chain])
+        if chain is not None:
+            row.update(chain["metrics"])
+        row["wall_time_s"] = rec["wall_time_s"] if rec else None
+        row["seed"], row["config_hash"] = p.seed, p.config_hash
+        rows.append(row)
+    return rows
+
+
+def columns(table: list[dict]) -> list[str]:
+    head = [*table[0].keys()][:2] if table else []
+    seen = {k for r in table for k in r}
+    first = [k for k in table[0] if k not in ("wall_time_s", "seed", "config_hash")] if table else []
+    metrics = sorted(seen - set(first) - {"wall_time_s", "seed", "config_hash"})
+    return [*dict.fromkeys([*head, *first, *metrics, "wall_time_s", "seed", "config_hash"])]
+
+
+def _write_csv(table: list[dict], path: Path) -> None:
+    cols = columns(table)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for r in table:
+            w.writerow(["" if r.get(c) is None else repr(r[c]) if isinstance(r[c], float) else r[c] for c in cols])
+    os.replace(tmp, path)
+
+
+def _write_parquet(table: list[dict], path: Path) -> bool:
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return False
+    data = {}
+    for c in columns(table):
+        vals = [r.get(c) for r in table]
+        kinds = {type(v) for v in vals if v is not None}
+        if kinds <= {bool}:
+            data[c] = pa.array(vals, pa.bool_())
+        elif kinds <= {int}:
+            data[c] = pa.array(vals, pa.int64())
+        elif kinds <= {int, float}:
+            data[c] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
+        else:
+            data[c] = pa.array([None if v is None else str(v) for v in vals], pa.string())
+    tmp = path.with_name(f".{path.name}.tmp")
+    pq.write_table(pa.table(data), tmp)
+    os.replace(tmp, path)
+    return True
+
+
+def write_outputs_of(pl: Plan, outcome: SweepOutcome) -> None:
+    out, table = outcome.out_dir, outcome.table
+    _write_csv(table, out / "sweep.csv")
+    _write_parquet(table, out / "sweep.parquet")
+    cfg = pl.config
+    if cfg.outputs.recording:
+        tmp = out / ".recording.rrd.tmp"
+        write_recording(pl, table, tmp)
+        os.replace(tmp, out / "recording.rrd")
+    if cfg.outputs.figures and len(pl.keys) >= 2:
+        write_maps(pl, table, out / "maps")
+    summary = {
+        "sweep/points": outcome.points, "sweep/computed": outcome.computed, "sweep/reused": outcome.reused,
+        "sweep/failed_points": outcome.failed, "sweep/missing_points": outcome.missing,
+        "sweep/chains": len(pl.chains), "sweep/wall_time_s": outcome.wall_time_s,
+        "sweep/point_wall_time_s": sum(r["wall_time_s"] or 0.0 for r in table),
+        "sweep/errors": outcome.errors,
+    }
+    _atomic_write(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+
+
+def _numeric(table: list[dict], name: str) -> np.ndarray:
+    return np.array([float(r[name]) if isinstance(r.get(name), (int, float)) and r.get(name) is not None
+                     else np.nan for r in table])
+
+
+def timeline_name(key: str) -> str:
+    """Rerun timeline of a swept key: sequences are integers, so the value x 1000."""
+    return f"{key.rsplit('.', 1)[-1]}_x1000"
+
+
+def write_recording(pl: Plan, table: list[dict], path: Path) -> Path:
+    """``sweep/<metric>`` scalars (points, not lines: several points share a value
+    of one key) on the timeline ``point`` and one ``<key>_x1000`` timeline per
+    swept key; ``summary`` a markdown table of the sweep."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    numeric = [c for c in columns(table) if c not in ("point", "chain", "seed", *pl.keys)
+               and any(isinstance(r.get(c), (int, float)) and not isinstance(r.get(c), bool) for r in table)]
+    main = [m for m in ("passive/max_multiplier", "passive/step_period_s", "passive/speed_m_s",
+                        "passive/period_doubling_slope_deg", "opt/objective") if m in numeric]
+    views = [rrb.TimeSeriesView(origin=f"sweep/{m}", name=m, plot_legend=rrb.PlotLegend(visible=False))
+             for m in main] or [rrb.TimeSeriesView(origin="sweep", name="sweep metrics")]
+    lead = next((k for k in pl.keys if k != pl.config.sweep.chain), pl.keys[0])
+    bp = rrb.Blueprint(rrb.Horizontal(rrb.Grid(*views), rrb.TextDocumentView(origin="summary", name="summary"),
+                                      column_shares=[3, 1]),
+                       rrb.TimePanel(timeline=timeline_name(lead), expanded=False), collapse_panels=True)
+    rec = rr.RecordingStream("spacetime_gait", recording_id=f"{pl.config.name}-sweep-{pl.config.config_hash()[:12]}")
+    rec.save(str(path), default_blueprint=bp)
+    idx = np.arange(len(table), dtype=np.int64)
+    times = {k: np.round(np.array([r[k] for r in table], float) * 1000.0).astype(np.int64) for k in pl.keys}
+    status_ok = np.array([1.0 if r["status"] == "ok" else 0.0 for r in table])
+    for name in [*numeric, "ok"]:
+        vals = status_ok if name == "ok" else _numeric(table, name)
+        keep = np.isfinite(vals)
+        if not np.any(keep):
+            continue
+        entity = f"sweep/{name}"
+        rec.log(entity, rr.SeriesPoints(marker_sizes=[3.0], names=[name]), static=True)
+        indexes = [rr.TimeColumn("point", sequence=idx[keep])]
+        indexes += [rr.TimeColumn(timeline_name(k), sequence=times[k][keep]) for k in pl.keys]
+        rec.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=vals[keep]))
+    n_ok = int(status_ok.sum())
+    lines = [f"# Sweep `{pl.config.name}`", "", pl.config.description, "",
+             f"{len(table)} points ({n_ok} ok), {len(pl.chains)} chains; swept: "
+             + ", ".join(f"`{k}` (timeline `{timeline_name(k)}`, value x 1000)" for k in pl.keys), "",
+             "| status | points |", "| --- | --- |"]
+    for st in sorted({r["status"] for r in table}):
+        lines.append(f"| {st} | {sum(1 for r in table if r['status'] == st)} |")
+    rec.log("summary", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN), static=True)
+    rec.flush()
+    return path
+
+
+MAPS = {  # metric -> (title, colorbar label)
+    "passive/max_multiplier": ("max |Floquet multiplier| of the period-one gait", "max |multiplier| [-], log scale"),
+    "passive/step_period_s": ("step period (paper: stride period)", "step period [s]"),
+    "passive/speed_m_s": ("mean walking speed", "speed [m/s]"),
+    "passive/period_doubling_slope_deg": ("slope of the period-doubling (flip) bifurcation",
+                                          "period-doubling slope [deg]"),
+    "opt/objective": ("optimized objective", "objective"),
+}
+LABELS = {"walker.mass_ratio": "mass ratio μ = m_L / M_H [-]",
+          "walker.mass_distribution": "mass distribution β = d_CM / L [-]",
+          "slope_deg": "slope γ [deg]"}
+
+
+def _facet_label(key: str, v: float) -> str:
+    return f"slope {v:g}°" if key == "slope_deg" else f"{key.rsplit('.', 1)[-1]} = {v:g}"
+
+
+def write_maps(pl: Plan, table: list[dict], folder: Path) -> list[Path]:
+    """PNG maps over the first two swept keys other than the chain key (one panel
+    per value of a third key): colour the metric, hatch points without a gait,
+    and on max |multiplier| draw the |multiplier| = 1 stability boundary."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.colors as mcolors
+    import matplotlib.patches as mpatches
+    import matplotlib.pyplot as plt
+
+    keys = list(pl.keys)
+    chain = pl.config.sweep.chain
+    xy = [k for k in keys if k != chain][:2] if len(keys) > 2 else keys[:2]
+    if len(xy) < 2:
+        xy = keys[:2]
+    rest = [k for k in keys if k not in xy]
+    xs = sorted({r[xy[0]] for r in table})
+    ys = sorted({r[xy[1]] for r in table})
+    facets = sorted({r[rest[0]] for r in table}) if rest else [None]
+    if len(rest) > 1 or len(facets) > 8:
+        return []
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+
+    def edges(v):
+        v = np.asarray(v, float)
+        if len(v) == 1:
+            return np.array([v[0] - 0.5, v[0] + 0.5])
+        mid = 0.5 * (v[1:] + v[:-1])
+        return np.r_[v[0] - (mid[0] - v[0]), mid, v[-1] + (v[-1] - mid[-1])]
+
+    for metric, (title, clabel) in MAPS.items():
+        if not any(isinstance(r.get(metric), float) for r in table):
+            continue
+        per_point = metric != "passive/period_doubling_slope_deg"
+        panels = facets if per_point else facets[:1]
+        grids = []
+        for f in panels:
+            Z = np.full((len(ys), len(xs)), np.nan)
+            for r in table:
+                if f is not None and per_point and r[rest[0]] != f:
+                    continue
+                v = r.get(metric)
+                if isinstance(v, (int, float)) and v is not None and r["status"] != "missing":
+                    Z[ys.index(r[xy[1]]), xs.index(r[xy[0]])] = float(v)
+            grids.append(Z)
+        finite = np.concatenate([g[np.isfinite(g)] for g in grids])
+        if finite.size == 0:
+            continue
+        n = len(panels)
+        fig, axes = plt.subplots(1, n, figsize=(4.3 * n + 1.2, 4.4), squeeze=False, constrained_layout=True)
+        if metric == "passive/max_multiplier":
+            lo, hi = max(float(finite.min()), 1e-3), max(float(finite.max()), 1.0 + 1e-9)
+            norm = mcolors.TwoSlopeNorm(vmin=math.log10(lo), vcenter=0.0, vmax=max(math.log10(hi), 1e-3))
+            cmap, transform = plt.get_cmap("RdBu_r"), np.log10
+        else:
+            norm = mcolors.Normalize(vmin=float(finite.min()), vmax=float(finite.max()))
+            cmap, transform = plt.get_cmap("viridis"), (lambda a: a)
+        cmap = cmap.copy()
+        cmap.set_bad("none")
+        X, Y = edges(xs), edges(ys)
+        for ax, f, Z in zip(axes[0], panels, grids):
+            # Hatched grey underlay: visible only where the metric is missing.
+            ax.pcolormesh(X, Y, np.where(np.isfinite(Z), np.nan, 0.0), cmap=mcolors.ListedColormap(["#d9d9d9"]),
+                          shading="flat", hatch="///", edgecolor="#8c8c8c", linewidth=0.0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mesh = ax.pcolormesh(X, Y, transform(Z), cmap=cmap, norm=norm, shading="flat")
+            if metric == "passive/max_multiplier" and np.any(Z < 1) and np.any(Z > 1):
+                ax.contour(xs, ys, np.log10(Z), levels=[0.0], colors="k", linewidths=1.6)
+            ax.set_xlabel(LABELS.get(xy[0], xy[0]))
+            ax.set_title(_facet_label(rest[0], f) if (f is not None and per_point) else "any slope (per walker)",
+                         fontsize=10)
+            ax.set_xlim(X[0], X[-1])
+            ax.set_ylim(Y[0], Y[-1])
+        axes[0][0].set_ylabel(LABELS.get(xy[1], xy[1]))
+        cb = fig.colorbar(mesh, ax=axes[0].tolist(), shrink=0.9, pad=0.02)
+        cb.set_label(clabel)
+        if metric == "passive/max_multiplier":
+            ticks = [t for t in (0.1, 0.2, 0.3, 0.5, 0.7, 1, 1.5, 2, 3, 5, 10, 20, 50) if lo <= t <= hi]
+            cb.set_ticks([math.log10(t) for t in ticks], labels=[f"{t:g}" for t in ticks])
+        missing_label = "no long-period gait found" if per_point else "no period doubling found in the scanned range"
+        handles = [mpatches.Patch(facecolor="#d9d9d9", hatch="///", edgecolor="#8c8c8c", label=missing_label)]
+        if metric == "passive/max_multiplier":
+            handles += [mpatches.Patch(color=plt.get_cmap("RdBu_r")(0.15), label="stable (|λ| < 1)"),
+                        mpatches.Patch(color=plt.get_cmap("RdBu_r")(0.85), label="unstable (|λ| > 1)"),
+                        plt.Line2D([], [], color="k", lw=1.6, label="|λ| = 1")]
+        fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8, frameon=False)
+        fig.suptitle(f"{pl.config.name}: {title}", fontsize=11)
+        path = folder / f"{metric.split('/', 1)[1]}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def equal_ignoring_timings(a: list[dict], b: list[dict]) -> list[str]:
+    """Differences between two tables apart from timing columns (``*_time_s``)."""
+    diffs = []
+    if len(a) != len(b):
+        return [f"{len(a)} rows against {len(b)}"]
+    for ra, rb in zip(a, b):
+        keys = {k for k in (*ra, *rb) if not k.endswith("_time_s")}
+        for k in sorted(keys):
+            va, vb = ra.get(k), rb.get(k)
+            if va != vb and not (isinstance(va, float) and isinstance(vb, float) and math.isnan(va) and math.isnan(vb)):
+                diffs.append(f"point {ra.get('point')}: {k}: {va!r} != {vb!r}")
+    return diffs
+
+
