@@ -247,7 +247,7 @@ def test_passive_reference_is_a_gait_reference(reference, cycle):
 
 
 def test_open_loop_with_zero_torque_is_the_passive_walk(params, slope, cycle, reference):
-    opts = ReplayOptions(n_steps=1)
+    opts = ReplayOptions(n_steps=1, integrator="Euler")  # the passive default (torque modes: implicitfast)
     a = replay(params, slope, "passive", x0=cycle.state, options=opts)
     b = replay(params, slope, "open_loop", reference=reference, options=opts)
     np.testing.assert_array_equal(a.x, b.x)

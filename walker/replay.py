@@ -106,6 +106,9 @@ _INTEGRATORS = {
     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
 }
+# ReplayOptions.integrator=None: the fastest that meets the passive figures, and
+# for torques the one that integrates the PD damping implicitly (see ReplayOptions).
+DEFAULT_INTEGRATORS: dict[str, str] = {"passive": "Euler", "open_loop": "implicitfast", "tracking": "implicitfast"}
 _STATE_SIG = mujoco.mjtState.mjSTATE_INTEGRATION
 _WARNINGS = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNING"]
 _FOOT_CONTYPE, _FOOT_CONAFFINITY = 2, 1  # feet touch the floor only (see the MJCF)
@@ -186,14 +189,19 @@ class ReplayOptions:
     Attributes:
         timestep: MuJoCo timestep [s]; the stiff contact is unstable at >= 5e-4.
         n_steps: foot strikes to replay (>= 1).
-        integrator: "Euler" (default), "implicitfast", "implicit" or "RK4". At
-            timestep 1e-4 the passive walks at 1/3/4 deg meet the issue's figures
-            with Euler as with RK4 (step period within 0.005%, strike angle within
-            0.04 deg, post-impact rates within 1.3%; benchmarks/bench_mujoco.py),
-            and Euler is ~4x faster (RK4 evaluates the forces four times a step)
-            and ~7% faster than implicitfast; only Euler reaches 15x real time
-            here. RK4 remains the accurate choice for the contact-free swing alone
-            (1e-8 against 2.5e-4 rad for Euler over one step).
+        integrator: "Euler", "implicitfast", "implicit", "RK4", or None (default):
+            Euler in passive mode, implicitfast in open_loop and tracking (and Euler
+            for build_model and swing_phase). Measured at timestep 1e-4
+            (benchmarks/bench_mujoco.py): the passive walks at 1/3/4 deg meet the
+            issue's figures with Euler as with RK4 (step period within 0.005%,
+            strike angle within 0.04 deg, post-impact rates within 1.7%), Euler is
+            ~4x faster than RK4 (four force evaluations a step) and ~7% faster
+            than implicitfast, the only one to reach 15x real time here. With
+            torques, implicitfast integrates the PD damping implicitly: on the 2 deg
+            uphill gait the feedback-torque fraction is 0.02 with implicitfast,
+            0.28 with RK4 and 0.57 with Euler (the same RMS angle error). RK4 is the
+            accurate choice for the contact-free swing alone (1e-8 against 2.5e-4
+            rad for Euler over one step).
         contact: "contact" (feet on the floor; the primary cross-check) or "pinned"
             (stance foot held by an equality constraint, no contact).
         kp: (ankle on θ_S, hip on θ_N - θ_S) PD stiffness [N m/rad], tracking only.
@@ -219,7 +227,7 @@ class ReplayOptions:
 
     timestep: float = 1e-4
     n_steps: int = 50
-    integrator: str = "Euler"
+    integrator: str | None = None
     contact: str = "contact"
     kp: tuple[float, float] = (400.0, 100.0)
     kd: tuple[float, float] = (60.0, 10.0)
@@ -238,7 +246,7 @@ class ReplayOptions:
             raise ValueError(f"ReplayOptions.timestep must be in (0, 0.01] s, got {self.timestep!r}")
         if int(self.n_steps) != self.n_steps or self.n_steps < 1:
             raise ValueError(f"ReplayOptions.n_steps must be an integer >= 1, got {self.n_steps!r}")
-        if self.integrator not in _INTEGRATORS:
+        if self.integrator is not None and self.integrator not in _INTEGRATORS:
             raise ValueError(f"ReplayOptions.integrator must be one of {sorted(_INTEGRATORS)}, got {self.integrator!r}")
         if self.contact not in CONTACTS:
             raise ValueError(f"ReplayOptions.contact must be one of {CONTACTS}, got {self.contact!r}")
@@ -388,7 +396,7 @@ def build_model(params: WalkerParams, slope: float, options: ReplayOptions | Non
     L, r = params.leg_length, opts.foot_radius
     g = params.gravity
     spec.option.timestep = opts.timestep
-    spec.option.integrator = _INTEGRATORS[opts.integrator]
+    spec.option.integrator = _INTEGRATORS[_integrator(opts)]
     spec.option.gravity = [g * math.sin(slope), 0.0, -g * math.cos(slope)]
     spec.body("hip").mass = params.hip_mass
     for leg in (0, 1):
@@ -419,7 +427,7 @@ def verify_model(m: mujoco.MjModel, params: WalkerParams, slope: float, options:
         ("nq", m.nq, 4),
         ("nv", m.nv, 4),
         ("opt.timestep [s]", m.opt.timestep, opts.timestep),
-        ("opt.integrator", int(m.opt.integrator), int(_INTEGRATORS[opts.integrator])),
+        ("opt.integrator", int(m.opt.integrator), int(_INTEGRATORS[_integrator(opts)])),
         ("opt.gravity [m/s^2]", m.opt.gravity, [g * math.sin(slope), 0.0, -g * math.cos(slope)]),
         ("body hip mass [kg]", m.body("hip").mass[0], params.hip_mass),
         # qpos of the slides is then the hip's world position
@@ -594,6 +602,10 @@ def _captured_warnings() -> Iterator[list[str]]:
         mujoco.set_mju_user_warning(previous)
 
 
+def _integrator(opts: ReplayOptions, mode: str = "passive") -> str:
+    return opts.integrator or DEFAULT_INTEGRATORS[mode]
+
+
 def _disable_unused(m: mujoco.MjModel, mode: str, contact: str) -> None:
     """Switch off what the walker does not use in this mode (results are bit for bit
     the same, steps ~10% faster): _UNUSED always, the actuators in passive mode
@@ -649,6 +661,7 @@ def replay(
             raise ValueError("give x0 or a reference")
         x0 = reference.sample(0.0)[0]
     x0 = _check_x(x0, "x0")
+    opts = replace(opts, integrator=_integrator(opts, mode))
     with _captured_warnings() as texts:
         return _run(params, slope, mode, x0, reference, opts, texts)
 
