@@ -116,3 +116,10 @@ def test_slope_sweep_trends_and_period_doubling(params):
     gamma = pd - np.deg2rad(0.5)
     sim = simulate(params, gamma, find_limit_cycle(params, gamma).state + 1e-4, 100)
     assert sim.ok and classify_gait(sim.post_impact_states) == "period-1"
+
+
+def test_a_walker_without_a_long_gait_gets_a_clear_error_not_a_crash():
+    """Regression: mu = 1.03, beta = 0.2 at 3.5 deg once raised a brentq ValueError from
+    the strike search (re-integration round-off at a bracket end)."""
+    with pytest.raises(NoLimitCycleError, match="cycles found"):
+        find_limit_cycle(WalkerParams(mass_ratio=1.03, mass_distribution=0.2), np.deg2rad(3.5))

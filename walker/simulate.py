@@ -265,7 +265,17 @@ def _root(
             tau -= step
             if abs(step) < 1e-14:
                 return tau
-    return brentq(fun, lo, hi, xtol=1e-14, rtol=1e-15, maxiter=200)
+    return _safe_brentq(fun, lo, hi, xtol=1e-14)
+
+
+def _safe_brentq(fun: Callable[[float], float], lo: float, hi: float, xtol: float) -> float:
+    """Brent's method on [lo, hi]. The bracket's signs come from samples of one
+    integration and the function from re-integrations, which can differ by
+    round-off at an end; then the end with the smaller |fun| is the root."""
+    f_lo, f_hi = fun(lo), fun(hi)
+    if f_lo == 0.0 or f_hi == 0.0 or (f_lo > 0.0) == (f_hi > 0.0):
+        return lo if abs(f_lo) <= abs(f_hi) else hi
+    return brentq(fun, lo, hi, xtol=xtol, rtol=1e-15, maxiter=200)
 
 
 def _strike_in_interval(
@@ -293,7 +303,9 @@ def _strike_in_interval(
         e_b = strike(x_b, p)
         if p[4] == p[7] and abs(theta_s_pass) > 0.03 and (theta_s_pass > 0.0) == (e_b > 0.0):
             return None
-        passing = brentq(lambda tau: ahead(flow(tau), p), 0.0, span, xtol=1e-13, maxiter=200)
+        passing = _safe_brentq(lambda tau: ahead(flow(tau), p), 0.0, span, xtol=1e-13)
+        if passing >= span:  # the feet pass at the very end: the next interval decides
+            return None
         lo = passing + min(1e-9 * span + 1e-12, 0.5 * (span - passing))
         e_lo = strike(flow(lo), p)
     else:
