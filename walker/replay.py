@@ -340,7 +340,8 @@ class ReplayResult:
         steps_completed; step_period_s (mean); theta_s_deg (mean post-impact stance
         angle); rms_error_deg (both angles against the reference, NaN without one);
         post_impact_rate_error (max relative, see rate_errors); foot_slip_m (max);
-        feedback_torque_fraction (RMS u_fb / RMS u_ff, NaN when u_ff is zero);
+        feedback_torque_fraction (RMS u_fb / RMS u_ff, NaN when RMS u_ff < 1e-6 N m);
+        feedback_torque_rms_nm, feedforward_torque_rms_nm [N m];
         fall_time_s (NaN when completed); status; reason.
         """
         prefix = f"mujoco/{self.mode}/" if prefix is None else prefix
@@ -355,7 +356,11 @@ class ReplayResult:
             "rms_error_deg": float(np.rad2deg(np.sqrt(np.mean(err**2)))) if np.all(np.isfinite(err)) else math.nan,
             "post_impact_rate_error": float(np.max(self.rate_errors)) if n else math.nan,
             "foot_slip_m": float(np.max(self.step_slip)),
-            "feedback_torque_fraction": fb / ff if ff > 0.0 else math.nan,
+            # A torque-free reference (a passive gait, or an optimum with |u| ~ 1e-11)
+            # makes the ratio meaningless noise: it is NaN below 1 uN m.
+            "feedback_torque_fraction": fb / ff if ff > 1e-6 else math.nan,
+            "feedback_torque_rms_nm": fb,
+            "feedforward_torque_rms_nm": ff,
             "fall_time_s": self.fall_time,
             "status": self.status,
             "reason": self.reason,
