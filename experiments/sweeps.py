@@ -42,6 +42,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import csv
+import dataclasses
 import hashlib
 import json
 import logging
@@ -58,10 +59,9 @@ from typing import Any
 
 import numpy as np
 
-from experiments.config import ExperimentConfig, dump_yaml
+from experiments.config import ExperimentConfig, SweepSection, dump_yaml
 from experiments.pipeline import (
     _clean,
-    _sweep_configs,
     gait_options,
     params_of,
     passive_metrics,
@@ -147,6 +147,9 @@ def _passive(point: Point, warm: dict | None) -> tuple[str, str, dict, dict | No
                                      step_period_guess=float(warm["step_period"]))
         except (NoLimitCycleError, RuntimeError):
             cycle = None
+        except Exception as err:  # a bug below walker's API; the cold search still decides the point
+            m["passive/warm_start_error"] = f"{type(err).__name__}: {err}"
+            cycle = None
         if cycle is not None and cycle.gait != cfg.passive.gait:
             cycle = None
         m["passive/warm_started"] = cycle is not None
@@ -202,19 +205,40 @@ def compute_point(point: Point, stages: tuple[str, ...], warm: dict | None = Non
     return record, (sol if sol is not None and sol.success else opt_warm)
 
 
-def _period_doubling(point: Point, lo: float, hi: float, step: float) -> tuple[float, str]:
-    """Slope [rad] where the long gait's multiplier passes -1 (NaN and why if not
-    found): continuation up the slope from lo in ``step``, then bisection."""
+def _flip_margin_of(metrics: dict) -> float:
+    """min over real multipliers of (lambda + 1), from a point record's metrics."""
+    real = [metrics[f"passive/multiplier_{i}_re"] for i in range(4)
+            if abs(metrics[f"passive/multiplier_{i}_im"]) < 1e-9]
+    return min(real) + 1.0 if real else math.inf
+
+
+def _period_doubling(point: Point, lo: float, hi: float, step: float, known: list[Record]) -> tuple[float, str]:
+    """Slope [rad] in [lo, hi] where the long gait's multiplier passes -1 (NaN and
+    why if not found). The chain's own long-gait points (``known``, by slope)
+    bracket the flip where they can; between the bracket's ends the gait is
+    continued in ``step`` and the flip is then bisected (``period_doubling_slope``).
+    Everything comes from the records, so a resumed chain gives the same slope."""
     params = params_of(point.config)
-    slopes = [*np.arange(lo, hi, step), hi]
+    pts = sorted((r["config_slope"], _flip_margin_of(r["metrics"]), r["warm"]) for r in known
+                 if lo <= r["config_slope"] <= hi and r["metrics"].get("passive/gait") == "long")
+    first_flip = next((k for k, (_, margin, _) in enumerate(pts) if margin <= 0), None)
+    start, warm, stop = lo, None, hi
+    if first_flip is None and pts:
+        start, _, warm = pts[-1]
+    elif first_flip is not None:
+        stop = pts[first_flip][0]
+        if first_flip > 0:
+            start, _, warm = pts[first_flip - 1]
+    slopes = [*np.arange(start, stop, step), stop]
     prev = None
     for s in slopes:
         lc = None
-        if prev is not None:
+        guess = prev if prev is not None else (np.asarray(warm["state"]) if warm else None)
+        if guess is not None:
             try:
-                lc = find_limit_cycle(params, s, guess=prev)
+                lc = find_limit_cycle(params, s, guess=guess, step_period_guess=None if prev else warm["step_period"])
                 lc = lc if lc.gait == "long" else None
-            except (NoLimitCycleError, RuntimeError):
+            except (NoLimitCycleError, RuntimeError, ValueError):
                 lc = None
         if lc is None:
             try:
@@ -254,7 +278,10 @@ def run_chain(job: ChainJob, on_record: Callable[[Record], None] | None = None) 
     if job.period_doubling is not None and (job.key not in done or done[job.key]["status"] != "ok"):
         t0 = time.perf_counter()
         try:
-            pd, why = _period_doubling(job.points[0], *job.period_doubling)
+            by_name = {**done, **{r["name"]: r for r in out}}
+            known = [{**by_name[p.name], "config_slope": p.config.slope_rad} for p in job.points
+                     if by_name.get(p.name, {}).get("status") == "ok"]
+            pd, why = _period_doubling(job.points[0], *job.period_doubling, known)
             metrics = {"passive/period_doubling_slope_deg": _clean(math.degrees(pd))}
             if why:
                 metrics["passive/period_doubling_reason"] = why
@@ -297,7 +324,8 @@ def plan(cfg: ExperimentConfig) -> Plan:
         raise ValueError(f"{cfg.name}: the config has no sweep section (sweep.axes is empty)")
     keys = tuple(a.key for a in cfg.sweep.axes)
     rows = cfg.sweep.rows()
-    configs = _sweep_configs(cfg, keys, np.array(rows, dtype=float).reshape(-1, len(keys)))
+    base = dataclasses.replace(cfg, sweep=SweepSection())
+    configs = [_with_values(base, keys, row) for row in rows]
     chain_of: dict[tuple, int] = {}
     raw = []
     for i, (row, pc) in enumerate(zip(rows, configs)):
@@ -311,6 +339,23 @@ def plan(cfg: ExperimentConfig) -> Plan:
         for c, ch in enumerate(chains)
     )
     return Plan(cfg, keys, tuple(raw), chains, chain_keys)
+
+
+def _with_values(cfg: ExperimentConfig, keys: tuple[str, ...], row: tuple[float, ...]) -> ExperimentConfig:
+    """The config with each dotted key set. Every sweep value was validated when the
+    config was loaded (config._check_semantics), so this only rebuilds the frozen
+    tree (config.with_value would re-validate the whole config: 40 ms a point)."""
+
+    def put(node, parts, value):
+        if len(parts) == 1:
+            old = getattr(node, parts[0])
+            value = int(value) if isinstance(old, int) and float(value).is_integer() else float(value)
+            return dataclasses.replace(node, **{parts[0]: value})
+        return dataclasses.replace(node, **{parts[0]: put(getattr(node, parts[0]), parts[1:], value)})
+
+    for key, v in zip(keys, row):
+        cfg = put(cfg, key.split("."), v)
+    return cfg
 
 
 def default_sweep_dir(cfg: ExperimentConfig, root: str | Path = "runs") -> Path:
@@ -718,6 +763,8 @@ def write_maps(pl: Plan, table: list[dict], folder: Path) -> list[Path]:
                 if isinstance(v, (int, float)) and v is not None and r["status"] != "missing":
                     Z[ys.index(r[xy[1]]), xs.index(r[xy[0]])] = float(v)
             grids.append(Z)
+        early_cells = {(xs.index(r[xy[0]]), ys.index(r[xy[1]])) for r in table
+                       if str(r.get("passive/period_doubling_reason", "")).startswith("already")}
         finite = np.concatenate([g[np.isfinite(g)] for g in grids])
         if finite.size == 0:
             continue
@@ -731,18 +778,23 @@ def write_maps(pl: Plan, table: list[dict], folder: Path) -> list[Path]:
             norm = mcolors.Normalize(vmin=float(finite.min()), vmax=float(finite.max()))
             cmap, transform = plt.get_cmap("viridis"), (lambda a: a)
         cmap = cmap.copy()
-        cmap.set_bad("none")
+        cmap = cmap.with_extremes(bad="none")
         X, Y = edges(xs), edges(ys)
         for ax, f, Z in zip(axes[0], panels, grids):
-            # Hatched grey underlay: visible only where the metric is missing.
-            ax.pcolormesh(X, Y, np.where(np.isfinite(Z), np.nan, 0.0), cmap=mcolors.ListedColormap(["#d9d9d9"]),
-                          shading="flat", hatch="///", edgecolor="#8c8c8c", linewidth=0.0)
+            # Cells without a value: hatched, light grey (no gait / lost without a
+            # flip) or dark grey (already period-doubled at the start of the scan).
+            for iy, ix in zip(*np.nonzero(~np.isfinite(Z))):
+                early = not per_point and (ix, iy) in early_cells
+                ax.add_patch(mpatches.Rectangle((X[ix], Y[iy]), X[ix + 1] - X[ix], Y[iy + 1] - Y[iy],
+                                                facecolor="#7f7f7f" if early else "#e0e0e0", edgecolor="#8c8c8c",
+                                                hatch=None if early else "///", linewidth=0.0))
             with np.errstate(invalid="ignore", divide="ignore"):
                 mesh = ax.pcolormesh(X, Y, transform(Z), cmap=cmap, norm=norm, shading="flat")
             if metric == "passive/max_multiplier" and np.any(Z < 1) and np.any(Z > 1):
                 ax.contour(xs, ys, np.log10(Z), levels=[0.0], colors="k", linewidths=1.6)
             ax.set_xlabel(LABELS.get(xy[0], xy[0]))
-            ax.set_title(_facet_label(rest[0], f) if (f is not None and per_point) else "any slope (per walker)",
+            ax.set_title(_facet_label(rest[0], f) if (f is not None and per_point)
+                         else "per walker, scanned up the slope",
                          fontsize=10)
             ax.set_xlim(X[0], X[-1])
             ax.set_ylim(Y[0], Y[-1])
@@ -752,8 +804,11 @@ def write_maps(pl: Plan, table: list[dict], folder: Path) -> list[Path]:
         if metric == "passive/max_multiplier":
             ticks = [t for t in (0.1, 0.2, 0.3, 0.5, 0.7, 1, 1.5, 2, 3, 5, 10, 20, 50) if lo <= t <= hi]
             cb.set_ticks([math.log10(t) for t in ticks], labels=[f"{t:g}" for t in ticks])
-        missing_label = "no long-period gait found" if per_point else "no period doubling found in the scanned range"
-        handles = [mpatches.Patch(facecolor="#d9d9d9", hatch="///", edgecolor="#8c8c8c", label=missing_label)]
+        missing_label = "no long-period gait found" if per_point else "gait lost (or none) without a period doubling"
+        handles = [mpatches.Patch(facecolor="#e0e0e0", hatch="///", edgecolor="#8c8c8c", label=missing_label)]
+        if not per_point and early_cells:
+            lo_deg = pl.config.sweep.period_doubling_deg[0] if pl.config.sweep.period_doubling_deg else 0
+            handles.append(mpatches.Patch(facecolor="#7f7f7f", label=f"already period-doubled at {lo_deg:g}°"))
         if metric == "passive/max_multiplier":
             handles += [mpatches.Patch(color=plt.get_cmap("RdBu_r")(0.15), label="stable (|λ| < 1)"),
                         mpatches.Patch(color=plt.get_cmap("RdBu_r")(0.85), label="unstable (|λ| > 1)"),
