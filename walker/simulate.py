@@ -346,6 +346,23 @@ def _scan(times: np.ndarray, states: np.ndarray, flow_from, p: np.ndarray, passi
     return None
 
 
+def _collect(ts: list, xs: list, times: np.ndarray, states: np.ndarray, hit):
+    """Append a scanned segment's samples up to its event; the step's outcome
+    (times, states, strike time, pre-impact state, bad) if the step ended in it."""
+    if hit is None:
+        ts.append(times[1:])
+        xs.append(states[1:])
+        return None
+    k, tau, out = hit
+    if tau is None:  # abnormal sample: stop there
+        ts.append(times[1 : k + 1])
+        xs.append(states[1 : k + 1])
+        return np.concatenate(ts), np.vstack(xs), None, None, out
+    ts.append(np.r_[times[1 : k + 1], times[k] + tau])
+    xs.append(np.vstack([states[1 : k + 1], out]))
+    return np.concatenate(ts), np.vstack(xs), times[k] + tau, out, None
+
+
 def _step_casadi(x0: np.ndarray, p: np.ndarray, max_time: float, chunk: float, opts: SimulationOptions):
     """One swing phase with CVODES. Returns (times, states, strike_time, x_minus, bad)."""
     grid_flow, end_flow = _casadi_flows(opts.rtol, opts.atol)
@@ -357,17 +374,9 @@ def _step_casadi(x0: np.ndarray, p: np.ndarray, max_time: float, chunk: float, o
         times = np.r_[t_start, t_start + duration * np.arange(1, _GRID_POINTS + 1) / _GRID_POINTS]
         states = np.vstack([x_start, X])
         hit = _scan(times, states, lambda k, states=states: lambda dt: end_flow(states[k], dt, p), p, True, x0[THETA_S])
-        if hit is not None:
-            k, tau, out = hit
-            if tau is None:
-                ts.append(times[1 : k + 1])
-                xs.append(states[1 : k + 1])
-                return np.concatenate(ts), np.vstack(xs), None, None, out
-            ts.append(np.r_[times[1 : k + 1], times[k] + tau])
-            xs.append(np.vstack([states[1 : k + 1], out]))
-            return np.concatenate(ts), np.vstack(xs), times[k] + tau, out, None
-        ts.append(times[1:])
-        xs.append(states[1:])
+        done = _collect(ts, xs, times, states, hit)
+        if done is not None:
+            return done
         t_start, x_start = times[-1], states[-1].copy()
     return np.concatenate(ts), np.vstack(xs), None, None, ("fell", f"no foot strike within {max_time:.3g} s")
 
@@ -400,17 +409,9 @@ def _step_schedule(x0: np.ndarray, p: np.ndarray, max_time: float, torque: Piece
             return lambda dt: end_flow(states[j], dt, s0 + (times[j] - t_start), c, p)
 
         hit = _scan(times, states, flow_from, p, False, x0[THETA_S])
-        if hit is not None:
-            j, tau, out = hit
-            if tau is None:
-                ts.append(times[1 : j + 1])
-                xs.append(states[1 : j + 1])
-                return np.concatenate(ts), np.vstack(xs), None, None, out
-            ts.append(np.r_[times[1 : j + 1], times[j] + tau])
-            xs.append(np.vstack([states[1 : j + 1], out]))
-            return np.concatenate(ts), np.vstack(xs), times[j] + tau, out, None
-        ts.append(times[1:])
-        xs.append(states[1:])
+        done = _collect(ts, xs, times, states, hit)
+        if done is not None:
+            return done
         x_start = states[-1].copy()
     return np.concatenate(ts), np.vstack(xs), None, None, ("fell", f"no foot strike within {max_time:.3g} s")
 
@@ -444,17 +445,9 @@ def _step_scipy(
         hit = _scan(
             times, states, lambda k, times=times, sol=sol: lambda dt: sol.sol(times[k] + dt), p, False, x0[THETA_S]
         )
-        if hit is not None:
-            k, tau, out = hit
-            if tau is None:
-                ts.append(times[1 : k + 1])
-                xs.append(states[1 : k + 1])
-                return np.concatenate(ts), np.vstack(xs), None, None, out
-            ts.append(np.r_[times[1 : k + 1], times[k] + tau])
-            xs.append(np.vstack([states[1 : k + 1], out]))
-            return np.concatenate(ts), np.vstack(xs), times[k] + tau, out, None
-        ts.append(times[1:])
-        xs.append(states[1:])
+        done = _collect(ts, xs, times, states, hit)
+        if done is not None:
+            return done
         t_start, x_start = t_end, states[-1].copy()
     return np.concatenate(ts), np.vstack(xs), None, None, ("fell", f"no foot strike within {max_time:.3g} s")
 
