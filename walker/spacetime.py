@@ -986,7 +986,3 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5)
         reason="; ".join(reasons),
     )
 
-
-def with_options(sol: GaitSolution, **changes) -> GaitOptions:
-    """Options of a solution with some fields changed (for continuation)."""
-    return replace(sol.options, **changes)
