@@ -79,6 +79,20 @@ def test_default_search_finds_the_long_gait_for_many_walkers():
         np.testing.assert_allclose(sim.post_impact_states[1], lc.state, atol=1e-9)
 
 
+def test_cold_search_falls_back_to_slope_continuation():
+    """mu = 1, beta = 0.5 at 4 deg: no linearized trial converges to the long gait
+    directly; the fallback continues it from a shallow slope, and agrees with an
+    explicit slope continuation."""
+    p = WalkerParams(mass_ratio=1.0, mass_distribution=0.5)
+    lc = find_limit_cycle(p, np.deg2rad(4.0))
+    sweep = continue_slope(p, np.deg2rad(np.linspace(1.0, 4.0, 7)), locate_period_doubling=False)
+    assert lc.gait == "long"
+    assert lc.step_period == pytest.approx(sweep.step_period[-1], abs=1e-9)
+    np.testing.assert_allclose(
+        lc.state[[0, 2, 3]], [sweep.step_angle[-1], sweep.rate_stance[-1], sweep.rate_swing[-1]], atol=1e-9
+    )
+
+
 def test_continuation_guess_and_clear_errors(params, slope, cycle):
     nxt = find_limit_cycle(params, slope + np.deg2rad(0.1), guess=cycle)
     assert nxt.newton_iterations <= 5

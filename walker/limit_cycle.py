@@ -346,21 +346,16 @@ def find_limit_cycle(
         factors = (1.2, 1.1, 1.3, 1.45, 1.6, 0.9, 0.8, 0.7) if gait == "long" else (0.9, 0.8, 0.7, 1.1, 1.2, 1.3)
         candidates = _linear_guesses(params, slope, factors)
     seen: list[str] = []
-    for z0 in candidates:
-        z, iters, norm, J = _newton(z0, p, t_max)
-        if norm >= 1e-9 or J is None:
-            continue
-        kind = _classify(params, slope, z)
-        seen.append(kind)
-        if kind == gait or (guess is not None and kind in ("long", "short")):
-            break
-    else:
+    hit = _first_gait(params, slope, candidates, p, t_max, gait, guess is not None, seen)
+    if hit is None and guess is None and gait == "long":
+        hit = _continuation_search(params, slope, t_max, seen)
+    if hit is None:
         found = ", ".join(sorted(set(seen))) or "none"
         raise NoLimitCycleError(
             f"no {gait}-period passive gait found for {params} at slope {math.degrees(slope):.4g} deg "
             f"(cycles found: {found})"
         )
-    gait = kind
+    z, iters, norm, J, gait = hit
     state = np.array([z[0], -z[0], z[1], z[2]])
     return LimitCycle(
         state=state,
@@ -373,6 +368,42 @@ def find_limit_cycle(
         newton_iterations=iters,
         residual=norm,
     )
+
+
+def _first_gait(params, slope, candidates, p, t_max, gait, any_gait, seen):
+    """Newton from each candidate in turn; (z, iterations, residual, dP/dx, kind) of
+    the first valid gait of the requested kind (any valid kind if any_gait), else None."""
+    for z0 in candidates:
+        z, iters, norm, J = _newton(z0, p, t_max)
+        if norm >= 1e-9 or J is None:
+            continue
+        kind = _classify(params, slope, z)
+        seen.append(kind)
+        if kind == gait or (any_gait and kind in ("long", "short")):
+            return z, iters, norm, J, kind
+    return None
+
+
+def _continuation_search(params: WalkerParams, slope: float, t_max: float, seen: list[str]):
+    """Fallback of the cold search: the long gait at a shallow slope, where the
+    linearized guesses are good, continued in slope up to the target (the
+    long-period gait branch grows out of the upright posture as the slope
+    goes to zero, Garcia et al. 1998)."""
+    factors = (1.2, 1.1, 1.3, 1.45, 1.6, 0.9, 0.8, 0.7)
+    previous = None
+    for s in np.linspace(slope / 8.0, slope, 8):
+        p = params.vector(s)
+        if previous is None:
+            hit = _first_gait(params, s, _linear_guesses(params, s, factors), p, t_max, "long", False, [])
+        else:
+            hit = _first_gait(params, s, [previous], p, t_max, "long", False, [])
+        if hit is None:
+            if previous is not None:
+                seen.append("lost in slope continuation")
+                return None
+            continue
+        previous = hit[0]
+    return hit
 
 
 def _classify(params: WalkerParams, slope: float, z: np.ndarray) -> str:
