@@ -132,8 +132,12 @@ def test_slope_sweep_trends_and_period_doubling(params):
     assert sim.ok and classify_gait(sim.post_impact_states) == "period-1"
 
 
-def test_a_walker_without_a_long_gait_gets_a_clear_error_not_a_crash():
-    """Regression: mu = 1.03, beta = 0.2 at 3.5 deg once raised a brentq ValueError from
-    the strike search (re-integration round-off at a bracket end)."""
-    with pytest.raises(NoLimitCycleError, match="cycles found"):
-        find_limit_cycle(WalkerParams(mass_ratio=1.03, mass_distribution=0.2), np.deg2rad(3.5))
+def test_strike_search_round_off_regression():
+    """mu = 1.03, beta = 0.2 at 3.5 deg once raised a brentq ValueError from the
+    strike search (re-integration round-off at a bracket end). Now its long gait is
+    found (by the slope-continuation fallback) and is a valid first strike."""
+    p = WalkerParams(mass_ratio=1.03, mass_distribution=0.2)
+    lc = find_limit_cycle(p, np.deg2rad(3.5))
+    sim = simulate(p, np.deg2rad(3.5), lc.state, 1)
+    assert lc.gait == "long" and sim.ok
+    assert sim.strike_times[0] == pytest.approx(lc.step_period, abs=1e-8)
