@@ -96,7 +96,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("-o", "--output", metavar="FILE", help="default tests/baselines/<config name>.json")
     b.add_argument("--reset-tolerances", action="store_true", help="replace kept tolerances by the defaults")
 
-    sub.add_parser("keys", help="print every config key with its default, unit and meaning")
+    k = sub.add_parser("keys", help="print every config key with its default, unit and meaning")
+    k.add_argument("--markdown", action="store_true", help="as the README's markdown table")
     rp.add_parser(sub)
     return ap
 
@@ -121,7 +122,22 @@ def cmd_list() -> int:
     return EXIT_OK
 
 
-def cmd_keys() -> int:
+def markdown_reference() -> str:
+    """The config reference as the README's markdown table."""
+    lines = ["| key | default | unit | meaning |", "| --- | --- | --- | --- |"]
+    for key, default, unit, doc in reference():
+        doc = doc.replace("|", "&#124;")
+        if not default and not unit:
+            lines.append(f"| **{key}** | | | {doc} |")
+        else:
+            lines.append(f"| `{key}` | `{default}` | {unit} | {doc} |")
+    return "\n".join(lines)
+
+
+def cmd_keys(markdown: bool = False) -> int:
+    if markdown:
+        print(markdown_reference())
+        return EXIT_OK
     for key, default, unit, doc in reference():
         if not default and not unit:
             print(f"\n{key}: {doc}")
@@ -251,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "baseline":
             return cmd_baseline(args)
         if args.command == "keys":
-            return cmd_keys()
+            return cmd_keys(args.markdown)
         if args.command == "reproduce":
             return rp.cmd_reproduce(args)
     except ConfigError as err:

@@ -123,3 +123,11 @@ def test_check_and_baseline_bad_input(capsys, tmp_path):
     (tmp_path / "run").mkdir()
     code, _, err = run_cli(capsys, "check", str(tmp_path / "run"))
     assert code == 2 and "no metrics.json" in err
+
+
+def test_readme_config_reference_is_current():
+    """The README's config table is `python -m experiments keys --markdown`."""
+    from experiments.cli import markdown_reference
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    assert markdown_reference() in readme
