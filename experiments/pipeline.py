@@ -287,7 +287,7 @@ def _run_validation(cfg: ExperimentConfig, sol, metrics: Metrics):
 
 
 def _run_replay(cfg: ExperimentConfig, params: WalkerParams, mode: str, passive: PassiveResult | None,
-                opt: OptimizationResult | None, metrics: Metrics):
+                opt: OptimizationResult | None, metrics: Metrics, progress: bool = False):
     from walker import replay as rp
 
     kwargs: dict[str, Any] = {"timestep": cfg.mujoco.timestep_s, "n_steps": cfg.mujoco.steps,
@@ -307,7 +307,9 @@ def _run_replay(cfg: ExperimentConfig, params: WalkerParams, mode: str, passive:
             return Stage("skipped", "no optimized gait to replay"), None, None
         reference = opt.solution
         x0 = np.asarray(opt.solution.x[0])
-    res = rp.replay(params, cfg.slope_rad, mode, x0=x0, reference=reference, options=options)
+    with tqdm(total=options.n_steps, desc=f"mujoco {mode}", unit="step", disable=not progress, leave=False) as bar:
+        res = rp.replay(params, cfg.slope_rad, mode, x0=x0, reference=reference, options=options,
+                        on_step=lambda n: bar.update(n - bar.n))
     m = res.metrics()
     if not m.get(f"mujoco/{mode}/reason"):
         m.pop(f"mujoco/{mode}/reason", None)
@@ -468,9 +470,10 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
                 stages[name], val = out
         elif name.startswith("mujoco/"):
             mode = name.split("/", 1)[1]
-            out = _guarded(
-                name, lambda mode=mode, pa=passive, op=opt: _run_replay(cfg, params, mode, pa, op, metrics), stages
-            )
+            def replay_stage(mode=mode, pa=passive, op=opt):
+                return _run_replay(cfg, params, mode, pa, op, metrics, progress)
+
+            out = _guarded(name, replay_stage, stages)
             if out:
                 stages[name], res, ref = out
                 if res is not None:

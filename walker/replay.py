@@ -82,7 +82,7 @@ MuJoCo neither prints them nor writes MUJOCO_LOG.TXT; the first one is in the re
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from typing import Protocol, runtime_checkable
@@ -636,6 +636,7 @@ def replay(
     x0: np.ndarray | None = None,
     reference: GaitReference | None = None,
     options: ReplayOptions | None = None,
+    on_step: Callable[[int], None] | None = None,
 ) -> ReplayResult:
     """Replay a gait in MuJoCo for up to ``options.n_steps`` foot strikes.
 
@@ -649,6 +650,8 @@ def replay(
         reference: GaitReference; required for open_loop and tracking, optional for
             passive (then only the error against it is logged).
         options: ReplayOptions.
+        on_step: called with the number of strikes so far after each strike (for a
+            progress bar at the I/O edge).
 
     Returns:
         ReplayResult. Falls, slips, MuJoCo warnings and NaNs are reported in its
@@ -668,7 +671,7 @@ def replay(
     x0 = _check_x(x0, "x0")
     opts = replace(opts, integrator=_integrator(opts, mode))
     with _captured_warnings() as texts:
-        return _run(params, slope, mode, x0, reference, opts, texts)
+        return _run(params, slope, mode, x0, reference, opts, texts, on_step)
 
 
 def _run(
@@ -679,6 +682,7 @@ def _run(
     reference: GaitReference | None,
     opts: ReplayOptions,
     texts: list[str],
+    on_step: Callable[[int], None] | None = None,
 ) -> ReplayResult:
     """The replay loop (see ``replay``); MuJoCo's warning texts arrive in ``texts``."""
     w = _Walker(build_model(params, slope, opts), opts)
@@ -827,6 +831,8 @@ def _run(
                 pending_post = False
             x_minus = w.state(stance)
             strikes.append(d.time)
+            if on_step is not None:
+                on_step(len(strikes))
             pre.append(x_minus)
             analytic.append(impact(x_minus, p))
             slips.append(slip_max)
