@@ -5,10 +5,12 @@ nothing here touches files, YAML or Rerun.
 """
 
 from walker.limit_cycle import LimitCycle, NoLimitCycleError, SlopeSweep, continue_slope, find_limit_cycle
-from walker.params import WalkerParams
+from walker.params import AsymmetricWalkerParams, LegParams, WalkerParams
 from walker.simulate import SimulationOptions, SimulationResult, simulate
 
 __all__ = [
+    "AsymmetricWalkerParams",
+    "LegParams",
     "LimitCycle",
     "NoLimitCycleError",
     "SimulationOptions",

@@ -89,3 +89,138 @@ class WalkerParams:
         """Parameter vector (N_PARAMS,) in the PARAM_NAMES layout, for slope [rad]."""
         leg = (self.leg_mass, self.leg_length, self.mass_distribution)
         return np.array([self.hip_mass, self.gravity, float(slope), *leg, *leg])
+
+    def as_asymmetric(self) -> AsymmetricWalkerParams:
+        """The same walker as an AsymmetricWalkerParams with two equal legs."""
+        return AsymmetricWalkerParams.from_symmetric(self)
+
+
+LEGS: tuple[str, ...] = ("left", "right")
+
+
+def _check_real(owner: str, name: str, value: object) -> float:
+    """value as a finite float, or a ValueError naming owner.name and the value."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{owner}.{name} must be a real number, got {value!r}")
+    out = float(value)
+    if not math.isfinite(out):
+        raise ValueError(f"{owner}.{name} must be finite, got {value!r}")
+    return out
+
+
+@dataclass(frozen=True)
+class LegParams:
+    """One leg of a compass-gait walker: a point mass on a massless rod.
+
+    Attributes:
+        mass_ratio: mu = m_L / M_H, this leg's mass over the hip mass [-], > 0.
+        mass_distribution: beta = d_CM / L, distance of the leg's point mass from
+            the hip as a fraction of this leg's length [-], in (0, 1].
+        leg_length: L, hip-to-foot length of this leg [m], > 0.
+    """
+
+    mass_ratio: float = 0.5
+    mass_distribution: float = 0.5
+    leg_length: float = 1.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            object.__setattr__(self, f.name, _check_real("LegParams", f.name, getattr(self, f.name)))
+        for name in ("mass_ratio", "leg_length"):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"LegParams.{name} must be > 0, got {getattr(self, name)!r}")
+        if not 0.0 < self.mass_distribution <= 1.0:
+            raise ValueError(f"LegParams.mass_distribution must be in (0, 1], got {self.mass_distribution!r}")
+
+
+@dataclass(frozen=True)
+class AsymmetricWalkerParams:
+    """Compass-gait walker whose left and right legs may differ.
+
+    The symmetric walker is the case left == right (``from_symmetric``). Every
+    walker.model Function already takes per-leg values, so the only new thing is
+    which leg fills the stance triple of the PARAM_NAMES vector: ``vector(slope,
+    stance="left")`` for a step on the left leg (the right leg swings).
+
+    Attributes:
+        left, right: the two legs.
+        hip_mass: M_H [kg], > 0.
+        gravity: g [m/s^2], > 0.
+    """
+
+    left: LegParams = LegParams()
+    right: LegParams = LegParams()
+    hip_mass: float = 10.0
+    gravity: float = 9.81
+
+    def __post_init__(self) -> None:
+        for name in ("left", "right"):
+            if not isinstance(getattr(self, name), LegParams):
+                raise ValueError(f"AsymmetricWalkerParams.{name} must be a LegParams, got {getattr(self, name)!r}")
+        for name in ("hip_mass", "gravity"):
+            value = _check_real("AsymmetricWalkerParams", name, getattr(self, name))
+            if value <= 0.0:
+                raise ValueError(f"AsymmetricWalkerParams.{name} must be > 0, got {value!r}")
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_symmetric(cls, params: WalkerParams) -> AsymmetricWalkerParams:
+        """Two equal legs with the parameters of a symmetric walker."""
+        leg = LegParams(params.mass_ratio, params.mass_distribution, params.leg_length)
+        return cls(left=leg, right=leg, hip_mass=params.hip_mass, gravity=params.gravity)
+
+    def leg(self, side: str) -> LegParams:
+        """The leg on side "left" or "right"."""
+        if side not in LEGS:
+            raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+        return self.left if side == "left" else self.right
+
+    @staticmethod
+    def other(side: str) -> str:
+        """ "right" for "left" and vice versa."""
+        if side not in LEGS:
+            raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+        return "right" if side == "left" else "left"
+
+    @property
+    def symmetric(self) -> bool:
+        """True when both legs are equal."""
+        return self.left == self.right
+
+    def leg_mass(self, side: str) -> float:
+        """m_L of one leg, mass_ratio * hip_mass [kg]."""
+        return self.leg(side).mass_ratio * self.hip_mass
+
+    @property
+    def total_mass(self) -> float:
+        """M_H + m_left + m_right [kg]."""
+        return self.hip_mass + self.leg_mass("left") + self.leg_mass("right")
+
+    @property
+    def leg_length(self) -> float:
+        """Mean leg length (L_left + L_right) / 2 [m], the length scale."""
+        return 0.5 * (self.left.leg_length + self.right.leg_length)
+
+    @property
+    def torque_scale(self) -> float:
+        """M_H L^2 with the mean leg length [kg m^2] (normalized torque = tau / it)."""
+        return self.hip_mass * self.leg_length**2
+
+    @property
+    def time_scale(self) -> float:
+        """sqrt(L / g) with the mean leg length [s]."""
+        return math.sqrt(self.leg_length / self.gravity)
+
+    @property
+    def leg_length_discrepancy(self) -> float:
+        """(L_left - L_right) / mean leg length [-]; > 0 when the right leg is shorter."""
+        return (self.left.leg_length - self.right.leg_length) / self.leg_length
+
+    def vector(self, slope: float, stance: str = "left") -> np.ndarray:
+        """Parameter vector (N_PARAMS,) in the PARAM_NAMES layout for slope [rad],
+        with the ``stance`` leg ("left" or "right") in the stance triple."""
+        legs = []
+        for side in (stance, self.other(stance)):
+            leg = self.leg(side)
+            legs += [leg.mass_ratio * self.hip_mass, leg.leg_length, leg.mass_distribution]
+        return np.array([self.hip_mass, self.gravity, float(slope), *legs])

@@ -42,7 +42,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from walker.model import RATE_S, THETA_N, THETA_S, NumericFunction, model, numeric
-from walker.params import N_PARAMS, WalkerParams
+from walker.params import LEGS, N_PARAMS, AsymmetricWalkerParams, WalkerParams
 
 TorqueLaw = Callable[[float, np.ndarray], np.ndarray]
 
@@ -284,7 +284,9 @@ def _strike_in_interval(
     """Time tau in (0, span] after sample x_a of the first foot strike, or None.
 
     A strike is a zero of the strike function (the swing foot's elevation) with
-    the swing foot ahead of the stance foot, in either direction. If the foot
+    the swing foot ahead of the stance foot, in either direction; for a swing leg
+    longer than the stance leg (unequal legs) only a downward zero counts, the
+    upward one being the end of its mid-swing scuff. If the foot
     passes the stance foot inside the interval, the elevation is taken from just
     after the passing, so that a foot that passes below the ground and emerges
     ahead in the same interval is still caught.
@@ -311,7 +313,15 @@ def _strike_in_interval(
     else:
         e_lo = strike(x_a, p)
     e_b = strike(x_b, p)
-    if (e_lo > 0.0) == (e_b > 0.0) and e_b != 0.0:
+    if p[7] > p[4]:
+        # Unequal legs, swing leg longer than the stance leg: its foot is below the
+        # slope when it passes the stance foot (the scuff, ignored as in the paper)
+        # and emerges ahead through an upward crossing. A foot ahead and below the
+        # slope is therefore still in its scuff (a downward crossing ahead would have
+        # ended the step), and only a downward crossing ahead is a strike.
+        if not (e_lo > 0.0 and e_b <= 0.0):
+            return None
+    elif (e_lo > 0.0) == (e_b > 0.0) and e_b != 0.0:
         return None
 
     def elevation(tau: float) -> float:
@@ -453,17 +463,20 @@ def _step_scipy(
 
 
 def flow(
-    params: WalkerParams,
+    params: WalkerParams | AsymmetricWalkerParams,
     slope: float,
     x0: np.ndarray,
     duration: float,
     torque: PiecewiseTorque | None = None,
     options: SimulationOptions | None = None,
+    *,
+    stance: str = "left",
 ) -> np.ndarray:
     """State (4,) after integrating the swing ODE for duration [s] from x0, with no
-    foot-strike events (CVODES; a PiecewiseTorque is followed interval by interval)."""
+    foot-strike events (CVODES; a PiecewiseTorque is followed interval by interval).
+    ``stance`` names the stance leg of AsymmetricWalkerParams ("left" or "right")."""
     opts = options or SimulationOptions()
-    p = params.vector(slope)
+    p = params.vector(slope, stance) if isinstance(params, AsymmetricWalkerParams) else params.vector(slope)
     x = np.asarray(x0, dtype=float).reshape(4).copy()
     if torque is None:
         return _casadi_flows(opts.rtol, opts.atol)[1](x, float(duration), p)
@@ -481,23 +494,29 @@ def flow(
 
 
 def simulate(
-    params: WalkerParams,
+    params: WalkerParams | AsymmetricWalkerParams,
     slope: float,
     x0: np.ndarray,
     n_steps: int,
     torque: TorqueLaw | None = None,
     options: SimulationOptions | None = None,
+    *,
+    first_stance: str = "left",
 ) -> SimulationResult:
     """Integrate the hybrid compass gait for up to n_steps foot strikes.
 
     Args:
-        params: walker parameters.
+        params: walker parameters. With AsymmetricWalkerParams the parameter
+            vector alternates with the stance leg, ``first_stance`` first, and
+            ``stance_leg`` reports 0 for the left leg and 1 for the right one.
         slope: gamma [rad], > 0 downhill.
         x0: (4,) initial state (theta_S, theta_N, rate_S, rate_N) [rad, rad/s].
         n_steps: number of foot strikes to simulate (>= 1).
         torque: optional law u(t_since_strike [s], x (4,)) -> (tau_A, tau_H) [N m];
             a PiecewiseTorque is integrated by CVODES, any other callable by scipy.
         options: SimulationOptions.
+        first_stance: "left" or "right", the stance leg of the first step (only
+            AsymmetricWalkerParams tell the legs apart).
 
     Returns:
         SimulationResult. A fall or stop ends the run early with status "fell" or
@@ -507,7 +526,14 @@ def simulate(
     if n_steps < 1:
         raise ValueError(f"n_steps must be >= 1, got {n_steps}")
     x0 = np.asarray(x0, dtype=float).reshape(4)
-    p = params.vector(slope)
+    if first_stance not in LEGS:
+        raise ValueError(f"first_stance must be 'left' or 'right', got {first_stance!r}")
+    if isinstance(params, AsymmetricWalkerParams):
+        # Unequal legs: the stance and swing triples follow the physical legs.
+        leg_vectors = [params.vector(slope, side) for side in LEGS]
+    else:
+        leg_vectors = [params.vector(slope)] * 2
+    p = leg_vectors[LEGS.index(first_stance)]
     schedule = isinstance(torque, PiecewiseTorque)
     engine = opts.engine or ("casadi" if torque is None or schedule else "scipy")
     if engine not in ("casadi", "scipy"):
@@ -522,7 +548,8 @@ def simulate(
     ts, xs, legs, idx = [], [], [], []
     post, pre, strikes = [x0.copy()], [], []
     status, reason = "completed", ""
-    t_abs, x, leg = 0.0, x0.copy(), 0
+    t_abs, x, leg = 0.0, x0.copy(), LEGS.index(first_stance)
+    step_vectors = []
     chunk = 2.5 * params.time_scale
     for k in range(n_steps):
         if engine == "casadi" and schedule:
@@ -541,13 +568,15 @@ def simulate(
         t_abs += t_strike
         strikes.append(t_abs)
         pre.append(x_minus)
+        step_vectors.append(p)
         x = impact(x_minus, p)
         post.append(x)
         leg = 1 - leg
+        p = leg_vectors[leg]
         chunk = 1.15 * t_strike
     points = numeric("points")
     pre_states = np.array(pre).reshape(-1, 4)
-    step_lengths = np.array([points(xm[:2], p)[3][0] for xm in pre_states])
+    step_lengths = np.array([points(xm[:2], pk)[3][0] for xm, pk in zip(pre_states, step_vectors)])
     return SimulationResult(
         t=np.concatenate(ts),
         x=np.concatenate(xs),
