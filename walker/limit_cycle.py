@@ -346,9 +346,14 @@ def find_limit_cycle(
         factors = (1.2, 1.1, 1.3, 1.45, 1.6, 0.9, 0.8, 0.7) if gait == "long" else (0.9, 0.8, 0.7, 1.1, 1.2, 1.3)
         candidates = _linear_guesses(params, slope, factors)
     seen: list[str] = []
-    hit = _first_gait(params, slope, candidates, p, t_max, gait, guess is not None, seen)
+    # The most plausible trials first (6 of them: step times 1.2 and 1.1 half
+    # periods); then, for the long gait, the slope continuation; then the rest.
+    head, tail = (candidates[:6], candidates[6:]) if guess is None and gait == "long" else (candidates, [])
+    hit = _first_gait(params, slope, head, p, t_max, gait, guess is not None, seen)
     if hit is None and guess is None and gait == "long":
         hit = _continuation_search(params, slope, t_max, seen)
+    if hit is None and tail:
+        hit = _first_gait(params, slope, tail, p, t_max, gait, False, seen)
     if hit is None:
         found = ", ".join(sorted(set(seen))) or "none"
         raise NoLimitCycleError(
