@@ -58,6 +58,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from experiments.config import ExperimentConfig, SweepSection, dump_yaml
 from experiments.pipeline import (
@@ -261,7 +262,17 @@ def _period_doubling(point: Point, lo: float, hi: float, step: float, known: lis
 
 def run_chain(job: ChainJob, on_record: Callable[[Record], None] | None = None) -> list[Record]:
     """Records of the chain's unfinished points (in order) and of its chain-level
-    results. The unit of work of every backend."""
+    results. The unit of work of every backend.
+
+    BLAS is held to one thread: the walker's linear algebra is on 4x4 matrices,
+    where OpenBLAS's threads only spin (measured: 60% more CPU time, no speed-up),
+    and with one process per core they steal the other workers' core.
+    """
+    with threadpool_limits(limits=1):
+        return _run_chain(job, on_record)
+
+
+def _run_chain(job: ChainJob, on_record: Callable[[Record], None] | None) -> list[Record]:
     done = {r["name"]: r for r in job.done}
     out: list[Record] = []
     warm, opt_warm = None, None
