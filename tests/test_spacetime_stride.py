@@ -1,0 +1,89 @@
+"""Two-step space-time optimizer (walker.spacetime_stride): symmetric reduction,
+unequal-leg guard against the passive stride cycle, and a powered level gait with a
+3 % shorter right leg checked by forward integration over two steps."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from walker.params import AsymmetricWalkerParams, LegParams, WalkerParams
+from walker.simulate import SimulationOptions, simulate
+from walker.spacetime import optimize_gait
+from walker.spacetime_stride import STANCE, StrideOptions, optimize_stride
+from walker.stride import find_stride_cycle
+
+DEG = math.pi / 180.0
+
+
+def test_symmetric_reduction(params: WalkerParams) -> None:
+    """Equal legs at 3 deg: both phases equal the one-step optimum (zero torque)."""
+    gait = optimize_gait(params, 3 * DEG)
+    stride = optimize_stride(params, 3 * DEG)
+    assert gait.success and stride.success, stride.reason
+    for k in range(2):
+        assert np.max(np.abs(stride.x[k] - gait.x)) < 1e-6
+        assert abs(stride.step_periods[k] - gait.step_period) < 1e-6
+    assert np.max(np.abs(stride.u)) < 1e-6 * params.torque_scale
+    asym = stride.asymmetry()
+    assert abs(asym["step_length_symmetry_index"]) < 1e-8
+    assert abs(asym["step_period_symmetry_index"]) < 1e-8
+
+
+def test_guard_keeps_the_passive_stride_cycle() -> None:
+    """1 % shorter right leg at 3 deg (a passive stride cycle exists; the 3 % walker
+    has none there): with the unequal-leg guard on, the optimum is that cycle."""
+    walker = AsymmetricWalkerParams(left=LegParams(), right=LegParams(leg_length=0.99))
+    cycle = find_stride_cycle(walker, 3 * DEG, first_stance=STANCE[0])
+    sol = optimize_stride(walker, 3 * DEG, StrideOptions(intervals=30))
+    assert sol.success, sol.reason
+    assert sol.violations["early_strike"] == 0.0
+    assert np.max(np.abs(sol.u)) < 1e-6 * walker.torque_scale
+    assert np.allclose(sol.step_periods, cycle.step_periods, atol=1e-5)
+    assert np.allclose(sol.step_lengths, cycle.step_lengths, atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def level_llD():
+    walker = AsymmetricWalkerParams(left=LegParams(), right=LegParams(leg_length=0.97))
+    opts = StrideOptions(objective="effort_per_length", seed="paper_large", speed=0.3)
+    return walker, optimize_stride(walker, 0.0, opts)
+
+
+def test_leg_length_discrepancy_level_ground(level_llD) -> None:
+    walker, sol = level_llD
+    assert sol.success, sol.reason
+    assert sol.speed == pytest.approx(0.3, abs=1e-6)
+    asym = sol.asymmetry()
+    for name in ("step_length_symmetry_index", "step_period_symmetry_index", "effort_symmetry_index"):
+        assert math.isfinite(asym[name]) and abs(asym[name]) > 1e-3, (name, asym[name])
+    assert np.all(sol.torque_rms > 1e-3)
+    assert min(sol.step_lengths) > 0.1 * walker.leg_length
+
+
+def test_leg_length_discrepancy_forward_integration(level_llD) -> None:
+    """Two steps with walker.simulate, phase by phase (each phase's own torque
+    profile and stance leg): from each phase's first node the strike is at the last
+    node and the post-impact state is the next phase's first node; chained from the
+    simulated post-impact state the stride still closes (the powered gait is
+    open-loop unstable, so the chained errors are larger)."""
+    walker, sol = level_llD
+    opts = [SimulationOptions(max_step_time=3 * float(T)) for T in sol.step_periods]
+
+    def step(k: int, x0: np.ndarray):
+        sim = simulate(walker, 0.0, x0, 1, torque=sol.torque_schedule(k), options=opts[k], first_stance=STANCE[k])
+        assert sim.ok, sim.reason
+        return float(sim.strike_times[0]), float(sim.step_lengths[0]), sim.post_impact_states[1]
+
+    for k in range(2):
+        t_strike, length, x_plus = step(k, sol.x[k, 0])
+        assert abs(t_strike - sol.step_periods[k]) < 1e-4
+        assert abs(length - sol.step_lengths[k]) < 1e-4
+        assert np.max(np.abs(x_plus - sol.x[1 - k, 0])) < 1e-4
+    x = sol.x[0, 0].copy()
+    for k in range(2):
+        t_strike, _, x = step(k, x)
+        assert abs(t_strike - sol.step_periods[k]) < 1e-2 * sol.step_periods[k]
+    assert np.max(np.abs(x - sol.x[0, 0])) < 1e-2
