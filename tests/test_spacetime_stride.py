@@ -12,7 +12,7 @@ import pytest
 from walker.params import AsymmetricWalkerParams, LegParams, WalkerParams
 from walker.simulate import SimulationOptions, simulate
 from walker.spacetime import optimize_gait
-from walker.spacetime_stride import STANCE, StrideOptions, optimize_stride
+from walker.spacetime_stride import STANCE, SideLimits, StrideOptions, optimize_stride
 from walker.stride import find_stride_cycle
 
 DEG = math.pi / 180.0
@@ -87,3 +87,13 @@ def test_leg_length_discrepancy_forward_integration(level_llD) -> None:
         t_strike, _, x = step(k, x)
         assert abs(t_strike - sol.step_periods[k]) < 1e-2 * sol.step_periods[k]
     assert np.max(np.abs(x - sol.x[0, 0])) < 1e-2
+
+
+def test_one_sided_swing_rate_limit() -> None:
+    """A swing-rate limit on the right leg binds only in phase 0 (right leg swings)."""
+    walker = AsymmetricWalkerParams(left=LegParams(), right=LegParams(leg_length=0.99))
+    limit = 50 * DEG
+    sol = optimize_stride(walker, 3 * DEG, StrideOptions(intervals=30, right=SideLimits(swing_rate_limit=limit)))
+    assert sol.success, sol.reason
+    assert np.max(np.abs(sol.x[0, :, 3])) == pytest.approx(limit, rel=1e-6)
+    assert np.max(np.abs(sol.x[1, :, 3])) > 1.5 * limit
