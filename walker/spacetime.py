@@ -481,12 +481,6 @@ class _Problem:
             start += expr.numel()
         g = ca.vertcat(*[expr for _, expr in parts])
         self.layout = _Layout(n_w, idx_X, idx_U, idx_Xc, idx_Uc, n_w - 1, groups, start)
-        self.solver_opts = {
-            "print_time": False,
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "ipopt.linear_solver": "mumps",
-        }
         self.nlp = {"x": w, "p": P, "f": J, "g": g}
         self._solvers: dict[tuple, ca.Function] = {}
         self.x_fn = ca.Function("states", [w], [X])
@@ -495,23 +489,35 @@ class _Problem:
     def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool) -> ca.Function:
         key = (tol, max_iter, verbose, warm)
         if key not in self._solvers:
-            opts = dict(self.solver_opts)
-            opts.update({"ipopt.tol": tol, "ipopt.max_iter": max_iter, "ipopt.acceptable_iter": 0})
-            if verbose:
-                opts.update({"ipopt.print_level": 5, "print_time": True})
-            if warm:
-                opts.update(
-                    {
-                        "ipopt.warm_start_init_point": "yes",
-                        "ipopt.mu_init": 1e-6,
-                        "ipopt.warm_start_bound_push": 1e-9,
-                        "ipopt.warm_start_mult_bound_push": 1e-9,
-                    }
-                )
             t0 = time.perf_counter()
-            self._solvers[key] = ca.nlpsol("spacetime", "ipopt", self.nlp, opts)
+            self._solvers[key] = ca.nlpsol("spacetime", "ipopt", self.nlp, ipopt_options(tol, max_iter, verbose, warm))
             self.build_time += time.perf_counter() - t0
         return self._solvers[key]
+
+
+def ipopt_options(tol: float, max_iter: int, verbose: bool, warm: bool) -> dict:
+    """nlpsol options shared by the space-time problems: MUMPS, silent unless
+    verbose, no 'acceptable' early exit, and the warm-start settings that roughly
+    halve the iterations along a continuation (LIBRARY-NOTES)."""
+    opts = {
+        "print_time": verbose,
+        "ipopt.print_level": 5 if verbose else 0,
+        "ipopt.sb": "yes",
+        "ipopt.linear_solver": "mumps",
+        "ipopt.tol": tol,
+        "ipopt.max_iter": max_iter,
+        "ipopt.acceptable_iter": 0,
+    }
+    if warm:
+        opts.update(
+            {
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.mu_init": 1e-6,
+                "ipopt.warm_start_bound_push": 1e-9,
+                "ipopt.warm_start_mult_bound_push": 1e-9,
+            }
+        )
+    return opts
 
 
 _PROBLEMS: dict[tuple, _Problem] = {}
@@ -985,4 +991,3 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5)
         ok=not reasons,
         reason="; ".join(reasons),
     )
-

@@ -72,7 +72,7 @@ from walker.limit_cycle import NoLimitCycleError, _swing_half_period
 from walker.model import model, numeric
 from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams
 from walker.simulate import PiecewiseTorque, SimulationOptions, simulate
-from walker.spacetime import GaitSolution, _linear_seed
+from walker.spacetime import GaitSolution, _linear_seed, ipopt_options
 from walker.stride import _as_asymmetric, _mean_walker, find_stride_cycle, symmetry_index
 
 STANCE: tuple[str, str] = ("left", "right")  # stance leg of phase 0 and phase 1
@@ -398,24 +398,7 @@ class _StrideProblem:
     def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool) -> ca.Function:
         key = (tol, max_iter, verbose, warm)
         if key not in self._solvers:
-            opts = {
-                "print_time": verbose,
-                "ipopt.print_level": 5 if verbose else 0,
-                "ipopt.sb": "yes",
-                "ipopt.linear_solver": "mumps",
-                "ipopt.tol": tol,
-                "ipopt.max_iter": max_iter,
-                "ipopt.acceptable_iter": 0,
-            }
-            if warm:
-                opts.update(
-                    {
-                        "ipopt.warm_start_init_point": "yes",
-                        "ipopt.mu_init": 1e-6,
-                        "ipopt.warm_start_bound_push": 1e-9,
-                        "ipopt.warm_start_mult_bound_push": 1e-9,
-                    }
-                )
+            opts = ipopt_options(tol, max_iter, verbose, warm)
             t0 = time.perf_counter()
             self._solvers[key] = ca.nlpsol("spacetime_stride", "ipopt", self.nlp, opts)
             self.build_time += time.perf_counter() - t0
