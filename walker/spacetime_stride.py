@@ -64,6 +64,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -284,6 +285,42 @@ class StrideSolution:
         out["step_length_symmetry_index"] = si(self.step_length_of("left"), self.step_length_of("right"))
         out["step_period_symmetry_index"] = si(self.step_period_of("left"), self.step_period_of("right"))
         out["effort_symmetry_index"] = si(self.effort_of("left"), self.effort_of("right"))
+        return out
+
+    def stance_phase(self, side: str) -> int:
+        """Index of the phase in which leg ``side`` ("left" or "right") is the stance leg."""
+        return STANCE.index(side)
+
+    def sample(self, k: int, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(x (4,) [rad, rad, rad/s, rad/s] in phase k's roles, u (2,) = (tau_A,
+        tau_H) [N m]) at time t [s] since phase k's strike: the Hermite-Simpson
+        interpolants (cubic states with the model's node derivatives, quadratic
+        torques through node, midpoint and node). Outside [0, T_k] the end values
+        are held."""
+        N, h = self.x.shape[1] - 1, float(self.dt[k])
+        s = min(max(float(t), 0.0), N * h)
+        i = min(int(s // h), N - 1)
+        tau = (s - i * h) / h
+        x0, x1 = self.x[k, i], self.x[k, i + 1]
+        f0, f1 = self._node_rates[k, i], self._node_rates[k, i + 1]
+        h00, h10 = 2 * tau**3 - 3 * tau**2 + 1, tau**3 - 2 * tau**2 + tau
+        h01, h11 = -2 * tau**3 + 3 * tau**2, tau**3 - tau**2
+        x = h00 * x0 + h10 * h * f0 + h01 * x1 + h11 * h * f1
+        u = (
+            2 * (tau - 0.5) * (tau - 1) * self.u[k, i]
+            - 4 * tau * (tau - 1) * self.u_mid[k, i]
+            + 2 * tau * (tau - 0.5) * self.u[k, i + 1]
+        )
+        return x, u
+
+    @cached_property
+    def _node_rates(self) -> np.ndarray:
+        """(2, N+1, 4) model state derivatives at the nodes under the node torques."""
+        dyn = numeric("dynamics")
+        out = np.empty_like(self.x)
+        for k, stance in enumerate(STANCE):
+            p = self.params.vector(self.slope, stance)
+            out[k] = [dyn(xi, ui, p) for xi, ui in zip(self.x[k], self.u[k])]
         return out
 
     def torque_schedule(self, k: int) -> PiecewiseTorque:
