@@ -12,7 +12,13 @@ import pytest
 from walker import AsymmetricWalkerParams, LegParams, NoLimitCycleError, WalkerParams, find_limit_cycle, simulate
 from walker.model import numeric
 from walker.params import PARAM_NAMES
-from walker.stride import find_stride_cycle, finite_difference_stride_jacobian, section_state, symmetry_index
+from walker.stride import (
+    find_stride_cycle,
+    finite_difference_stride_jacobian,
+    follow_leg_homotopy,
+    section_state,
+    symmetry_index,
+)
 
 RNG = np.random.default_rng(20261214)
 SLOPE = float(np.deg2rad(3.0))
@@ -211,3 +217,35 @@ def test_three_percent_short_leg_on_three_degrees_has_no_passive_stride_cycle():
     at 3 deg (it is already flip-unstable from about 0.15%); the error says where."""
     with pytest.raises(NoLimitCycleError, match=r"homotopy from the mean walker at fraction 0\.4"):
         find_stride_cycle(SHORT3, SLOPE)
+
+
+def test_leg_homotopy_reports_where_the_passive_stride_cycle_is_lost():
+    """3% shorter right leg at 3 deg: the cycle followed from equal legs is lost
+    in a fold (saddle-node): at the last cycle before the bracket a real multiplier
+    is close to +1 and the residual Jacobian nearly singular. Along the way the
+    cycle passes from stable to flip-unstable (a real multiplier below -1) and
+    back; the symmetric start has the one-step multipliers squared."""
+    path = follow_leg_homotopy(SHORT3, SLOPE, tol=1e-7, max_step=0.05)
+    assert not path.complete
+    lo, hi = path.lost_between
+    assert 0.0 < lo < hi < 1.0 and hi - lo < 1e-7
+    d_lo, d_hi = path.lost_discrepancy
+    assert 0.0 < d_lo < d_hi < SHORT3.leg_length_discrepancy
+    last = path.cycle.multipliers
+    assert np.min(np.abs(last - 1.0)) < 0.02, last
+    lc = find_limit_cycle(WalkerParams(leg_length=SHORT3.leg_length), SLOPE)
+    np.testing.assert_allclose(np.abs(path.cycles[0].multipliers), np.abs(lc.multipliers) ** 2, atol=1e-8)
+    flips = [np.min(c.multipliers.real) < -1.0 for c in path.cycles]
+    assert any(flips) and not flips[0] and not flips[-1]
+
+
+def test_leg_homotopy_completes_for_a_small_discrepancy():
+    """0.1% shorter right leg: the path reaches the walker and its end is
+    find_stride_cycle's cycle; a stable passive gait with asymmetric steps."""
+    walker = AsymmetricWalkerParams(left=LegParams(), right=LegParams(leg_length=0.999))
+    path = follow_leg_homotopy(walker, SLOPE)
+    assert path.complete and path.lost_between is None
+    ref = find_stride_cycle(walker, SLOPE)
+    np.testing.assert_allclose(path.cycle.state, ref.state, atol=1e-9)
+    assert path.cycle.stable
+    assert abs(path.cycle.step_period_symmetry_index) > 1e-3

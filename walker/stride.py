@@ -432,24 +432,138 @@ def find_stride_cycle(
         if cycle is None:
             raise NoLimitCycleError(f"the one-step gait at {math.degrees(slope):.4g} deg is not a valid stride")
         return cycle
-    s, ds = 0.0, 1.0 / homotopy_stages
-    cycle = None
+    path = follow_leg_homotopy(walker, slope, first_stance=first_stance, initial_stages=homotopy_stages, _start=lc)
+    if not path.complete:
+        raise NoLimitCycleError(
+            f"two-step gait lost on the leg homotopy from the mean walker at fraction {path.fractions[-1]:.4g} "
+            f"of the way to {walker} (slope {math.degrees(slope):.4g} deg)"
+        )
+    assert path.cycle is not None
+    return path.cycle
+
+
+@dataclass(frozen=True)
+class LegHomotopy:
+    """The passive stride cycle followed from the mean walker (both legs the mean of
+    the two, fraction 0) to the actual walker (fraction 1), legs blended linearly.
+
+    Attributes:
+        walker: the target walker. slope: gamma [rad].
+        fractions: (K,) fractions reached with a valid cycle, increasing [-].
+        cycles: K StrideCycles, one per fraction.
+        complete: True when fraction 1 was reached (the walker has the gait).
+        lost_between: (last fraction with a cycle, first fraction without one), a
+            bracket narrower than ``tol``, or None when complete.
+    """
+
+    walker: AsymmetricWalkerParams
+    slope: float
+    fractions: np.ndarray
+    cycles: tuple[StrideCycle, ...]
+    complete: bool
+    lost_between: tuple[float, float] | None
+
+    @property
+    def cycle(self) -> StrideCycle | None:
+        """The last cycle found (the walker's own when complete), None if none."""
+        return self.cycles[-1] if self.cycles else None
+
+    def walker_at(self, fraction: float) -> AsymmetricWalkerParams:
+        """The blended walker at ``fraction`` of the way from the mean walker."""
+        return _blend(self.walker, fraction)
+
+    def discrepancy_at(self, fraction: float) -> float:
+        """Leg-length discrepancy (L_left - L_right) / mean L of the blended walker [-]."""
+        return self.walker_at(fraction).leg_length_discrepancy
+
+    @property
+    def max_multipliers(self) -> np.ndarray:
+        """(K,) max |multiplier| of each cycle [-] (< 1: stable)."""
+        return np.array([c.max_multiplier for c in self.cycles])
+
+    @property
+    def discrepancies(self) -> np.ndarray:
+        """(K,) leg-length discrepancy at each fraction [-]."""
+        return np.array([self.discrepancy_at(f) for f in self.fractions])
+
+    @property
+    def lost_discrepancy(self) -> tuple[float, float] | None:
+        """lost_between as leg-length discrepancies [-], or None."""
+        if self.lost_between is None:
+            return None
+        return self.discrepancy_at(self.lost_between[0]), self.discrepancy_at(self.lost_between[1])
+
+
+def follow_leg_homotopy(
+    params: WalkerParams | AsymmetricWalkerParams,
+    slope: float,
+    *,
+    first_stance: str = "left",
+    tol: float = 1e-3,
+    initial_stages: int = 4,
+    max_step: float = 1.0,
+    _start: LimitCycle | None = None,
+) -> LegHomotopy:
+    """Follow the passive stride cycle from the mean walker towards ``params``.
+
+    Adaptive steps in the fraction s (doubling after a success, halving after a
+    failure, each Newton warm-started from the last cycle). Where the cycle stops
+    existing (Newton fails, or the cycle found is not the first strike of a
+    simulated stride) the step shrinks until the bracket is narrower than ``tol``.
+
+    Args:
+        params: the walker. slope: gamma [rad], > 0.
+        first_stance: stance leg of step 0.
+        tol: width of the bracket where the gait is lost, in fraction [-].
+        initial_stages: initial step 1 / initial_stages.
+        max_step: largest step in fraction (smaller samples the path more densely,
+            e.g. to see where the cycle's stability changes) [-].
+
+    Returns:
+        LegHomotopy (complete or not; never raises for a lost gait).
+
+    Raises:
+        NoLimitCycleError: the mean walker itself has no long-period gait here.
+    """
+    if first_stance not in LEGS:
+        raise ValueError(f"first_stance must be 'left' or 'right', got {first_stance!r}")
+    walker = _as_asymmetric(params)
+    slope = float(slope)
+    mean = _mean_walker(walker)
+    lc = _start if _start is not None else find_limit_cycle(mean, slope)
+    t_max = 4.0 * _swing_half_period(mean)
+    z = np.r_[lc.state[_FREE], lc.step_period, lc.step_period]
+    start = _solve(_blend(walker, 0.0), slope, z, first_stance, t_max)
+    if start is None:
+        raise NoLimitCycleError(f"the mean walker's gait at {math.degrees(slope):.4g} deg is not a valid stride")
+    fractions, cycles = [0.0], [start]
+    z = np.r_[start.state[_FREE], start.step_periods]
+    s, ds = 0.0, min(1.0 / initial_stages, max_step)
+    failed_at = None
     while s < 1.0:
         s_next = min(1.0, s + ds)
         trial = _solve(_blend(walker, s_next), slope, z, first_stance, t_max)
         if trial is None:
+            failed_at = s_next
+            if s_next - s < tol:
+                break
             ds *= 0.5
-            if ds < 1e-3:
-                raise NoLimitCycleError(
-                    f"two-step gait lost on the leg homotopy from the mean walker at fraction {s:.4g} "
-                    f"of the way to {walker} (slope {math.degrees(slope):.4g} deg)"
-                )
             continue
-        s, cycle = s_next, trial
-        z = np.r_[cycle.state[_FREE], cycle.step_periods]
-        ds = 2.0 * ds
-    assert cycle is not None
-    return cycle
+        s = s_next
+        fractions.append(s)
+        cycles.append(trial)
+        z = np.r_[trial.state[_FREE], trial.step_periods]
+        # Grow the step after a success, but bisect towards a known failure.
+        ds = min(2.0 * ds, max_step) if failed_at is None else 0.5 * (failed_at - s)
+    complete = s >= 1.0
+    return LegHomotopy(
+        walker=walker,
+        slope=slope,
+        fractions=np.array(fractions),
+        cycles=tuple(cycles),
+        complete=complete,
+        lost_between=None if complete else (s, float(failed_at)),
+    )
 
 
 def stride_map(
