@@ -11,7 +11,7 @@ import pytest
 
 from walker.params import AsymmetricWalkerParams, LegParams, WalkerParams
 from walker.simulate import SimulationOptions, simulate
-from walker.spacetime import optimize_gait
+from walker.spacetime import GaitOptions, optimize_gait
 from walker.spacetime_stride import STANCE, SideLimits, StrideOptions, optimize_stride
 from walker.stride import find_stride_cycle
 
@@ -45,17 +45,38 @@ def test_guard_keeps_the_passive_stride_cycle() -> None:
     assert np.allclose(sol.step_lengths, cycle.step_lengths, atol=1e-5)
 
 
+def test_symmetric_reduction_on_level_ground(params: WalkerParams) -> None:
+    """Equal legs, level ground, eq. 14 at 0.3 m/s: both phases are the one-step
+    powered gait (same torques, same period), within the solver tolerance."""
+    gait = optimize_gait(params, 0.0, GaitOptions(objective="effort_per_length", seed="paper_small", speed=0.3))
+    stride = optimize_stride(params, 0.0, StrideOptions(objective="effort_per_length", seed="paper_small", speed=0.3))
+    assert gait.success and stride.success, stride.reason
+    for k in range(2):
+        assert abs(stride.step_periods[k] - gait.step_period) < 1e-6
+        assert np.max(np.abs(stride.x[k] - gait.x)) < 1e-5
+        assert np.max(np.abs(stride.u[k] - gait.u)) < 1e-4 * params.torque_scale
+    assert stride.objective == pytest.approx(gait.objective, rel=1e-6)
+
+
 @pytest.fixture(scope="module")
 def level_llD():
+    """3 % shorter right leg on level ground at 0.7 m/s (about the 3 deg passive
+    walker's speed). At 0.3 m/s the long-stance step sits on the 2 pi sqrt(L/g)
+    period bound (an ill-posed optimum: the short swing foot reaches the floor only
+    with the long stance leg >= 14 deg from the normal, so that stride is long)."""
     walker = AsymmetricWalkerParams(left=LegParams(), right=LegParams(leg_length=0.97))
-    opts = StrideOptions(objective="effort_per_length", seed="paper_large", speed=0.3)
+    # N = 60: at N = 40 the end-state discretization error is 1.1e-4 rad/s (HS, 4th order).
+    opts = StrideOptions(intervals=60, objective="effort_per_length", seed="paper_small", speed=0.7)
     return walker, optimize_stride(walker, 0.0, opts)
 
 
 def test_leg_length_discrepancy_level_ground(level_llD) -> None:
     walker, sol = level_llD
     assert sol.success, sol.reason
-    assert sol.speed == pytest.approx(0.3, abs=1e-6)
+    assert sol.speed == pytest.approx(0.7, abs=1e-6)
+    # A well-posed optimum: no step period on its bound.
+    lo, hi = 0.05 * walker.time_scale, 2 * math.pi * walker.time_scale
+    assert np.all((sol.step_periods > 1.01 * lo) & (sol.step_periods < 0.99 * hi)), sol.step_periods
     asym = sol.asymmetry()
     for name in ("step_length_symmetry_index", "step_period_symmetry_index", "effort_symmetry_index"):
         assert math.isfinite(asym[name]) and abs(asym[name]) > 1e-3, (name, asym[name])

@@ -82,6 +82,7 @@ OBJECTIVE_FORMS = ("sum", "integral")
 SEEDS = ("passive", "paper_small", "paper_large")
 _ANGLE_LIMIT = math.pi / 2
 _EPS = 1e-4  # [-] smoothing of the early-strike guard
+_CLEARANCE_RAMP = 0.05  # [-] swing-foot lead / L_N over which the clearance ramps in
 _PATH = ("stance_angle", "swing_angle", "hip_angle", "swing_rate", "ankle_torque", "hip_torque")
 
 
@@ -132,7 +133,22 @@ class StrideOptions:
             2 pi sqrt(L/g) and 0.05 sqrt(L/g) (mean leg length).
         min_step_lead: swing-foot lead at strike [m]; None = 0.01 L.
         guard_margin: lead beyond which the swing foot must not be below the slope,
-            as a fraction of the swing leg's length [-].
+            as a fraction of the swing leg's length [-]. 0 (default) is the
+            equal-leg guard of walker.spacetime; a positive margin lets the foot
+            graze the slope just ahead of the stance foot, which the forward check
+            then rejects (measured: equal legs on level ground at 0.3 m/s).
+        swing_clearance: least height of the swing foot above the slope in
+            mid-swing, as a fraction of the swing leg's length [-], required as
+            c 4 s (1 - s) tanh(lead / (0.05 L_N)) at phase fraction s (zero at both
+            strikes and while the foot is behind). 0 = none. The cheap gaits of the
+            compass walker skim the slope: with equal legs at 0.3 m/s on level
+            ground a 2 mm clearance raises eq. 14 from 0.32 to 38.
+        min_strike_rate: the strike function (model.strike_function) must be
+            falling at least this fast at each strike [rad/s]. A tangential
+            touchdown (rate 0) is cheap and the optimizer finds it, but it is not
+            robust (a perturbation misses the floor) and, for a longer swing leg
+            whose foot comes up through the slope after the mid-swing scuff, it is
+            the foot emerging, not a strike.
         speed: target stride speed, stride length / stride period [m/s], or None.
         stride_period: fixed T0 + T1 [s], or None.
         left, right: SideLimits of each leg.
@@ -148,7 +164,9 @@ class StrideOptions:
     max_step_period: float | None = None
     min_step_period: float | None = None
     min_step_lead: float | None = None
-    guard_margin: float = 0.005
+    guard_margin: float = 0.0
+    swing_clearance: float = 0.0
+    min_strike_rate: float = 0.1
     speed: float | None = None
     stride_period: float | None = None
     left: SideLimits = SideLimits()
@@ -169,6 +187,10 @@ class StrideOptions:
             v = getattr(self, name)
             if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"StrideOptions.{name} must be a positive number or None, got {v!r}")
+        if not (math.isfinite(self.min_strike_rate) and self.min_strike_rate >= 0.0):
+            raise ValueError(f"StrideOptions.min_strike_rate must be >= 0 [rad/s], got {self.min_strike_rate!r}")
+        if not 0.0 <= self.swing_clearance < 0.1:
+            raise ValueError(f"StrideOptions.swing_clearance must be in [0, 0.1), got {self.swing_clearance!r}")
         if not 0.0 <= self.guard_margin < 1.0:
             raise ValueError(f"StrideOptions.guard_margin must be in [0, 1), got {self.guard_margin!r}")
 
@@ -287,6 +309,18 @@ class StrideSolution:
         out["effort_symmetry_index"] = si(self.effort_of("left"), self.effort_of("right"))
         return out
 
+    @property
+    def strike_rates(self) -> np.ndarray:
+        """(2,) d strike_function / dt at each phase's strike [rad/s] (< 0: the foot
+        descends; equal to -options.min_strike_rate when that bound is active)."""
+        rate = numeric("strike_rate")
+        return np.array(
+            [
+                float(np.ravel(rate(self.x[k, -1], self.u[k, -1], self.params.vector(self.slope, s)))[0])
+                for k, s in enumerate(STANCE)
+            ]
+        )
+
     def stance_phase(self, side: str) -> int:
         """Index of the phase in which leg ``side`` ("left" or "right") is the stance leg."""
         return STANCE.index(side)
@@ -389,9 +423,15 @@ class _StrideProblem:
             lengths.append(lead_N)
             L_N = p[7]
             interior = [X[:, j] for j in range(1, N)] + [Xc[:, j] for j in range(N)]
-            for xs in interior:
-                h = m.guard(xs, p) / L_N
-                d = m.swing_foot_ahead(xs, p) / L_N - self._margin_sym
+            # Phase fraction of each interior sample, for the clearance profile 4 s (1 - s).
+            frac = [j / N for j in range(1, N)] + [(j + 0.5) / N for j in range(N)]
+            for xs, s in zip(interior, frac):
+                lead = m.swing_foot_ahead(xs, p) / L_N
+                # Required clearance: zero at both strikes, ramped in with the lead
+                # (the equal-leg foot is at the slope as it passes the stance foot).
+                need = self._clearance_sym * 4.0 * s * (1.0 - s) * ca.tanh(lead / _CLEARANCE_RAMP)
+                h = m.guard(xs, p) / L_N - need
+                d = lead - self._margin_sym
                 early_rows.append(h + (ca.sqrt(d**2 + _EPS**2) - d) / 2 + (1 - guard_on[k]) * 10.0)
             samples_x = [X[:, j] for j in range(N + 1)] + [Xc[:, j] for j in range(N)]
             samples_u = [U[:, j] for j in range(N + 1)] + [Uc[:, j] for j in range(N)]
@@ -425,12 +465,13 @@ class _StrideProblem:
         self.n_g = start
         self.n_samples = 2 * N + 1  # path samples per phase
         g = ca.vertcat(*[e for _, e in parts])
-        self.nlp = {"x": w, "p": ca.vertcat(P, self._margin_sym), "f": J, "g": g}
+        self.nlp = {"x": w, "p": ca.vertcat(P, self._margin_sym, self._clearance_sym), "f": J, "g": g}
         self.aux = ca.Function("aux", [w, self.nlp["p"]], [ca.vertcat(*effort), ca.vertcat(*lengths)])
         self._solvers: dict[tuple, ca.Function] = {}
         self.build_time = time.perf_counter() - t0
 
     _margin_sym = ca.SX.sym("guard_margin")
+    _clearance_sym = ca.SX.sym("swing_clearance")
 
     def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool) -> ca.Function:
         key = (tol, max_iter, verbose, warm)
@@ -472,7 +513,7 @@ def _bounds(prob: _StrideProblem, walker: AsymmetricWalkerParams, opts: StrideOp
         lbx[ix["dt"]], ubx[ix["dt"]] = T_range[0] / N, T_range[1] / N
         s = G["strike"].start + 3 * k
         lbg[s + 1], ubg[s + 1] = lead, np.inf
-        lbg[s + 2], ubg[s + 2] = -np.inf, 0.0
+        lbg[s + 2], ubg[s + 2] = -np.inf, -opts.min_strike_rate
         st, sw = opts.side(stance), opts.side(AsymmetricWalkerParams.other(stance))
         limits = {
             "stance_angle": st.stance_angle_limits or (-math.inf, math.inf),
@@ -576,7 +617,7 @@ def optimize_stride(
     N = opts.intervals
     ps = [walker.vector(slope, s) for s in STANCE]
     guard = [1.0 if opts.early_strike_guard and not ps[k][7] > ps[k][4] * (1 + 1e-12) else 0.0 for k in range(2)]
-    P = np.r_[ps[0], ps[1], guard, opts.speed or 0.0, walker.torque_scale, opts.guard_margin]
+    P = np.r_[ps[0], ps[1], guard, opts.speed or 0.0, walker.torque_scale, opts.guard_margin, opts.swing_clearance]
     T_lo, T_hi = _period_bounds(walker, opts)
     stages: list[str] = []
     iterations, solve_time = 0, 0.0
