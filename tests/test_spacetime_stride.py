@@ -118,3 +118,27 @@ def test_one_sided_swing_rate_limit() -> None:
     assert sol.success, sol.reason
     assert np.max(np.abs(sol.x[0, :, 3])) == pytest.approx(limit, rel=1e-6)
     assert np.max(np.abs(sol.x[1, :, 3])) > 1.5 * limit
+
+
+def test_hemiplegic_spasticity_nests_between_free_and_bilateral(params: WalkerParams) -> None:
+    """Equal legs at 3 deg, |theta_dot_N| <= 50 deg/s while the right leg swings:
+    the limit binds in phase 0 only, the gait is asymmetric, and the optimum nests
+    (each problem is the previous one with more constraints): free <= one-sided <=
+    both-sided objective."""
+    limit = 50 * DEG
+    base = {"intervals": 30, "objective": "effort"}
+    free = optimize_stride(params, 3 * DEG, StrideOptions(**base))
+    hemi = optimize_stride(params, 3 * DEG, StrideOptions(**base, right=SideLimits(swing_rate_limit=limit)))
+    both = optimize_stride(
+        params,
+        3 * DEG,
+        StrideOptions(**base, left=SideLimits(swing_rate_limit=limit), right=SideLimits(swing_rate_limit=limit)),
+    )
+    assert free.success and hemi.success and both.success, (hemi.reason, both.reason)
+    assert np.max(np.abs(hemi.x[0, :, 3])) == pytest.approx(limit, rel=1e-6)
+    assert np.max(np.abs(hemi.x[1, :, 3])) > 1.5 * limit
+    assert free.objective <= hemi.objective <= both.objective
+    asym = hemi.asymmetry()
+    assert abs(asym["step_period_symmetry_index"]) > 0.01 and abs(asym["step_length_symmetry_index"]) > 0.01
+    # The bilateral limit is the symmetric problem: both phases alike.
+    assert abs(both.asymmetry()["step_period_symmetry_index"]) < 1e-6
