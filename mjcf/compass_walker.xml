@@ -8,6 +8,12 @@
   the timestep from WalkerParams and ReplayOptions (MjSpec editing), then verify_model
   checks the compiled model against them.
 
+  Legs: leg_0 is the LEFT leg and leg_1 the RIGHT one (walker.params.LEGS order). With
+  unequal legs (AsymmetricWalkerParams) each leg gets its own mass, mass position beta L,
+  rod length, foot and tip site; the placeholders below are equal legs. The feet touch the
+  floor together when L_S cos(theta_S) = L_N cos(theta_N) (both measured along the slope
+  normal from the hip).
+
   Hinge axis "0 -1 0": a leg hanging from the (non-rotating) hip, rotated by q about -y,
   points along (sin q, 0, -cos q), so q is the absolute leg angle from the slope normal,
   positive with the foot ahead (downhill), exactly theta of walker.model.
@@ -38,6 +44,7 @@
       <inertial pos="0 0 0" mass="10" diaginertia="1e-12 1e-12 1e-12"/>
       <geom name="hip_geom" type="sphere" size="0.05" contype="0" conaffinity="0" rgba="0.2 0.2 0.8 1"/>
 
+      <!-- left leg -->
       <body name="leg_0" pos="0 0 0">
         <joint name="hinge_0" type="hinge" axis="0 -1 0"/>
         <!-- point mass m_L at beta L from the hip; tiny inertia (>= mjMINVAL) -->
@@ -50,6 +57,7 @@
         <site name="foot_0" pos="0 0 -1" size="0.002"/>
       </body>
 
+      <!-- right leg -->
       <body name="leg_1" pos="0 0 0">
         <joint name="hinge_1" type="hinge" axis="0 -1 0"/>
         <inertial pos="0 0 -0.5" mass="5" diaginertia="1e-12 1e-12 1e-12"/>

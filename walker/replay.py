@@ -33,6 +33,20 @@ Frames and signs (checked in tests/test_replay.py against walker.model):
 
 Reference and phase: the reference is indexed by the time since the last foot strike
 (clamped to [0, step_period]: a late step holds the reference's pre-impact sample).
+A one-step ``GaitReference`` serves every step (the legs swap roles at each strike);
+a two-step ``StrideReference`` (``walker.spacetime_stride.StrideSolution``, or
+``passive_stride_reference`` of a ``walker.stride.StrideCycle``) has one phase per
+stance leg, and the step on stance leg ``side`` replays phase
+``reference.stance.index(side)`` with that phase's step period.
+
+Unequal legs (``AsymmetricWalkerParams``): physical leg 0 (MJCF ``leg_0``) is the
+LEFT leg and leg 1 (``leg_1``) the RIGHT one, for a ``WalkerParams`` as well (its two
+legs are equal). Each leg gets its own mass, mass position β L, rod, foot and tip
+site (``build_model``; ``verify_model`` checks them leg by leg). The first step's
+stance leg is ``first_stance``; the analytic checks of a step (impact map, the
+back-extrapolation of the post-impact state) use the parameter vector of that step,
+``walker.vector(slope, stance=<its stance side>)``. The strike geometry is that of
+the MJCF legs: the feet are both on the floor when L_S cos θ_S = L_N cos θ_N.
 
 Contact handling (LIBRARY-NOTES, MuJoCo section):
 
@@ -40,9 +54,15 @@ Contact handling (LIBRARY-NOTES, MuJoCo section):
   for a vertical leg; stiff plastic contact, solref = (-stiffness, -damping).
 * Scuffing: the swing foot's contact is off from the strike until the foot is ahead
   of the stance foot and above the floor (the analytic model likewise ignores the
-  mid-swing crossing). A foot that passes below the floor stays off until it
-  emerges; walker.simulate instead counts that as a strike, which matters only for
-  degenerate gaits.
+  mid-swing crossing); a strike is then the armed foot reaching the floor, i.e. a
+  downward crossing ahead. A foot that passes below the floor stays off until it
+  emerges. For equal legs walker.simulate instead counts that as a strike, which
+  matters only for degenerate gaits. For a swing leg LONGER than the stance leg it
+  is the normal gait: the foot passes below the floor by about L_N - L_S (3 cm at a
+  3% discrepancy) and emerges ahead through an upward crossing, which is not a
+  strike, exactly walker.simulate's rule for unequal legs (only a downward crossing
+  ahead counts). The foot's contact stays off throughout, so it neither collides
+  with the floor nor registers a strike there.
 * Impact step: the state is saved (mj_getState, mjSTATE_INTEGRATION) before every
   advance. When the armed swing foot shows up in the contact list, the state is
   restored, the old stance foot's contact is switched off, and the step is taken
@@ -94,8 +114,9 @@ from scipy.interpolate import CubicHermiteSpline
 import mjcf
 from walker.limit_cycle import LimitCycle
 from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, NumericFunction, numeric
-from walker.params import WalkerParams
+from walker.params import LEGS, AsymmetricWalkerParams, WalkerParams
 from walker.simulate import simulate
+from walker.stride import StrideCycle, _as_asymmetric, symmetry_index
 
 MODES: tuple[str, ...] = ("passive", "open_loop", "tracking")
 CONTACTS: tuple[str, ...] = ("contact", "pinned")
@@ -182,6 +203,114 @@ def passive_reference(params: WalkerParams, slope: float, cycle: LimitCycle) -> 
     return PassiveReference(step_period=float(sim.strike_times[0]), t=t, x=x, xdot=xdot)
 
 
+@runtime_checkable
+class StrideReference(Protocol):
+    """A two-step gait to replay, one phase per stance leg (walker.spacetime_stride's
+    StrideSolution is one; ``passive_stride_reference`` makes one from a StrideCycle).
+
+    Attributes:
+        stance: stance side of phase 0 and phase 1, ("left", "right") or ("right", "left").
+        step_periods: (2,) duration of each phase [s].
+
+    ``sample(k, t)`` takes the phase k and the time since its strike t [s], in
+    [0, step_periods[k]], and returns (x (4,) [rad, rad, rad/s, rad/s] in phase k's
+    stance/swing roles, u (2,) = (tau_A, tau_H) [N m]).
+    """
+
+    stance: tuple[str, str]
+    step_periods: np.ndarray
+
+    def sample(self, k: int, t: float) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class PassiveStrideReference:
+    """A passive stride cycle as a StrideReference (zero torque).
+
+    Attributes:
+        stance: stance side of phase 0 and phase 1.
+        step_periods: (2,) analytic step periods [s].
+        phases: one PassiveReference per phase (its times since the phase's strike).
+    """
+
+    stance: tuple[str, str]
+    step_periods: np.ndarray
+    phases: tuple[PassiveReference, PassiveReference]
+
+    def sample(self, k: int, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(x (4,), u (2,) = 0) of phase k at time t [s] since its strike, clamped to the step."""
+        return self.phases[k].sample(t)
+
+
+def passive_stride_reference(
+    params: WalkerParams | AsymmetricWalkerParams, slope: float, cycle: StrideCycle
+) -> PassiveStrideReference:
+    """The passive stride of ``cycle`` as a StrideReference, from walker.simulate.
+
+    One stride is integrated from ``cycle.state`` with ``first_stance =
+    cycle.stance[0]`` (CVODES, 1e-12), each step with its own stance leg's parameter
+    vector, and each step is interpolated by cubic Hermite splines with the model's
+    own derivatives, as in ``passive_reference``.
+    """
+    walker = _as_asymmetric(params)
+    sim = simulate(walker, slope, cycle.state, 2, first_stance=cycle.stance[0])
+    if sim.steps_completed != 2:
+        raise ValueError(f"the cycle's state does not complete a stride: {sim.reason}")
+    dyn = numeric("dynamics")
+    starts = np.concatenate([[0.0], sim.strike_times])
+    phases = []
+    for k, side in enumerate(cycle.stance):
+        rows = sim.step_index == k
+        t, keep = np.unique(sim.t[rows] - starts[k], return_index=True)
+        x = sim.x[rows][keep]
+        p = walker.vector(slope, side)
+        xdot = np.array([dyn(xi, np.zeros(2), p) for xi in x])
+        phases.append(PassiveReference(step_period=float(sim.step_periods[k]), t=t, x=x, xdot=xdot))
+    return PassiveStrideReference(
+        stance=tuple(cycle.stance), step_periods=np.array(sim.step_periods[:2]), phases=tuple(phases)
+    )
+
+
+class _Phases:
+    """The reference as each physical leg's stance phase sees it (leg 0 left, 1 right).
+
+    period(leg) [s] and sample(leg, t) -> (x (4,), u (2,)) for the step on stance leg
+    ``leg``; without a reference the period is infinite and the sample NaN.
+    """
+
+    def __init__(self, reference: GaitReference | StrideReference | None) -> None:
+        self.reference = reference
+        self.stride = reference is not None and _is_stride(reference)
+        if reference is None:
+            self.periods = (math.inf, math.inf)
+        elif self.stride:
+            stance = tuple(reference.stance)
+            if sorted(stance) != sorted(LEGS):
+                raise ValueError(f"a StrideReference's stance must be ('left', 'right') in some order, got {stance!r}")
+            self.k = tuple(stance.index(side) for side in LEGS)
+            periods = np.asarray(reference.step_periods, dtype=float).reshape(-1)
+            if periods.shape != (2,):
+                raise ValueError(f"a StrideReference's step_periods must be (2,), got shape {periods.shape}")
+            self.periods = (float(periods[self.k[0]]), float(periods[self.k[1]]))
+        else:
+            self.periods = (float(reference.step_period),) * 2
+
+    def period(self, leg: int) -> float:
+        return self.periods[leg]
+
+    def sample(self, leg: int, t: float) -> tuple[np.ndarray, np.ndarray]:
+        if self.reference is None:
+            return np.full(4, np.nan), np.zeros(2)
+        if self.stride:
+            return self.reference.sample(self.k[leg], t)
+        return self.reference.sample(t)
+
+
+def _is_stride(reference: object) -> bool:
+    """A StrideReference (checked first: an object with both interfaces is a stride)."""
+    return isinstance(reference, StrideReference)
+
+
 @dataclass(frozen=True)
 class ReplayOptions:
     """Options of ``replay`` and ``build_model``.
@@ -220,7 +349,8 @@ class ReplayOptions:
         friction: sliding friction coefficient of the feet [-].
         contact_solref: (-stiffness [1/s²], -damping [1/s]) of foot contact and pins.
         settle_time: delay after a strike before the post-impact state is measured [s].
-        max_step_time: no strike within this time is a fall [s]; None: 6 sqrt(L/g).
+        max_step_time: no strike within this time is a fall [s]; None: the larger of
+            6 sqrt(L/g) (mean leg length) and twice the reference's longest step.
         min_hip_height: the hip below this height, as a fraction of L, is a fall [-].
         max_slip: stance-foot slip above this is "slipped" [m].
     """
@@ -287,6 +417,13 @@ class ReplayResult:
         status: "completed", "fell", "slipped" or "error".
         reason: why the run ended early ("" when completed).
         fall_time: time the run ended early [s], NaN when completed.
+        step_stance_leg: (n + 1,) int, the physical stance leg (0 left, 1 right) of
+            each step; step j < n ends with strike j, step n is the unfinished one.
+        step_lengths: (n,) lead of the swing foot's ground point over the stance
+            foot's, along the slope, in the pre-impact state [m].
+        leg_lengths: (2,) L of physical legs 0 (left) and 1 (right) [m].
+        asymmetric: the replay was of an AsymmetricWalkerParams or of a
+            StrideReference; ``metrics`` then adds the per-side figures.
     """
 
     mode: str
@@ -307,6 +444,10 @@ class ReplayResult:
     status: str
     reason: str
     fall_time: float
+    step_stance_leg: np.ndarray
+    step_lengths: np.ndarray
+    leg_lengths: np.ndarray
+    asymmetric: bool
 
     @property
     def steps_completed(self) -> int:
@@ -320,6 +461,22 @@ class ReplayResult:
     def step_periods(self) -> np.ndarray:
         """(n,) time between consecutive strikes, the first from t = 0 [s]."""
         return np.diff(np.concatenate([[self.t[0]], self.strike_times]))
+
+    def _swings(self, side: str) -> np.ndarray:
+        """(n,) bool: the completed steps on which leg ``side`` swings and strikes."""
+        if side not in LEGS:
+            raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+        return self.step_stance_leg[: self.steps_completed] == 1 - LEGS.index(side)
+
+    def step_periods_of(self, side: str) -> np.ndarray:
+        """(m,) periods [s] of the completed steps on which leg ``side`` ("left" or
+        "right") swings, i.e. the other leg is the stance leg (walker.stride's
+        ``step_period_of`` convention, as in gait analysis)."""
+        return self.step_periods[self._swings(side)]
+
+    def step_lengths_of(self, side: str) -> np.ndarray:
+        """(m,) step lengths [m] of the completed steps on which leg ``side`` swings."""
+        return self.step_lengths[self._swings(side)]
 
     @property
     def rate_errors(self) -> np.ndarray:
@@ -342,7 +499,11 @@ class ReplayResult:
         post_impact_rate_error (max relative, see rate_errors); foot_slip_m (max);
         feedback_torque_fraction (RMS u_fb / RMS u_ff, NaN when RMS u_ff < 1e-6 N m);
         feedback_torque_rms_nm, feedforward_torque_rms_nm [N m];
-        fall_time_s (NaN when completed); status; reason.
+        fall_time_s (NaN when completed); status; reason. For an asymmetric replay
+        also step_period_left_s, step_period_right_s (mean period of the steps on
+        which that leg swings, NaN without one) [s], step_length_left_m,
+        step_length_right_m [m] and their symmetry indices 2 (L - R) / (L + R)
+        (step_period_symmetry_index, step_length_symmetry_index) [-].
         """
         prefix = f"mujoco/{self.mode}/" if prefix is None else prefix
         n = self.steps_completed
@@ -365,6 +526,13 @@ class ReplayResult:
             "status": self.status,
             "reason": self.reason,
         }
+        if self.asymmetric:
+            per_side = (("step_period", self.step_periods_of, "s"), ("step_length", self.step_lengths_of, "m"))
+            for name, of, unit in per_side:
+                left, right = (float(np.mean(v)) if len(v) else math.nan for v in (of("left"), of("right")))
+                values[f"{name}_left_{unit}"] = left
+                values[f"{name}_right_{unit}"] = right
+                values[f"{name}_symmetry_index"] = symmetry_index(left, right)
         return {prefix + k: v for k, v in values.items()}
 
 
@@ -389,25 +557,31 @@ class ModelMismatchError(ValueError):
     """The compiled MuJoCo model does not match WalkerParams / ReplayOptions."""
 
 
-def build_model(params: WalkerParams, slope: float, options: ReplayOptions | None = None) -> mujoco.MjModel:
+def build_model(
+    params: WalkerParams | AsymmetricWalkerParams, slope: float, options: ReplayOptions | None = None
+) -> mujoco.MjModel:
     """Compile the bundled MJCF walker for these params, slope [rad] and options.
 
     Masses, lengths, gravity, timestep, integrator, foot size, friction and contact
     stiffness are written into the MjSpec before compiling, and the compiled model
-    is checked with ``verify_model``. For tests and viewers; ``replay`` builds its own.
+    is checked with ``verify_model``. Each leg gets its own values: MJCF ``leg_0`` is
+    the left leg and ``leg_1`` the right one (a WalkerParams has two equal legs).
+    For tests and viewers; ``replay`` builds its own.
     """
     opts = options or ReplayOptions()
+    walker = _as_asymmetric(params)
     spec = mujoco.MjSpec.from_file(mjcf.path())
-    L, r = params.leg_length, opts.foot_radius
-    g = params.gravity
+    r = opts.foot_radius
+    g = walker.gravity
     spec.option.timestep = opts.timestep
     spec.option.integrator = _INTEGRATORS[_integrator(opts)]
     spec.option.gravity = [g * math.sin(slope), 0.0, -g * math.cos(slope)]
-    spec.body("hip").mass = params.hip_mass
-    for leg in (0, 1):
+    spec.body("hip").mass = walker.hip_mass
+    for leg, side in enumerate(LEGS):
+        L = walker.leg(side).leg_length
         body = spec.body(f"leg_{leg}")
-        body.mass = params.leg_mass
-        body.ipos = [0.0, 0.0, -params.mass_distribution * L]
+        body.mass = walker.leg_mass(side)
+        body.ipos = [0.0, 0.0, -walker.leg(side).mass_distribution * L]
         spec.geom(f"rod_{leg}").fromto = [0.0, 0.0, 0.0, 0.0, 0.0, -L]
         foot = spec.geom(f"foot_{leg}")
         foot.pos = [0.0, 0.0, -(L - r)]
@@ -419,40 +593,51 @@ def build_model(params: WalkerParams, slope: float, options: ReplayOptions | Non
     m = spec.compile()
     # One kinematic tree: island discovery only costs time (about 10% of a step).
     m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_ISLAND
-    verify_model(m, params, slope, opts)
+    verify_model(m, walker, slope, opts)
     return m
 
 
-def verify_model(m: mujoco.MjModel, params: WalkerParams, slope: float, options: ReplayOptions | None = None) -> None:
+def verify_model(
+    m: mujoco.MjModel,
+    params: WalkerParams | AsymmetricWalkerParams,
+    slope: float,
+    options: ReplayOptions | None = None,
+) -> None:
     """Raise ModelMismatchError naming the first quantity of ``m`` that does not match
-    the params, the slope [rad] and the options (rtol 1e-12)."""
+    the params, the slope [rad] and the options (rtol 1e-12). Leg quantities are
+    checked per leg, ``leg_0`` against the left leg and ``leg_1`` against the right
+    one, and the message names the leg ("body leg_1 mass [kg] (right leg) is ...")."""
     opts = options or ReplayOptions()
-    L, g = params.leg_length, params.gravity
+    walker = _as_asymmetric(params)
+    g = walker.gravity
     checks: list[tuple[str, object, object]] = [
         ("nq", m.nq, 4),
         ("nv", m.nv, 4),
         ("opt.timestep [s]", m.opt.timestep, opts.timestep),
         ("opt.integrator", int(m.opt.integrator), int(_INTEGRATORS[_integrator(opts)])),
         ("opt.gravity [m/s^2]", m.opt.gravity, [g * math.sin(slope), 0.0, -g * math.cos(slope)]),
-        ("body hip mass [kg]", m.body("hip").mass[0], params.hip_mass),
+        ("body hip mass [kg]", m.body("hip").mass[0], walker.hip_mass),
         # qpos of the slides is then the hip's world position
         ("body hip pos [m]", m.body("hip").pos, [0.0, 0.0, 0.0]),
         ("joint hip_x axis", m.joint("hip_x").axis, [1.0, 0.0, 0.0]),
         ("joint hip_z axis", m.joint("hip_z").axis, [0.0, 0.0, 1.0]),
     ]
-    for leg in (0, 1):
-        checks += [
-            (f"body leg_{leg} mass [kg]", m.body(f"leg_{leg}").mass[0], params.leg_mass),
-            (f"body leg_{leg} ipos [m]", m.body(f"leg_{leg}").ipos, [0.0, 0.0, -params.mass_distribution * L]),
+    for leg, side in enumerate(LEGS):
+        L, beta = walker.leg(side).leg_length, walker.leg(side).mass_distribution
+        foot = m.geom(f"foot_{leg}")
+        leg_checks: list[tuple[str, object, object]] = [
+            (f"body leg_{leg} mass [kg]", m.body(f"leg_{leg}").mass[0], walker.leg_mass(side)),
+            (f"body leg_{leg} ipos [m]", m.body(f"leg_{leg}").ipos, [0.0, 0.0, -beta * L]),
             (f"body leg_{leg} pos [m]", m.body(f"leg_{leg}").pos, [0.0, 0.0, 0.0]),
             (f"joint hinge_{leg} axis", m.joint(f"hinge_{leg}").axis, [0.0, -1.0, 0.0]),
             (f"joint hinge_{leg} pos [m]", m.joint(f"hinge_{leg}").pos, [0.0, 0.0, 0.0]),
             (f"site foot_{leg} pos [m]", m.site(f"foot_{leg}").pos, [0.0, 0.0, -L]),
-            (f"geom foot_{leg} lowest point [m]", m.geom(f"foot_{leg}").pos[2] - m.geom(f"foot_{leg}").size[0], -L),
-            (f"geom foot_{leg} radius [m]", m.geom(f"foot_{leg}").size[0], opts.foot_radius),
+            (f"geom foot_{leg} lowest point [m]", foot.pos[2] - foot.size[0], -L),
+            (f"geom foot_{leg} radius [m]", foot.size[0], opts.foot_radius),
             (f"dof hinge_{leg} armature", m.dof_armature[m.joint(f"hinge_{leg}").dofadr[0]], 0.0),
             (f"dof hinge_{leg} damping", m.dof_damping[m.joint(f"hinge_{leg}").dofadr[0]], 0.0),
         ]
+        checks += [(f"{name} ({side} leg)", actual, expected) for name, actual, expected in leg_checks]
     for name, actual, expected in checks:
         a, e = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
         if a.shape != e.shape or not np.allclose(a, e, rtol=1e-12, atol=1e-12 * max(1.0, float(np.max(np.abs(e))))):
@@ -461,7 +646,8 @@ def verify_model(m: mujoco.MjModel, params: WalkerParams, slope: float, options:
             )
     # Rotational inertia must be negligible: the analytic legs are point masses.
     inertia = float(np.max(m.body_inertia))
-    if inertia > 1e-10 * params.leg_mass * L**2:
+    light = min(walker.leg_mass(side) * walker.leg(side).leg_length ** 2 for side in LEGS)
+    if inertia > 1e-10 * light:
         raise ModelMismatchError(f"MuJoCo model does not match the walker: body inertia {inertia} is not negligible")
 
 
@@ -482,6 +668,7 @@ class _Walker:
         self.pin = [int(m.equality(f"pin_{i}").id) for i in (0, 1)]
         self.anchor = [int(m.body_mocapid[m.body(f"anchor_{i}").id]) for i in (0, 1)]
         self.radius = float(m.geom_size[self.foot_geom[0], 0])
+        self.length = [float(-m.site_pos[self.foot_site[i], 2]) for i in (0, 1)]  # L of each leg [m]
         self.pinned = opts.contact == "pinned"
         self.saved = np.zeros(mujoco.mj_stateSize(m, _STATE_SIG))
 
@@ -622,6 +809,13 @@ def _disable_unused(m: mujoco.MjModel, mode: str, contact: str) -> None:
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EQUALITY
 
 
+def _leg_index(side: str, name: str) -> int:
+    """Physical leg of a side: 0 for "left", 1 for "right"."""
+    if side not in LEGS:
+        raise ValueError(f"{name} must be 'left' or 'right', got {side!r}")
+    return LEGS.index(side)
+
+
 def _check_x(x: np.ndarray, name: str) -> np.ndarray:
     x = np.asarray(x, dtype=float).reshape(-1)
     if x.shape != (4,) or not np.all(np.isfinite(x)):
@@ -630,28 +824,37 @@ def _check_x(x: np.ndarray, name: str) -> np.ndarray:
 
 
 def replay(
-    params: WalkerParams,
+    params: WalkerParams | AsymmetricWalkerParams,
     slope: float,
     mode: str,
     x0: np.ndarray | None = None,
-    reference: GaitReference | None = None,
+    reference: GaitReference | StrideReference | None = None,
     options: ReplayOptions | None = None,
     on_step: Callable[[int], None] | None = None,
+    *,
+    first_stance: str | None = None,
 ) -> ReplayResult:
     """Replay a gait in MuJoCo for up to ``options.n_steps`` foot strikes.
 
     Args:
-        params: the walker.
+        params: the walker; AsymmetricWalkerParams for unequal legs (MJCF leg_0 is
+            the left leg, leg_1 the right one).
         slope: γ [rad], > 0 downhill.
         mode: "passive" (no torque), "open_loop" (reference torques) or "tracking"
             (reference torques plus PD on the reference, gains options.kp/kd).
-        x0: (4,) post-impact state (θ_S, θ_N, θ̇_S, θ̇_N) [rad, rad/s]; default
-            reference.sample(0)[0]. Leg 0 starts in stance.
-        reference: GaitReference; required for open_loop and tracking, optional for
-            passive (then only the error against it is logged).
+        x0: (4,) post-impact state (θ_S, θ_N, θ̇_S, θ̇_N) [rad, rad/s] of the first
+            step, whose stance leg is ``first_stance``; default: the reference's
+            state at t = 0 (for a StrideReference, of the phase whose stance leg is
+            ``first_stance``).
+        reference: a one-step GaitReference (every step) or a two-step
+            StrideReference (the step on stance leg ``side`` replays phase
+            ``reference.stance.index(side)``); required for open_loop and tracking,
+            optional for passive (then only the error against it is logged).
         options: ReplayOptions.
         on_step: called with the number of strikes so far after each strike (for a
             progress bar at the I/O edge).
+        first_stance: "left" (leg 0) or "right" (leg 1), the stance leg of the first
+            step; None: ``reference.stance[0]`` for a StrideReference, else "left".
 
     Returns:
         ReplayResult. Falls, slips, MuJoCo warnings and NaNs are reported in its
@@ -661,30 +864,41 @@ def replay(
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if mode != "passive" and reference is None:
-        raise ValueError(f"mode {mode!r} needs a reference (a GaitReference)")
-    if reference is not None and not isinstance(reference, GaitReference):
-        raise TypeError(f"reference must have step_period and sample(t), got {type(reference).__name__}")
+        raise ValueError(f"mode {mode!r} needs a reference (a GaitReference or a StrideReference)")
+    if reference is not None and not (_is_stride(reference) or isinstance(reference, GaitReference)):
+        raise TypeError(
+            "reference must have step_period and sample(t) (GaitReference) or stance, step_periods and "
+            f"sample(k, t) (StrideReference), got {type(reference).__name__}"
+        )
+    phases = _Phases(reference)
+    if first_stance is None:
+        first_stance = str(reference.stance[0]) if phases.stride else "left"
+    first = _leg_index(first_stance, "first_stance")
     if x0 is None:
         if reference is None:
             raise ValueError("give x0 or a reference")
-        x0 = reference.sample(0.0)[0]
+        x0 = phases.sample(first, 0.0)[0]
     x0 = _check_x(x0, "x0")
     opts = replace(opts, integrator=_integrator(opts, mode))
+    asymmetric = isinstance(params, AsymmetricWalkerParams) or phases.stride
     with _captured_warnings() as texts:
-        return _run(params, slope, mode, x0, reference, opts, texts, on_step)
+        return _run(_as_asymmetric(params), slope, mode, x0, phases, first, asymmetric, opts, texts, on_step)
 
 
 def _run(
-    params: WalkerParams,
+    params: AsymmetricWalkerParams,
     slope: float,
     mode: str,
     x0: np.ndarray,
-    reference: GaitReference | None,
+    reference: _Phases,
+    first: int,
+    asymmetric: bool,
     opts: ReplayOptions,
     texts: list[str],
     on_step: Callable[[int], None] | None = None,
 ) -> ReplayResult:
-    """The replay loop (see ``replay``); MuJoCo's warning texts arrive in ``texts``."""
+    """The replay loop (see ``replay``), leg ``first`` in stance first; MuJoCo's
+    warning texts arrive in ``texts``."""
     w = _Walker(build_model(params, slope, opts), opts)
     m, d = w.m, w.d
     dt = m.opt.timestep
@@ -695,16 +909,18 @@ def _run(
     # every control interval.
     batched = mode == "passive"
     _disable_unused(m, mode, opts.contact)
-    period = float(reference.step_period) if reference is not None else math.inf
     kp = opts.kp if mode == "tracking" else (0.0, 0.0)
     kd = opts.kd if mode == "tracking" else (0.0, 0.0)
     use_ff = mode != "passive"
-    max_step_time = opts.max_step_time or 6.0 * params.time_scale
+    longest = max(reference.periods) if reference.reference is not None else 0.0
+    max_step_time = opts.max_step_time or max(6.0 * params.time_scale, 2.0 * longest)
     min_hip = opts.min_hip_height * params.leg_length
-    p = params.vector(slope)
+    # parameter vector of a step on each physical stance leg (leg 0 left, 1 right)
+    p_of = [params.vector(slope, side) for side in LEGS]
     impact, dyn = numeric("impact"), numeric("dynamics")
 
-    stance = 0
+    stance = first
+    period = reference.period(stance)
     w.place(stance, x0)
     w.set_gains(stance, kp, kd)
     armed = False  # is the swing foot's contact (or strike test) on?
@@ -713,9 +929,10 @@ def _run(
     slip_max = 0.0
     u_ff = np.zeros(2)
     nan4 = np.full(4, np.nan)
+    use_ref = reference.reference is not None
 
     log_t, log_q, log_v, log_leg, log_ff, log_f, log_site, log_ref = [], [], [], [], [], [], [], []
-    strikes, pre, post, analytic, slips = [], [], [x0.copy()], [], []
+    strikes, pre, post, analytic, slips, step_legs, leads = [], [], [x0.copy()], [], [], [stance], []
     pending_post = False
     status, reason, fall_time = "completed", "", math.nan
     advances = 0
@@ -729,7 +946,7 @@ def _run(
         log_ff.append(u_ff.copy())
         log_f.append(d.actuator_force.copy())
         log_site.append(d.site_xpos.copy())  # all sites; the feet are picked in _result
-        log_ref.append(reference.sample(min(d.time - t_strike, period))[0] if reference is not None else nan4)
+        log_ref.append(reference.sample(stance, min(d.time - t_strike, period))[0] if use_ref else nan4)
 
     def restore(state: np.ndarray) -> None:
         mujoco.mj_setState(m, d, state, _STATE_SIG)
@@ -781,13 +998,13 @@ def _run(
                 # (leg tip speed; a batch that still catches the strike is searched)
                 q, v = d.qpos, d.qvel
                 k = w.hinge_q[swing]
-                sink = -(v[w.hip_v[1]] + params.leg_length * math.sin(q[k]) * v[w.hinge_v[swing]])
+                sink = -(v[w.hip_v[1]] + w.length[swing] * math.sin(q[k]) * v[w.hinge_v[swing]])
                 if sink > 0.0:
                     n = min(n, chunk * max(1, math.floor(0.8 * w.clearance(swing) / (sink * chunk * dt))))
         else:
             n = chunk
         if use_ff:
-            x_ref, u = reference.sample(min(phase + 0.5 * n * dt, period))
+            x_ref, u = reference.sample(stance, min(phase + 0.5 * n * dt, period))
             u_ff = np.asarray(u, dtype=float)
             if not (np.all(np.isfinite(u_ff)) and np.all(np.isfinite(x_ref))):
                 status, reason, fall_time = "error", f"reference is not finite at phase {phase:.4f} s", d.time
@@ -827,14 +1044,16 @@ def _run(
         if struck:
             # d holds the state just before the impact step.
             if pending_post:  # a very short step: measure the last post-impact state now
-                post.append(_back_extrapolate(w, stance, t_strike, dyn, p))
+                post.append(_back_extrapolate(w, stance, t_strike, dyn, p_of[stance]))
                 pending_post = False
             x_minus = w.state(stance)
             strikes.append(d.time)
             if on_step is not None:
                 on_step(len(strikes))
             pre.append(x_minus)
-            analytic.append(impact(x_minus, p))
+            leads.append(w.ground_x(swing) - w.ground_x(stance))
+            # the impact map of the step that ends: its stance leg's parameter vector
+            analytic.append(impact(x_minus, p_of[stance]))
             slips.append(slip_max)
             t_strike = d.time
             if w.pinned:
@@ -842,10 +1061,12 @@ def _run(
             else:
                 w.set_contact(stance, False)
             stance, swing = swing, stance
+            step_legs.append(stance)
+            period = reference.period(stance)
             armed = False
             w.set_gains(stance, kp, kd)
             if use_ff:
-                x_ref, u = reference.sample(0.5 * dt)
+                x_ref, u = reference.sample(stance, 0.5 * dt)
                 u_ff = np.asarray(u, dtype=float)
                 w.set_ctrl(
                     stance,
@@ -859,7 +1080,7 @@ def _run(
             slip_max = 0.0
         # --- bookkeeping after the advance --------------------------------------
         if pending_post and d.time - t_strike >= opts.settle_time - 0.5 * dt:
-            post.append(_back_extrapolate(w, stance, t_strike, dyn, p))
+            post.append(_back_extrapolate(w, stance, t_strike, dyn, p_of[stance]))
             pending_post = False
             slip_anchor = w.rolling_anchor(stance, d.qpos[w.hinge_q[stance]])
             if len(strikes) >= opts.n_steps:
@@ -902,7 +1123,7 @@ def _run(
     if status == "completed" and (warning := w.warning()) is not None:
         status, reason, fall_time = "error", warning + (f": {texts[0].strip()}" if texts else ""), d.time
     if pending_post:
-        post.append(_back_extrapolate(w, stance, t_strike, dyn, p))
+        post.append(_back_extrapolate(w, stance, t_strike, dyn, p_of[stance]))
     slips.append(slip_max)
     if log_t[-1] != d.time:
         log()
@@ -926,6 +1147,9 @@ def _run(
         status,
         reason,
         fall_time,
+        step_legs,
+        leads,
+        asymmetric,
     )
 
 
@@ -956,6 +1180,9 @@ def _result(
     status,
     reason,
     fall_time,
+    step_legs,
+    leads,
+    asymmetric,
 ) -> ReplayResult:
     """Turn the raw per-leg logs into role arrays."""
     Q, V = np.array(log_q), np.array(log_v)
@@ -987,44 +1214,60 @@ def _result(
         status=status,
         reason=reason,
         fall_time=fall_time,
+        step_stance_leg=np.array(step_legs, dtype=int),
+        step_lengths=np.array(leads, dtype=float),
+        leg_lengths=np.array(w.length),
+        asymmetric=bool(asymmetric),
     )
 
 
 def pinned_dynamics(
-    params: WalkerParams,
+    params: WalkerParams | AsymmetricWalkerParams,
     slope: float,
     x: np.ndarray,
     u: np.ndarray = (0.0, 0.0),
     options: ReplayOptions | None = None,
+    *,
+    stance: str = "left",
 ) -> PinnedDynamics:
-    """MuJoCo's dynamics at state x (4,) with torques u = (τ_A, τ_H) [N m], leg 0 in
-    stance and pinned, projected on (θ_S, θ_N); for checks against walker.model."""
+    """MuJoCo's dynamics at state x (4,) with torques u = (τ_A, τ_H) [N m], the
+    ``stance`` leg ("left" = leg 0, "right" = leg 1) in stance and pinned, projected on
+    (θ_S, θ_N); for checks against walker.model with ``vector(slope, stance)``."""
     opts = replace(options or ReplayOptions(), contact="pinned")
     w = _Walker(build_model(params, slope, opts), opts)
     m, d = w.m, w.d
-    w.place(0, _check_x(x, "x"))
-    w.set_gains(0, (0.0, 0.0), (0.0, 0.0))
-    w.set_ctrl(0, float(u[0]), float(u[1]))
+    s = _leg_index(stance, "stance")
+    w.place(s, _check_x(x, "x"))
+    w.set_gains(s, (0.0, 0.0), (0.0, 0.0))
+    w.set_ctrl(s, float(u[0]), float(u[1]))
     mujoco.mj_forward(m, d)
     M = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, M)
     jacp = np.zeros((3, m.nv))
-    mujoco.mj_jac(m, d, jacp, None, d.site_xpos[w.foot_site[0]], w.leg_body[0])
+    mujoco.mj_jac(m, d, jacp, None, d.site_xpos[w.foot_site[s]], w.leg_body[s])
+    roles = [w.hinge_v[s], w.hinge_v[1 - s]]  # the (θ̇_S, θ̇_N) columns of qvel
     T = np.zeros((m.nv, 2))
-    T[w.hinge_v, [0, 1]] = 1.0  # roles = physical legs with leg 0 in stance
-    T[w.hip_v[0]] = -jacp[0, w.hinge_v]
-    T[w.hip_v[1]] = -jacp[2, w.hinge_v]
+    T[roles, [0, 1]] = 1.0
+    T[w.hip_v[0]] = -jacp[0, roles]
+    T[w.hip_v[1]] = -jacp[2, roles]
     return PinnedDynamics(
         mass_matrix=T.T @ M @ T,
         generalized_force=T.T @ d.qfrc_actuator,
-        accelerations=d.qacc[w.hinge_v].copy(),
+        accelerations=d.qacc[roles].copy(),
     )
 
 
 def swing_phase(
-    params: WalkerParams, slope: float, x0: np.ndarray, duration: float, options: ReplayOptions | None = None
+    params: WalkerParams | AsymmetricWalkerParams,
+    slope: float,
+    x0: np.ndarray,
+    duration: float,
+    options: ReplayOptions | None = None,
+    *,
+    stance: str = "left",
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Passive MuJoCo swing with leg 0 pinned, no contact and no impact.
+    """Passive MuJoCo swing with the ``stance`` leg ("left" = leg 0, "right" = leg 1)
+    pinned, no contact and no impact.
 
     Returns (t (K,) [s], x (K, 4) [rad, rad, rad/s, rad/s]) at every timestep up to
     ``duration`` [s]; for checks against walker.simulate.
@@ -1032,14 +1275,15 @@ def swing_phase(
     opts = replace(options or ReplayOptions(), contact="pinned")
     w = _Walker(build_model(params, slope, opts), opts)
     m, d = w.m, w.d
-    w.place(0, _check_x(x0, "x0"))
+    s = _leg_index(stance, "stance")
+    w.place(s, _check_x(x0, "x0"))
     n = round(duration / m.opt.timestep)
-    ts, xs = [d.time], [w.state(0)]
+    ts, xs = [d.time], [w.state(s)]
     with _captured_warnings() as texts:
         for _ in range(n):
             mujoco.mj_step(m, d, 1)
             if texts:  # a diverging pin: report what was reached
                 break
             ts.append(d.time)
-            xs.append(w.state(0))
+            xs.append(w.state(s))
     return np.array(ts), np.array(xs)
