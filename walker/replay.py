@@ -16,7 +16,7 @@ Frames and signs (checked in tests/test_replay.py against walker.model):
 * Hinge axis (0, -1, 0) on a non-rotating hip (two slide joints): the hinge angle of
   a leg is its absolute angle from the slope normal, positive with the foot ahead,
   i.e. θ of walker.model. The state x = (θ_S, θ_N, θ̇_S, θ̇_N) is read in the roles of
-  the current step; the physical legs are 0 and 1 and swap roles at each strike.
+  the current step; the physical legs are 0 (left) and 1 (right) and swap roles at each strike.
 * Ankle torque τ_A (ground on stance leg, + increases θ_S): the actuator
   ``ankle_<stance>`` on the stance leg's hinge; the hip cannot rotate, so its
   reaction goes to the world, as a torque against the ground would. Used only while
@@ -402,7 +402,7 @@ class ReplayResult:
         t: (K,) time [s].
         x: (K, 4) state in stance/swing roles [rad, rad, rad/s, rad/s].
         x_ref: (K, 4) reference state at the same phase (NaN without a reference).
-        stance_leg: (K,) int, the physical leg (0 or 1) in stance.
+        stance_leg: (K,) int, the physical leg in stance (0 left, 1 right).
         u_ff: (K, 2) feedforward (tau_A, tau_H) [N m].
         u_fb: (K, 2) feedback torque, MuJoCo's actuator force minus u_ff [N m].
         hip_pos: (K, 3) hip position in the slope frame [m].
