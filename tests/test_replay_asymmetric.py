@@ -274,16 +274,17 @@ def test_long_leg_scuff_is_no_strike(lld3, tracking3):
 @pytest.mark.slow
 def test_strike_geometry_and_impact_use_the_stance_legs_vector(lld3, tracking3):
     """At each MuJoCo strike both feet are on the floor, L_S cos θ_S = L_N cos θ_N
-    with the lengths of that step's legs (the other assignment is off by about
-    L_left - L_right), and analytic_post_impact_states is the impact map with the
-    stance leg's parameter vector."""
+    with the lengths of that step's legs to within half a millimetre (contact
+    penetration and one timestep of descent; 0.1 mm measured), while the other
+    assignment is off by about L_left - L_right, and analytic_post_impact_states is
+    the impact map with the stance leg's parameter vector."""
     res = tracking3
     guard, impact = numeric("guard"), numeric("impact")
     depth = lld3.left.leg_length - lld3.right.leg_length
     for j, x in enumerate(res.pre_impact_states):
         side = _side(res.step_stance_leg[j])
         p, p_wrong = lld3.vector(0.0, side), lld3.vector(0.0, AsymmetricWalkerParams.other(side))
-        assert abs(guard(x, p)) < 2e-4
+        assert abs(guard(x, p)) < 5e-4
         assert abs(guard(x, p_wrong)) > 0.5 * depth
         np.testing.assert_array_equal(res.analytic_post_impact_states[j], impact(x, p))
     assert np.max(res.rate_errors) < 0.03
