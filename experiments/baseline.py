@@ -38,6 +38,7 @@ DEFAULT_RULES: tuple[tuple[str, dict[str, Any]], ...] = (
     ("*/torque_rms_*", {"abs": 1e-5, "rel": 1e-3}),
     ("*_nm", {"abs": 1e-4, "rel": 1e-3}),
     ("mujoco/*", {"abs": 1e-3, "rel": 1e-2}),
+    ("*/effort_*", {"abs": 1e-6, "rel": 1e-3}),  # two-step runs: per-step effort, like the objective
     ("*", {"abs": 1e-6, "rel": 1e-5}),
 )
 

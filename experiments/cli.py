@@ -163,9 +163,10 @@ def cmd_run(args) -> int:
     status = metrics.get("run/status")
     if not args.quiet:
         print(f"{cfg.name}: {status} in {metrics.get('run/wall_time_s', 0.0):.1f} s -> {metrics['run/dir']}")
-        for key in ("passive/step_period_s", "passive/max_multiplier", "opt/status", "opt/step_period_s",
-                    "opt/step_length_m", "validate/ok", "mujoco/tracking/steps_completed",
-                    "mujoco/tracking/rms_error_deg"):
+        for key in ("passive/step_period_s", "passive/max_multiplier", "passive/stride/exists",
+                    "passive/stride/lost_discrepancy_lo", "opt/status", "opt/step_period_s", "opt/step_length_m",
+                    "opt/stride/step_length_symmetry_index", "opt/stride/step_period_symmetry_index", "validate/ok",
+                    "mujoco/tracking/steps_completed", "mujoco/tracking/rms_error_deg"):
             if key in metrics:
                 v = metrics[key]
                 print(f"  {key} = {v:.6g}" if isinstance(v, float) else f"  {key} = {v}")

@@ -62,6 +62,24 @@ MujocoMode = Literal["passive", "open_loop", "tracking"]
 
 
 @dataclass(frozen=True)
+class LegSection:
+    """One leg of the walker; null inherits the symmetric ``walker.*`` value, so a
+    walker with every per-leg key null is the symmetric walker."""
+
+    mass_ratio: float | None = _key(
+        None, "mu of this leg, its mass over the hip mass (null: walker.mass_ratio)", "-", 0.0, None, lo_open=True
+    )
+    mass_distribution: float | None = _key(
+        None, "beta of this leg (null: walker.mass_distribution)", "-", 0.0, 1.0, lo_open=True
+    )
+    leg_length: float | None = _key(None, "L of this leg (null: walker.leg_length)", "m", 0.0, None, lo_open=True)
+
+
+LEG_KEYS = ("mass_ratio", "mass_distribution", "leg_length")
+SIDES = ("left", "right")
+
+
+@dataclass(frozen=True)
 class WalkerSection:
     """The compass-gait walker (DESIGN.md conventions; point masses, point feet)."""
 
@@ -72,6 +90,24 @@ class WalkerSection:
     leg_length: float = _key(1.0, "L, hip-to-foot length", "m", 0.0, None, lo_open=True)
     hip_mass: float = _key(10.0, "M_H, hip (head-arms-trunk) mass", "kg", 0.0, None, lo_open=True)
     gravity: float = _key(9.81, "g, gravitational acceleration", "m/s^2", 0.0, None, lo_open=True)
+    left: LegSection = _key(LegSection, "left leg (asymmetric walkers; null keys inherit the walker.* values)")
+    right: LegSection = _key(LegSection, "right leg (asymmetric walkers; null keys inherit the walker.* values)")
+
+    def leg(self, side: str) -> dict[str, float]:
+        """Resolved (mass_ratio, mass_distribution, leg_length) of leg ``side``."""
+        own = getattr(self, side)
+        return {k: getattr(self, k) if getattr(own, k) is None else getattr(own, k) for k in LEG_KEYS}
+
+    @property
+    def symmetric(self) -> bool:
+        """Both legs resolve to the same values."""
+        return self.leg("left") == self.leg("right")
+
+    def differences(self) -> list[str]:
+        """'walker.left.leg_length 1 != walker.right.leg_length 0.97' lines, one per differing key."""
+        left, right = self.leg("left"), self.leg("right")
+        return [f"walker.left.{k} {left[k]:g} != walker.right.{k} {right[k]:g}"
+                for k in LEG_KEYS if left[k] != right[k]]
 
 
 @dataclass(frozen=True)
@@ -94,8 +130,8 @@ class PassiveSection:
 
 
 @dataclass(frozen=True)
-class ConstraintsSection:
-    """Pathologic constraints of the optimized gait (null: no constraint)."""
+class _LimitKeys:
+    """The pathologic limits, shared by the whole-walker and the per-leg sections."""
 
     swing_rate_limit_deg_s: float | None = _key(
         None, "|theta_dot_N| <= limit over the step (hamstring spasticity)", "deg/s", 0.0, None, lo_open=True
@@ -111,6 +147,45 @@ class ConstraintsSection:
     )
     ankle_torque_limit_nm: float | None = _key(None, "|tau_A| <= limit", "N m", 0.0, None, lo_open=True)
     hip_torque_limit_nm: float | None = _key(None, "|tau_H| <= limit", "N m", 0.0, None, lo_open=True)
+
+
+LIMIT_KEYS = tuple(f.name for f in dataclasses.fields(_LimitKeys))
+
+
+@dataclass(frozen=True)
+class SideConstraintsSection(_LimitKeys):
+    """Pathologic limits of one leg in a two-step run. The swing-rate, swing-angle,
+    hip-angle and hip-torque limits act while this leg swings, the stance-angle and
+    ankle-torque limits while it is the stance leg. Null: the optimizer.constraints
+    value (itself null: no limit)."""
+
+
+@dataclass(frozen=True)
+class ConstraintsSection(_LimitKeys):
+    """Pathologic constraints of the optimized gait (null: no constraint); in a
+    two-step run they apply to both legs unless ``left`` / ``right`` overrides them."""
+
+    left: SideConstraintsSection = _key(
+        SideConstraintsSection, "limits of the left leg only (two-step runs; null keys: the values above)"
+    )
+    right: SideConstraintsSection = _key(
+        SideConstraintsSection, "limits of the right leg only (two-step runs; null keys: the values above)"
+    )
+
+    @property
+    def per_side(self) -> bool:
+        """A left or right limit is set."""
+        return any(getattr(getattr(self, s), k) is not None for s in SIDES for k in LIMIT_KEYS)
+
+    def side(self, side: str) -> dict[str, Any]:
+        """Resolved limits of leg ``side`` (config units): its own, else the shared value."""
+        own = getattr(self, side)
+        return {k: getattr(self, k) if getattr(own, k) is None else getattr(own, k) for k in LIMIT_KEYS}
+
+    @property
+    def any(self) -> bool:
+        """Any limit is set (shared or per side)."""
+        return self.per_side or any(getattr(self, k) is not None for k in LIMIT_KEYS)
 
 
 @dataclass(frozen=True)
@@ -134,6 +209,14 @@ class OptimizerSection:
     )
     step_period_s: float | None = _key(None, "fixed step period (null: free)", "s", 0.0, None, lo_open=True)
     speed_m_s: float | None = _key(None, "target mean speed (null: free)", "m/s", 0.0, None, lo_open=True)
+    stride: Literal["auto"] | bool = _key(
+        "auto", "two-step formulation (a left and a right step: walker.stride passive cycle, "
+        "walker.spacetime_stride optimizer); auto: when the legs differ or a left/right limit is set; "
+        "false: one symmetric step"
+    )
+    stride_period_s: float | None = _key(
+        None, "fixed stride period, left plus right step (two-step runs; null: free)", "s", 0.0, None, lo_open=True
+    )
     constraints: ConstraintsSection = _key(ConstraintsSection, "pathologic constraints")
     compare_unconstrained: bool = _key(
         True, "with constraints, also solve without them, for the overlay figures (paper Figs. 3-4)"
@@ -269,6 +352,22 @@ class ExperimentConfig:
     def slope_rad(self) -> float:
         return math.radians(self.slope_deg)
 
+    @property
+    def two_step(self) -> bool:
+        """The run uses the two-step (stride) formulation: optimizer.stride true, or
+        auto with unequal legs or a left/right limit."""
+        if self.optimizer.stride == "auto":
+            return not self.walker.symmetric or self.optimizer.constraints.per_side
+        return self.optimizer.stride is True
+
+    def two_step_why(self) -> str:
+        """Why the run is two-step, for error messages."""
+        if self.optimizer.stride is True:
+            return "optimizer.stride is true"
+        if not self.walker.symmetric:
+            return "the legs differ: " + "; ".join(self.walker.differences())
+        return "a left/right limit is set in optimizer.constraints"
+
     def to_dict(self) -> dict[str, Any]:
         """Plain, fully resolved mapping (lists for tuples), as written to config.yaml."""
         return _to_plain(self)
@@ -278,7 +377,26 @@ class ExperimentConfig:
         data = self.to_dict()
         data.pop("name", None)
         data.pop("description", None)
+        for path, default in _HASH_OMIT_AT_DEFAULT.items():  # old configs keep their hash
+            *parents, last = path.split(".")
+            node = data
+            for part in parents:
+                node = node[part]
+            if node.get(last) == default:
+                node.pop(last)
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+# Keys added after configs and sweep directories were hashed: left out of the hash
+# while at their default, so that a config that does not use them keeps its hash.
+_HASH_OMIT_AT_DEFAULT: dict[str, Any] = {
+    "walker.left": {k: None for k in LEG_KEYS},
+    "walker.right": {k: None for k in LEG_KEYS},
+    "optimizer.constraints.left": {k: None for k in LIMIT_KEYS},
+    "optimizer.constraints.right": {k: None for k in LIMIT_KEYS},
+    "optimizer.stride": "auto",
+    "optimizer.stride_period_s": None,
+}
 
 
 # ----------------------------------------------------------------------------- loading
@@ -564,6 +682,7 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
             f"optimizer.seed: 'passive' needs a downhill slope (slope_deg > 0), received slope_deg {cfg.slope_deg:g}; "
             "use paper_small or paper_large"
         )
+    errors.extend(_check_two_step(cfg))
     lengths = set()
     for i, axis in enumerate(cfg.sweep.axes):
         where = f"sweep.axes[{i}]"
@@ -579,6 +698,11 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
             continue
         if _numeric_leaf(axis.key) is None:
             errors.append(f"{where}.key: expected the path of a numeric key, received {axis.key!r}")
+            continue
+        if axis.key.startswith(("walker.left.", "walker.right.", "optimizer.constraints.left.",
+                                "optimizer.constraints.right.")):
+            errors.append(f"{where}.key: per-leg keys cannot be swept yet (sweeps run the one-step stages), "
+                          f"received {axis.key!r}")
             continue
         points = axis.points
         lengths.add(len(points))
@@ -598,6 +722,42 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
         errors.append("sweep.period_doubling_deg: needs sweep.chain: slope_deg (one search per walker)")
     if len(set(keys)) < len(keys):
         errors.append(f"sweep.axes: a key is swept twice: {keys}")
+    return errors
+
+
+def _check_two_step(cfg: ExperimentConfig) -> list[str]:
+    """Options of one formulation used with the other (optimizer.stride)."""
+    o = cfg.optimizer
+    if o.stride is False:
+        errors = []
+        if not cfg.walker.symmetric:
+            errors.append("optimizer.stride: false (one symmetric step) needs equal legs, received "
+                          + "; ".join(cfg.walker.differences()) + "; use auto or true")
+        if o.constraints.per_side:
+            sides = [f"optimizer.constraints.{s}.{k}" for s in SIDES for k in LIMIT_KEYS
+                     if getattr(getattr(o.constraints, s), k) is not None]
+            errors.append(f"optimizer.stride: false (one symmetric step) cannot apply per-leg limits, received "
+                          f"{', '.join(sides)}; use auto or true, or the shared optimizer.constraints keys")
+        return errors
+    if not cfg.two_step:
+        if o.stride_period_s is not None:
+            return [f"optimizer.stride_period_s: is for two-step runs (optimizer.stride, unequal legs or per-leg "
+                    f"limits), received {o.stride_period_s:g} in a one-step run; use optimizer.step_period_s"]
+        return []
+    why = cfg.two_step_why()
+    errors = []
+    if o.transcription != "hermite_simpson":
+        errors.append(f"optimizer.transcription: the two-step (stride) optimizer is Hermite-Simpson only, received "
+                      f"{o.transcription!r} (two-step because {why}); use hermite_simpson")
+    if o.step_period_s is not None:
+        errors.append(f"optimizer.step_period_s: fixes the one-step period; a two-step run (because {why}) has two "
+                      f"step periods, received {o.step_period_s:g}; use optimizer.stride_period_s")
+    if cfg.passive.gait != "long":
+        errors.append(f"passive.gait: the two-step passive analysis follows the long-period gait, received "
+                      f"{cfg.passive.gait!r} (two-step because {why})")
+    if cfg.sweep.enabled:
+        errors.append(f"sweep: two-step runs cannot be swept yet (sweeps run the one-step stages; two-step because "
+                      f"{why})")
     return errors
 
 

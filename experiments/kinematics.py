@@ -14,7 +14,7 @@ from functools import cache
 import numpy as np
 
 from walker.model import NumericFunction, model
-from walker.params import WalkerParams
+from walker.params import LEGS, AsymmetricWalkerParams, WalkerParams
 
 
 @cache
@@ -58,11 +58,16 @@ def slope_line(slope: float, s_min: float, s_max: float) -> np.ndarray:
     return to_world(slope, np.array([s_min, s_max]), np.zeros(2))
 
 
-def walk(params: WalkerParams, slope: float, t: np.ndarray, x: np.ndarray, step_index: np.ndarray,
-         stance_leg: np.ndarray) -> Walk:
+def walk(params: WalkerParams | AsymmetricWalkerParams, slope: float, t: np.ndarray, x: np.ndarray,
+         step_index: np.ndarray, stance_leg: np.ndarray) -> Walk:
     """Positions for samples (t (K,), x (K, 4)) of consecutive steps; the stance
-    foot advances by the swing foot's position at each step change."""
-    p = params.vector(slope)
+    foot advances by the swing foot's position at each step change. With
+    AsymmetricWalkerParams, stance_leg 0 is the left leg and 1 the right one (as in
+    walker.simulate), and each sample uses its stance leg's parameter vector."""
+    if isinstance(params, AsymmetricWalkerParams):
+        vectors = [params.vector(slope, side) for side in LEGS]
+    else:
+        vectors = [params.vector(slope)] * 2
     pts = _points()
     K = len(t)
     hip = np.zeros((K, 2))
@@ -74,7 +79,7 @@ def walk(params: WalkerParams, slope: float, t: np.ndarray, x: np.ndarray, step_
         if step_index[k] != last_step:
             foot_s += prev_swing
             last_step = int(step_index[k])
-        h, _, _, f = pts(x[k, :2], p)
+        h, _, _, f = pts(x[k, :2], vectors[int(stance_leg[k])])
         prev_swing = float(f[0])
         leg = int(stance_leg[k])
         hip[k] = (foot_s + h[0], h[1])
@@ -105,3 +110,34 @@ def periodic_samples(sol, n_steps: int, rate_hz: float = 200.0) -> tuple[np.ndar
     u = np.tile(us, (n_steps, 1))
     step = np.repeat(np.arange(n_steps), n + 1)
     return t, x, u, step
+
+
+def stride_samples(sol, n_strides: int, rate_hz: float = 200.0) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                                        np.ndarray, np.ndarray]:
+    """(t, x, u, step_index, stance_leg) of a two-step gait (a
+    walker.spacetime_stride.StrideSolution: .step_periods (2,), .stance and
+    .sample(k, t)) repeated n_strides times at rate_hz; stance_leg is 0 for the
+    left leg and 1 for the right one, x is in each step's stance/swing roles."""
+    ts, xs, us, steps, legs = [], [], [], [], []
+    offset = 0.0
+    for j in range(n_strides):
+        for k in range(2):
+            T = float(sol.step_periods[k])
+            n = max(int(np.ceil(T * rate_hz)), 8)
+            phase = np.linspace(0.0, T, n + 1)
+            x, u = zip(*(sol.sample(k, tau) for tau in phase))
+            ts.append(offset + phase)
+            xs.append(np.array(x))
+            us.append(np.array(u))
+            steps.append(np.full(n + 1, 2 * j + k))
+            legs.append(np.full(n + 1, LEGS.index(sol.stance[k])))
+            offset += T
+    return np.concatenate(ts), np.concatenate(xs), np.concatenate(us), np.concatenate(steps), np.concatenate(legs)
+
+
+def leg_angles(x: np.ndarray, stance_leg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(K, 2) angles and (K, 2) rates of physical legs 0 and 1 [rad, rad/s] from
+    states in stance/swing roles."""
+    w = Walk(t=np.zeros(len(x)), hip=np.zeros((len(x), 2)), feet=np.zeros((len(x), 2, 2)),
+             stance_leg=np.asarray(stance_leg), x=np.asarray(x))
+    return w.leg_angles(), w.leg_rates()

@@ -24,7 +24,6 @@ solver failure, a rejected validation, or a fall in a mode of
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
 import logging
 import math
@@ -37,10 +36,11 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from experiments.config import ExperimentConfig, dump_yaml, with_value
+from experiments.config import LIMIT_KEYS, ExperimentConfig, dump_yaml, with_value
 from experiments.rundir import AtomicRunDir, provenance
 from walker import LimitCycle, NoLimitCycleError, SimulationResult, WalkerParams, continue_slope, find_limit_cycle
 from walker import simulate as simulate_walker
+from walker.params import AsymmetricWalkerParams, LegParams
 
 log = logging.getLogger("experiments")
 
@@ -65,14 +65,16 @@ class Stage:
 
 @dataclass(frozen=True)
 class PassiveResult:
-    cycle: LimitCycle | None
+    cycle: LimitCycle | None  # the one-step cycle (None in two-step runs)
     cycle_trajectory: SimulationResult | None  # two steps from the fixed point (one leg's full cycle)
     simulation: SimulationResult | None  # simulate_steps from the paper's initial state
+    stride: Any | None = None  # two-step runs: walker.stride.StrideCycle, None if it does not exist
+    homotopy: Any | None = None  # two-step runs with unequal legs: walker.stride.LegHomotopy
 
 
 @dataclass(frozen=True)
 class OptimizationResult:
-    solution: Any  # walker.spacetime.GaitSolution
+    solution: Any  # walker.spacetime.GaitSolution, or a StrideSolution in two-step runs
     unconstrained: Any | None  # the same problem without pathologic constraints, or None
 
 
@@ -87,12 +89,12 @@ class SweepResult:
 @dataclass(frozen=True)
 class RunResult:
     config: ExperimentConfig
-    params: WalkerParams
+    params: WalkerParams | AsymmetricWalkerParams
     metrics: Metrics
     stages: dict[str, Stage]
     passive: PassiveResult | None = None
     optimization: OptimizationResult | None = None
-    validation: Any | None = None  # walker.spacetime.Validation
+    validation: Any | None = None  # walker.spacetime.Validation, or experiments.two_step.StrideValidation
     replays: dict[str, Any] = field(default_factory=dict)  # mode -> walker.replay.ReplayResult
     replay_references: dict[str, Any] = field(default_factory=dict)  # mode -> reference (.sample, .step_period)
     sweep: SweepResult | None = None
@@ -101,9 +103,19 @@ class RunResult:
     def ok(self) -> bool:
         return self.metrics.get("run/status") == "ok"
 
+    @property
+    def two_step(self) -> bool:
+        """A two-step (stride) run (experiments.two_step)."""
+        return self.config.two_step
 
-def params_of(cfg: ExperimentConfig) -> WalkerParams:
+
+def params_of(cfg: ExperimentConfig) -> WalkerParams | AsymmetricWalkerParams:
+    """WalkerParams for equal legs (every per-leg key null or equal), else
+    AsymmetricWalkerParams with the per-leg values resolved."""
     w = cfg.walker
+    if not w.symmetric:
+        return AsymmetricWalkerParams(left=LegParams(**w.leg("left")), right=LegParams(**w.leg("right")),
+                                      hip_mass=w.hip_mass, gravity=w.gravity)
     return WalkerParams(
         mass_ratio=w.mass_ratio,
         mass_distribution=w.mass_distribution,
@@ -224,8 +236,8 @@ def gait_options(cfg: ExperimentConfig, constrained: bool = True):
 
 
 def has_constraints(cfg: ExperimentConfig) -> bool:
-    return any(getattr(cfg.optimizer.constraints, f.name) is not None
-               for f in dataclasses.fields(cfg.optimizer.constraints))
+    """A shared pathologic limit is set (per-leg limits make the run two-step)."""
+    return any(getattr(cfg.optimizer.constraints, k) is not None for k in LIMIT_KEYS)
 
 
 def solution_metrics(sol, prefix: str = "opt") -> Metrics:
@@ -286,8 +298,8 @@ def _run_validation(cfg: ExperimentConfig, sol, metrics: Metrics):
 # ----------------------------------------------------------------------------- mujoco
 
 
-def _run_replay(cfg: ExperimentConfig, params: WalkerParams, mode: str, passive: PassiveResult | None,
-                opt: OptimizationResult | None, metrics: Metrics, progress: bool = False):
+def replay_options(cfg: ExperimentConfig):
+    """walker.replay.ReplayOptions from the mujoco section."""
     from walker import replay as rp
 
     kwargs: dict[str, Any] = {"timestep": cfg.mujoco.timestep_s, "n_steps": cfg.mujoco.steps,
@@ -296,7 +308,14 @@ def _run_replay(cfg: ExperimentConfig, params: WalkerParams, mode: str, passive:
         kwargs["kp"] = cfg.mujoco.kp
     if cfg.mujoco.kd is not None:
         kwargs["kd"] = cfg.mujoco.kd
-    options = rp.ReplayOptions(**kwargs)
+    return rp.ReplayOptions(**kwargs)
+
+
+def _run_replay(cfg: ExperimentConfig, params: WalkerParams, mode: str, passive: PassiveResult | None,
+                opt: OptimizationResult | None, metrics: Metrics, progress: bool = False):
+    from walker import replay as rp
+
+    options = replay_options(cfg)
     if mode == "passive":
         if passive is None or passive.cycle is None:
             return Stage("skipped", "no passive limit cycle to replay"), None, None
@@ -434,6 +453,8 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
     t_start = time.perf_counter()
     params = params_of(cfg)
     metrics: Metrics = {"run/config": cfg.name, "run/slope_deg": cfg.slope_deg}
+    if cfg.two_step:
+        metrics["run/two_step"] = True
     stages: dict[str, Stage] = {}
     plan = []
     if cfg.passive.enabled:
@@ -450,28 +471,36 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
     replays: dict[str, Any] = {}
     references: dict[str, Any] = {}
     sweep = None
+    if cfg.two_step:
+        from experiments import two_step as ts
+
+        run_passive, run_optimizer, run_validation, run_replay = (ts.run_passive, ts.run_optimizer,
+                                                                  ts.run_validation, ts.run_replay)
+    else:
+        run_passive, run_optimizer, run_validation, run_replay = (_run_passive, _run_optimizer, _run_validation,
+                                                                  _run_replay)
     bar = tqdm(plan, desc=cfg.name, unit="stage", disable=not progress, leave=False)
     for name in bar:
         bar.set_postfix_str(name)
         if name == "passive":
-            out = _guarded(name, lambda: _run_passive(cfg, params, metrics), stages)
+            out = _guarded(name, lambda: run_passive(cfg, params, metrics), stages)
             if out:
                 stages[name], passive = out
         elif name == "optimizer":
-            out = _guarded(name, lambda: _run_optimizer(cfg, params, metrics), stages)
+            out = _guarded(name, lambda: run_optimizer(cfg, params, metrics), stages)
             if out:
                 stages[name], opt = out
         elif name == "validation":
             if opt is None or not opt.solution.success:
                 stages[name] = Stage("skipped", "no optimized gait to validate")
                 continue
-            out = _guarded(name, lambda sol=opt.solution: _run_validation(cfg, sol, metrics), stages)
+            out = _guarded(name, lambda sol=opt.solution: run_validation(cfg, sol, metrics), stages)
             if out:
                 stages[name], val = out
         elif name.startswith("mujoco/"):
             mode = name.split("/", 1)[1]
             def replay_stage(mode=mode, pa=passive, op=opt):
-                return _run_replay(cfg, params, mode, pa, op, metrics, progress)
+                return run_replay(cfg, params, mode, pa, op, metrics, progress)
 
             out = _guarded(name, replay_stage, stages)
             if out:
@@ -512,23 +541,40 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
 
 def _save_trajectories(result: RunResult, out: Path) -> None:
     arrays: dict[str, np.ndarray] = {}
+    two_step = result.two_step
     if result.passive and result.passive.cycle is not None:
         c = result.passive.cycle
         arrays["passive_fixed_point"] = c.state
         arrays["passive_multipliers"] = c.multipliers
+    if result.passive and result.passive.stride is not None:
+        c = result.passive.stride
+        arrays["passive_stride_states"] = c.states  # (2, 4) start of each step, stance c.stance[k]
+        arrays["passive_stride_step_periods"] = c.step_periods
+        arrays["passive_stride_multipliers"] = c.multipliers
+    if result.passive and result.passive.homotopy is not None:
+        h = result.passive.homotopy
+        arrays["homotopy_fractions"], arrays["homotopy_discrepancies"] = h.fractions, h.discrepancies
+        arrays["homotopy_step_periods"] = np.array([c.step_periods for c in h.cycles])
+        arrays["homotopy_max_multipliers"] = h.max_multipliers
+    if result.passive and result.passive.cycle_trajectory is not None:
         tr = result.passive.cycle_trajectory
         arrays["passive_cycle_t"], arrays["passive_cycle_x"] = tr.t, tr.x
         arrays["passive_cycle_stance_leg"] = tr.stance_leg
     if result.passive and result.passive.simulation is not None:
         s = result.passive.simulation
         arrays["sim_t"], arrays["sim_x"], arrays["sim_post_impact"] = s.t, s.x, s.post_impact_states
+    solutions = []
     if result.optimization is not None:
         opt = result.optimization
-        for tag, sol in (("opt", opt.solution), ("opt_unconstrained", opt.unconstrained)):
-            if sol is None:
-                continue
+        solutions = [(tag, sol) for tag, sol in (("opt", opt.solution), ("opt_unconstrained", opt.unconstrained))
+                     if sol is not None]
+        for tag, sol in solutions:
             arrays[f"{tag}_t"], arrays[f"{tag}_x"], arrays[f"{tag}_u"] = sol.t, sol.x, sol.u
-            arrays[f"{tag}_u_normalized"] = sol.u_normalized
+            if two_step:  # (2, N+1, ...) per phase; phase k has stance leg sol.stance[k]
+                arrays[f"{tag}_u_normalized"] = sol.u / sol.params.torque_scale
+                arrays[f"{tag}_x_mid"], arrays[f"{tag}_u_mid"] = sol.x_mid, sol.u_mid
+            else:
+                arrays[f"{tag}_u_normalized"] = sol.u_normalized
     for mode, res in result.replays.items():
         for name in ("t", "x", "stance_leg", "u_ff", "u_fb", "hip_pos", "foot_pos", "strike_times"):
             if hasattr(res, name):
@@ -537,17 +583,23 @@ def _save_trajectories(result: RunResult, out: Path) -> None:
         arrays["sweep_values"] = result.sweep.values
     if arrays:
         np.savez_compressed(out / "trajectories.npz", **arrays)
-    if result.optimization is not None:
-        for tag, sol in (("solution", result.optimization.solution),
-                         ("solution_unconstrained", result.optimization.unconstrained)):
-            if sol is None:
+    columns = ["t_s", "theta_s_rad", "theta_n_rad", "rate_s_rad_s", "rate_n_rad_s",
+               "tau_ankle_nm", "tau_hip_nm", "tau_ankle_normalized_rad_s2", "tau_hip_normalized_rad_s2"]
+    for tag, sol in solutions:
+        name = "solution" if tag == "opt" else "solution_unconstrained"
+        with open(out / f"{name}.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            if two_step:  # both steps, t from each step's strike, states in that step's roles
+                w.writerow(["phase", "stance_leg", "swing_leg", *columns])
+                scale = sol.params.torque_scale
+                for k, stance in enumerate(sol.stance):
+                    swing = "right" if stance == "left" else "left"
+                    for t, x, u in zip(sol.t[k], sol.x[k], sol.u[k]):
+                        w.writerow([k, stance, swing, f"{t:.9g}", *(f"{v:.12g}" for v in (*x, *u, *(u / scale)))])
                 continue
-            with open(out / f"{tag}.csv", "w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow(["t_s", "theta_s_rad", "theta_n_rad", "rate_s_rad_s", "rate_n_rad_s",
-                            "tau_ankle_nm", "tau_hip_nm", "tau_ankle_normalized_rad_s2", "tau_hip_normalized_rad_s2"])
-                for t, x, u, un in zip(sol.t, sol.x, sol.u, sol.u_normalized):
-                    w.writerow([f"{t:.9g}", *(f"{v:.12g}" for v in (*x, *u, *un))])
+            w.writerow(columns)
+            for t, x, u, un in zip(sol.t, sol.x, sol.u, sol.u_normalized):
+                w.writerow([f"{t:.9g}", *(f"{v:.12g}" for v in (*x, *u, *un))])
     if result.sweep is not None:
         names = sorted({k for m in result.sweep.metrics for k in m})
         with open(out / "sweep.csv", "w", newline="") as fh:

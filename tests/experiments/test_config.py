@@ -112,3 +112,77 @@ def test_every_key_is_documented_with_a_default():
     assert all(doc for _, _, _, doc in rows)
     units = {key: unit for key, _, unit, _ in leaves}
     assert units["slope_deg"] == "deg" and units["walker.hip_mass"] == "kg" and units["mujoco.timestep_s"] == "s"
+
+
+# ----------------------------------------------------------------------------- asymmetric walkers, two-step runs
+
+
+def test_per_leg_keys_inherit_the_symmetric_walker():
+    cfg = from_dict({"walker": {"leg_length": 0.9, "right": {"leg_length": 0.87}}})
+    assert cfg.walker.leg("left") == {"mass_ratio": 0.5, "mass_distribution": 0.5, "leg_length": 0.9}
+    assert cfg.walker.leg("right") == {"mass_ratio": 0.5, "mass_distribution": 0.5, "leg_length": 0.87}
+    assert not cfg.walker.symmetric and cfg.two_step
+    assert "walker.left.leg_length 0.9 != walker.right.leg_length 0.87" in cfg.two_step_why()
+    # Per-leg values equal to the shared ones are still the symmetric walker (one-step run).
+    same = from_dict({"walker": {"left": {"mass_ratio": 0.5}, "right": {"leg_length": 1.0}}})
+    assert same.walker.symmetric and not same.two_step
+    assert not from_dict({}).two_step
+
+
+def test_old_configs_keep_their_hash():
+    """The per-leg keys at their defaults are left out of the hash (sweep directories, provenance)."""
+    assert from_dict({}).config_hash() == "7f6c9e441e4595e97f33a80cdd32c19d4f17048b290fb4b38195602b0478809e"
+    assert from_dict({"walker": {"right": {"leg_length": 0.97}}}).config_hash() != from_dict({}).config_hash()
+
+
+@pytest.mark.parametrize(
+    ("data", "expected"),
+    [
+        ({"walker": {"right": {"leg_length": -0.97}}},
+         "walker.right.leg_length: expected a number > 0 [m], received -0.97 (float)"),
+        ({"walker": {"left": {"mass_distribution": 1.5}}},
+         "walker.left.mass_distribution: expected a number in (0, 1], received 1.5 (float)"),
+        ({"walker": {"right": {"leg_lenght": 0.97}}}, "walker.right.leg_lenght: unknown key; did you mean leg_length?"),
+        ({"walker": {"right": 0.97}}, "walker.right: expected a mapping of keys, received 0.97 (float)"),
+        ({"optimizer": {"constraints": {"right": {"swing_rate_limit_deg_s": -50}}}},
+         "optimizer.constraints.right.swing_rate_limit_deg_s: expected a number > 0 [deg/s], received -50.0 (float)"),
+        ({"optimizer": {"constraints": {"left": {"swing_angle_limits_deg": [20, -20]}}}},
+         "optimizer.constraints.left.swing_angle_limits_deg: expected (lo, hi) with lo < hi [deg]"),
+        ({"optimizer": {"stride": "yes"}},
+         "optimizer.stride: expected one of 'auto' or true or false, received 'yes' (str)"),
+    ],
+)
+def test_bad_per_leg_values_name_the_key(data, expected):
+    assert expected in error_of(data)
+
+
+def test_per_side_limits_fall_back_to_the_shared_ones():
+    cfg = from_dict({"optimizer": {"constraints": {"swing_rate_limit_deg_s": 60.0,
+                                                   "right": {"swing_rate_limit_deg_s": 50.0}}}})
+    assert cfg.two_step and cfg.optimizer.constraints.per_side
+    assert cfg.optimizer.constraints.side("left")["swing_rate_limit_deg_s"] == 60.0
+    assert cfg.optimizer.constraints.side("right")["swing_rate_limit_deg_s"] == 50.0
+    assert not from_dict({"optimizer": {"constraints": {"swing_rate_limit_deg_s": 60.0}}}).two_step
+
+
+def test_two_step_conflicts_are_clear_errors():
+    lld = {"walker": {"right": {"leg_length": 0.97}}}
+    assert ("optimizer.stride: false (one symmetric step) needs equal legs, received walker.left.leg_length 1 != "
+            "walker.right.leg_length 0.97; use auto or true") in error_of({**lld, "optimizer": {"stride": False}})
+    assert "optimizer.stride: false (one symmetric step) cannot apply per-leg limits, received " \
+           "optimizer.constraints.right.swing_rate_limit_deg_s" in error_of(
+               {"optimizer": {"stride": False, "constraints": {"right": {"swing_rate_limit_deg_s": 50}}}})
+    assert ("optimizer.transcription: the two-step (stride) optimizer is Hermite-Simpson only, received 'paper' "
+            "(two-step because the legs differ") in error_of({**lld, "optimizer": {"transcription": "paper"}})
+    assert "optimizer.step_period_s: fixes the one-step period" in error_of(
+        {"optimizer": {"stride": True, "step_period_s": 0.7}})
+    assert "optimizer.stride_period_s: is for two-step runs" in error_of({"optimizer": {"stride_period_s": 1.4}})
+    assert "passive.gait: the two-step passive analysis follows the long-period gait" in error_of(
+        {**lld, "passive": {"gait": "short"}})
+    assert "sweep: two-step runs cannot be swept yet" in error_of(
+        {**lld, "sweep": {"axes": [{"key": "slope_deg", "values": [1.0, 2.0]}]}})
+    assert "sweep.axes[0].key: per-leg keys cannot be swept yet" in error_of(
+        {"sweep": {"axes": [{"key": "walker.right.leg_length", "values": [0.97]}]}})
+    # A symmetric walker may ask for the two-step formulation.
+    assert from_dict({"optimizer": {"stride": True, "stride_period_s": 1.4}}).two_step
+    assert from_dict({}, ["walker.right.leg_length=0.97"]).two_step
