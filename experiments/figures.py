@@ -10,6 +10,22 @@
 * ``multipliers.png``       passive and optimized multipliers with the unit circle;
 * ``sweep.png``             metrics against the swept value.
 
+Two-step (stride) runs, experiments.two_step:
+
+* ``stride.png``            both steps of the optimized stride (right step = left
+                            stance, then left step = right stance): each leg's angle
+                            and rate, the ankle torque of each stance leg and the hip
+                            torque on each swing leg, against the unconstrained stride;
+                            bars of step length, step period and RMS torques per side
+                            with their symmetry indices;
+* ``phase_portrait.png``    each leg over one stride (left and right), passive and
+                            optimized;
+* ``homotopy.png``          the passive stride cycle along the leg homotopy from the
+                            mean walker against the leg-length discrepancy, and where it
+                            stops existing;
+* ``convergence.png``, ``multipliers.png``, ``mujoco_vs_analytic.png`` as above, with
+                            both fixed points, the stride-map multipliers, both legs.
+
 Degrees in labels only; every figure says which paper term a quantity is.
 """
 
@@ -23,12 +39,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from experiments.kinematics import periodic_samples
+from experiments.kinematics import leg_angles, periodic_samples, stride_samples
 
 C_PASSIVE = "#1f77b4"  # analytic passive
 C_OPT = "#d62728"  # optimized (with constraints)
 C_FREE = "#7f7f7f"  # optimized without constraints
 C_MUJOCO = "#ff7f0e"
+C_SIDE = {"left": "#d62728", "right": "#1f77b4"}  # gait-analysis habit: left red, right blue
+SIDES = ("left", "right")
 DPI = 130
 
 
@@ -101,7 +119,11 @@ def convergence(result, path: Path) -> Path | None:
     post = np.rad2deg(passive.simulation.post_impact_states)
     steps = np.arange(len(post))
     fig, axes = plt.subplots(2, 2, figsize=(9.0, 5.8), sharey="row", gridspec_kw={"width_ratios": [2, 1]})
-    fp = np.rad2deg(passive.cycle.state) if passive.cycle is not None else None
+    fps = []  # fixed points: the one-step cycle, or both steps' of the stride cycle
+    if passive.cycle is not None:
+        fps = [np.rad2deg(passive.cycle.state)]
+    elif getattr(passive, "stride", None) is not None:
+        fps = list(np.rad2deg(passive.stride.states))
     zoom = min(len(post) - 1, 15)
     for col, last in enumerate((len(post) - 1, zoom)):
         a1, a2 = axes[0, col], axes[1, col]
@@ -111,7 +133,7 @@ def convergence(result, path: Path) -> Path | None:
         a1.plot(steps[sl], post[sl, 1], color=C_OPT, ls="--", marker=mk, ms=3, label=r"swing angle $\theta_N^+$")
         a2.plot(steps[sl], post[sl, 2], color=C_PASSIVE, marker=mk, ms=3, label=r"stance rate $\dot\theta_S^+$")
         a2.plot(steps[sl], post[sl, 3], color=C_OPT, marker=mk, ms=3, label=r"swing rate $\dot\theta_N^+$")
-        if fp is not None:
+        for fp in fps:
             for a, idx in ((a1, (0, 1)), (a2, (2, 3))):
                 for i in idx:
                     a.axhline(fp[i], color="k", lw=0.6, alpha=0.5)
@@ -124,9 +146,13 @@ def convergence(result, path: Path) -> Path | None:
     axes[1, 0].legend(fontsize=8, loc="center right")
     x0 = result.config.passive.initial_state
     conv = result.metrics.get("passive/sim/converged_step")
+    if not fps:
+        note = f"no fixed point; {passive.simulation.status} after {passive.simulation.steps_completed} steps"
+    else:
+        what = "fixed point" if len(fps) == 1 else "fixed points of the two steps"
+        note = f"thin lines: {what}; within 1e-4 of it from step {conv}"
     fig.suptitle(f"Passive walker from ({x0[0]:g}, {x0[1]:g}) deg, ({x0[2]:g}, {x0[3]:g}) deg/s on a "
-                 f"{result.config.slope_deg:g} deg slope: state just after each foot strike\n"
-                 f"(thin lines: fixed point; within 1e-4 of it from step {conv})", fontsize=10)
+                 f"{result.config.slope_deg:g} deg slope: state just after each foot strike\n({note})", fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -210,8 +236,12 @@ def multipliers(result, path: Path) -> Path | None:
     sets = []
     if result.passive is not None and result.passive.cycle is not None:
         sets.append((result.passive.cycle.multipliers, C_PASSIVE, "o", "passive (exact)"))
+    if result.passive is not None and getattr(result.passive, "stride", None) is not None:
+        sets.append((result.passive.stride.multipliers, C_PASSIVE, "o", "passive stride cycle (exact)"))
     if result.validation is not None and np.all(np.isfinite(result.validation.multipliers)):
-        sets.append((result.validation.multipliers, C_OPT, "x", "optimized gait (forward integration)"))
+        label = ("optimized stride, open loop (central differences)" if result.two_step
+                 else "optimized gait (forward integration)")
+        sets.append((result.validation.multipliers, C_OPT, "x", label))
     if not sets:
         return None
     fig, ax = plt.subplots(figsize=(5.0, 5.0))
@@ -227,7 +257,7 @@ def multipliers(result, path: Path) -> Path | None:
     ax.set_ylim(-r, r)
     ax.set_xlabel("real")
     ax.set_ylabel("imaginary")
-    ax.set_title("Floquet multipliers of the stride map")
+    ax.set_title("Floquet multipliers of the " + ("two-step stride map" if result.two_step else "stride map"))
     ax.legend(fontsize=8, loc="lower left")
     ax.grid(alpha=0.3)
     return _save(fig, path)
@@ -288,12 +318,240 @@ def sweep(result, path: Path) -> Path | None:
     return _save(fig, path)
 
 
+# ----------------------------------------------------------------------------- two-step runs
+
+
+def _shade_phases(ax, sol, label: bool = False) -> None:
+    """Phase 0 (left stance: the right step) shaded, the strike between the steps marked."""
+    T0, T = float(sol.step_periods[0]), sol.stride_period
+    ax.axvspan(0.0, T0, color="0.92", zorder=0)
+    ax.axvline(T0, color="k", lw=0.6)
+    if label:
+        for t0, t1, side in ((0.0, T0, _other(sol.stance[0])), (T0, T, _other(sol.stance[1]))):
+            ax.text(0.5 * (t0 + t1), 1.02, f"{side} step ({_other(side)} stance)", transform=ax.get_xaxis_transform(),
+                    ha="center", va="bottom", fontsize=8, color=C_SIDE[side])
+
+
+def _other(side: str) -> str:
+    return "right" if side == "left" else "left"
+
+
+def _per_leg(sol):
+    """One stride: t [s], angles (K, 2) [deg], rates (K, 2) [deg/s], torques u (K, 2)
+    [N m], stance_leg (K,) (0 left, 1 right)."""
+    t, x, u, _, leg = stride_samples(sol, 1)
+    ang, rate = leg_angles(x, leg)
+    return t, np.rad2deg(ang), np.rad2deg(rate), u, leg
+
+
+def _si(a: float, b: float) -> str:
+    return f"{2 * (a - b) / (a + b):+.3f}".replace("-0.000", "+0.000") if max(a, b) > 1e-6 else "-"
+
+
+def stride_profiles(result, path: Path) -> Path | None:
+    opt = result.optimization
+    if opt is None or not opt.solution.success:
+        return None
+    cfg, scale = result.config, result.params.torque_scale
+    items = []
+    if opt.unconstrained is not None and opt.unconstrained.success:
+        items.append((opt.unconstrained, "--", 1.2, "unconstrained"))
+    items.append((opt.solution, "-", 2.0, "optimized" if opt.unconstrained is None else "with limits"))
+    fig = plt.figure(figsize=(8.8, 12.5))
+    gs = fig.add_gridspec(6, 4, height_ratios=[1, 1, 0.8, 0.8, 0.12, 0.9], hspace=0.42, wspace=0.55, top=0.925,
+                          bottom=0.06)
+    ax_a, ax_r, ax_ta, ax_th = (fig.add_subplot(gs[i, :]) for i in range(4))
+    bars = [fig.add_subplot(gs[5, j]) for j in range(4)]
+    sol = opt.solution
+    for ax in (ax_a, ax_r, ax_ta, ax_th):
+        _shade_phases(ax, sol, label=ax is ax_a)
+    for s_, ls, lw, name in items:
+        t, ang, rate, u, leg = _per_leg(s_)
+        un = u / scale
+        if s_ is not sol:
+            for ax in (ax_a, ax_r, ax_ta, ax_th):
+                ax.axvline(float(s_.step_periods[0]), color="k", lw=0.6, ls="--")
+        for j, side in enumerate(SIDES):
+            c = C_SIDE[side]
+            ax_a.plot(t, ang[:, j], color=c, ls=ls, lw=lw, label=f"{side} leg, {name}")
+            ax_r.plot(t, rate[:, j], color=c, ls=ls, lw=lw, label=f"{side} leg, {name}")
+            stance = leg == j  # this leg's ankle acts while it is the stance leg
+            ax_ta.plot(t, np.where(stance, un[:, 0], np.nan), color=c, ls=ls, lw=lw, label=f"{side} ankle, {name}")
+            ax_th.plot(t, np.where(~stance, un[:, 1], np.nan), color=c, ls=ls, lw=lw,
+                       label=f"hip on the {side} (swing) leg, {name}")
+    for side in SIDES:
+        lim = cfg.optimizer.constraints.side(side)["swing_rate_limit_deg_s"]
+        if lim is not None:
+            k = sol.stance.index(_other(side))  # the phase in which this leg swings
+            t0 = 0.0 if k == 0 else float(sol.step_periods[0])
+            t1 = t0 + float(sol.step_periods[k])
+            for sgn in (-1, 1):
+                ax_r.hlines(sgn * lim, t0, t1, color=C_SIDE[side], ls=":", lw=1.2)
+            ax_r.text(t0, lim, f" {side} swing-rate limit {lim:g} deg/s", va="bottom", fontsize=8, color=C_SIDE[side])
+    peak = max(float(np.max(np.abs(s_.u))) for s_, *_ in items) / scale
+    for ax in (ax_ta, ax_th):
+        if peak < 1e-6:
+            ax.set_ylim(-0.01, 0.01)
+    ax_a.set_ylabel("leg angle [deg]")
+    ax_r.set_ylabel("leg rate [deg/s]")
+    ax_ta.set_ylabel("ankle torque\n" + r"$\tau_A / M_H L^2$ [rad/s$^2$]")
+    ax_th.set_ylabel("hip torque\n" + r"$\tau_H / M_H L^2$ [rad/s$^2$]")
+    note = "; dashed line: the unconstrained strike" if len(items) > 1 else ""
+    ax_th.set_xlabel(f"time in the stride [s] (shaded: first step{note})", fontsize=9)
+    for ax in (ax_a, ax_r, ax_ta, ax_th):
+        ax.grid(alpha=0.3)
+    ax_a.legend(fontsize=7, ncol=2, loc="best")
+    # Per-side bars: step length and period (paper: stride length and period), RMS torques.
+    panels = (("step length [m]", lambda z, sd: z.step_length_of(sd)),
+              ("step period [s]", lambda z, sd: z.step_period_of(sd)),
+              ("RMS ankle torque [N m]\n(stance leg)", lambda z, sd: z.torque_rms_of(sd)["ankle"]),
+              ("RMS hip torque [N m]\n(on the swing leg)", lambda z, sd: z.torque_rms_of(sd)["hip"]))
+    groups = [(s_, name) for s_, _, _, name in items]
+    passive = result.passive.stride if result.passive is not None else None
+    for ax, (label, get) in zip(bars, panels):
+        rows = list(groups)
+        if passive is not None and "torque" not in label:
+            rows.insert(0, (passive, "passive"))
+        for g, (s_, _name) in enumerate(rows):
+            vals = [get(s_, sd) for sd in SIDES]
+            for j, sd in enumerate(SIDES):
+                ax.bar(g + (j - 0.5) * 0.38, vals[j], width=0.36, color=C_SIDE[sd],
+                       alpha=1.0 if s_ is sol else 0.45, label=sd if g == 0 else None)
+            ax.text(g, max(vals) * 1.02, _si(*vals), ha="center", va="bottom", fontsize=6)
+        ax.set_xticks(range(len(rows)), [name for _, name in rows], rotation=30, fontsize=7, ha="right")
+        ax.set_title(label, fontsize=8)
+        ax.set_ylim(0, 1.25 * max(ax.get_ylim()[1], 1e-9))
+        ax.tick_params(axis="y", labelsize=7)
+    bars[0].legend(fontsize=7, loc="lower left")
+    bars[0].text(-0.45, 1.28, "numbers above the bars: symmetry index SI", transform=bars[0].transAxes, fontsize=7)
+    lld = result.metrics.get("walker/leg_length_discrepancy")
+    walker = f"leg-length discrepancy {100 * lld:.3g}%" if lld else "equal legs"
+    a = sol.asymmetry()
+    fig.suptitle(f"Optimized stride (two steps), {cfg.slope_deg:g} deg slope, {walker}, objective "
+                 f"{cfg.optimizer.objective}\nstride period {sol.stride_period:.3f} s, speed {sol.speed:.3f} m/s; "
+                 f"step length SI {a['step_length_symmetry_index']:+.3f}, step period SI "
+                 f"{a['step_period_symmetry_index']:+.3f} (SI = 2 (L - R) / (L + R); paper: stride length/period)",
+                 fontsize=9.5, y=0.985)
+    return _save(fig, path)
+
+
+def stride_phase_portrait(result, path: Path) -> Path | None:
+    passive, opt = result.passive, result.optimization
+    curves = []
+    if passive is not None and passive.stride is not None and passive.cycle_trajectory is not None:
+        tr = passive.cycle_trajectory
+        ang, rate = leg_angles(tr.x, tr.stance_leg)
+        curves.append((np.rad2deg(ang), np.rad2deg(rate), ":", 2.2, "passive stride cycle"))
+    if opt is not None:
+        for s_, ls, lw, name in ((opt.unconstrained, "--", 1.3, "optimized, unconstrained"),
+                                 (opt.solution, "-", 1.6, f"optimized ({result.config.optimizer.objective})")):
+            if s_ is not None and s_.success:
+                _, ang, rate, _, _ = _per_leg(s_)
+                curves.append((ang, rate, ls, lw, name))
+    if not curves:
+        return None
+    fig, ax = plt.subplots(figsize=(6.8, 5.2))
+    for ang, rate, ls, lw, name in curves:
+        for j, side in enumerate(SIDES):
+            _plot_cycle(ax, ang[:, j], rate[:, j], C_SIDE[side], f"{side} leg, {name}", lw=lw, ls=ls)
+    ax.axhline(0, color="k", lw=0.5)
+    ax.axvline(0, color="k", lw=0.5)
+    ax.set_xlabel("leg angle from slope normal [deg]")
+    ax.set_ylabel("leg angular velocity [deg/s]")
+    ax.set_title(f"Phase portrait of each leg over one stride ({result.config.slope_deg:g} deg slope)", fontsize=10)
+    ax.legend(loc="upper left", fontsize=7)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def homotopy(result, path: Path) -> Path | None:
+    h = result.passive.homotopy if result.passive is not None else None
+    if h is None or not len(h.cycles):
+        return None
+    d = 100.0 * h.discrepancies
+    target = 100.0 * h.walker.leg_length_discrepancy
+    fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.4), sharex=True)
+    for side in SIDES:
+        c = C_SIDE[side]
+        axes[0].plot(d, [cy.step_period_of(side) for cy in h.cycles], "o-", color=c, ms=3, label=f"{side} step")
+        axes[1].plot(d, [cy.step_length_of(side) for cy in h.cycles], "o-", color=c, ms=3, label=f"{side} step")
+    axes[2].plot(d, h.max_multipliers, "o-", color="k", ms=3)
+    axes[2].axhline(1.0, color="k", lw=0.8, ls=":")
+    for ax in axes:
+        if h.lost_discrepancy is not None:
+            lo = 100.0 * h.lost_discrepancy[0]
+            ax.axvspan(lo, max(target, lo), color="0.85", zorder=0)
+        ax.axvline(target, color="k", lw=0.8, ls="--")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("step period [s]\n(paper: stride period)")
+    axes[1].set_ylabel("step length [m]")
+    axes[2].set_ylabel("max |multiplier|\n(stride map)")
+    axes[2].set_xlabel("leg-length discrepancy (L_left - L_right) / mean L [%] (dashed: this walker)")
+    axes[0].legend(fontsize=8)
+    if h.lost_discrepancy is None:
+        what = "reaches the walker"
+    else:
+        lo, hi = (100.0 * v for v in h.lost_discrepancy)
+        what = f"stops existing between {lo:.4g}% and {hi:.4g}% (shaded: no passive stride cycle)"
+    fig.suptitle(f"Passive stride cycle along the leg homotopy from the mean walker, {result.config.slope_deg:g} deg "
+                 f"slope:\n{what}", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _reference_leg_angles(ref, n_steps: int):
+    """(t, angles (K, 2) [deg]) of a two-step reference (StrideSolution-like) over
+    n_steps steps, or None for a reference without per-phase samples."""
+    if not (hasattr(ref, "step_periods") and hasattr(ref, "stance") and hasattr(ref, "sample")):
+        return None
+    try:
+        t, x, _, _, leg = stride_samples(ref, max((n_steps + 1) // 2, 1))
+    except TypeError:
+        return None
+    return t, np.rad2deg(leg_angles(x, leg)[0])
+
+
+def stride_mujoco_vs_analytic(result, path: Path) -> Path | None:
+    if not result.replays:
+        return None
+    modes = list(result.replays)
+    fig, axes = plt.subplots(len(modes), 1, figsize=(7.8, 2.8 * len(modes) + 0.6), squeeze=False)
+    for ax, mode in zip(axes[:, 0], modes):
+        res = result.replays[mode]
+        t = np.asarray(res.t)
+        ang = np.rad2deg(leg_angles(np.asarray(res.x), np.asarray(res.stance_leg))[0])
+        ref = _reference_leg_angles(result.replay_references.get(mode), int(res.steps_completed) + 1)
+        for j, side in enumerate(SIDES):
+            ax.plot(t, ang[:, j], color=C_SIDE[side], lw=2, alpha=0.8, label=f"MuJoCo, {side} leg")
+            if ref is not None:
+                keep = ref[0] <= t[-1]
+                ax.plot(ref[0][keep], ref[1][keep, j], color="k", ls="--", lw=1.0,
+                        label="analytic reference" if j == 0 else None)
+        for ts in np.asarray(res.strike_times):
+            ax.axvline(ts, color="k", lw=0.4, alpha=0.4)
+        err = result.metrics.get(f"mujoco/{mode}/rms_error_deg")
+        info = f"{res.steps_completed} steps, {res.status}" + (f", RMS error {err:.3g} deg" if err is not None else "")
+        ax.set_title(f"{mode}: {info}", fontsize=10)
+        ax.set_ylabel("leg angle [deg]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right", ncol=3)
+    axes[-1, 0].set_xlabel("time [s] (vertical lines: MuJoCo foot strikes)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def write_all(result, out: Path) -> list[Path]:
     """Write every figure the run has data for into ``out``; returns the paths."""
     out.mkdir(parents=True, exist_ok=True)
+    if result.two_step:
+        figures = (("phase_portrait", stride_phase_portrait), ("convergence", convergence), ("stride", stride_profiles),
+                   ("homotopy", homotopy), ("mujoco_vs_analytic", stride_mujoco_vs_analytic),
+                   ("multipliers", multipliers))
+    else:
+        figures = (("phase_portrait", phase_portrait), ("convergence", convergence), ("step", step_profiles),
+                   ("mujoco_vs_analytic", mujoco_vs_analytic), ("multipliers", multipliers), ("sweep", sweep))
     made = []
-    for name, fn in (("phase_portrait", phase_portrait), ("convergence", convergence), ("step", step_profiles),
-                     ("mujoco_vs_analytic", mujoco_vs_analytic), ("multipliers", multipliers), ("sweep", sweep)):
+    for name, fn in figures:
         path = fn(result, out / f"{name}.png")
         if path is not None:
             made.append(path)

@@ -22,6 +22,18 @@ Entity layout (degrees in logged values, as at every report boundary):
 * ``metrics/<name>``         every numeric metric of metrics.json (static Scalars);
 * ``summary``                markdown summary.
 
+Two-step (stride) runs (experiments.two_step) log the legs by side instead of by
+role, so that the left and right steps can be told apart:
+
+* ``series/angles|rates/<source>/left_deg|right_deg`` (``_deg_s``) each physical leg;
+* ``series/torques/<source>/ankle_left_ff_nm``, ``ankle_right_ff_nm`` (each ankle's
+  torque, zero while that leg swings) and ``hip_ff_nm`` (tau_H on the swing leg);
+* ``phase/<source>/left`` and ``/right`` each leg's phase portrait over the walk;
+* the analytic walker is the optimized stride (or the passive stride cycle) repeated;
+  the left leg is drawn darker than the right one everywhere;
+* ``asymmetry``: a markdown table of left / right / symmetry index of each gait
+  (passive, optimized, unconstrained, MuJoCo), shown before the summary.
+
 Timelines: ``sim_time`` (duration, s), ``step`` (sequence), ``sweep_index`` and
 ``sweep_value_x1000`` (sequence) for sweeps. Only this module calls Rerun.
 """
@@ -34,7 +46,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from experiments.kinematics import Walk, periodic_samples, simulation_walk, slope_line, walk
+from experiments.kinematics import Walk, leg_angles, periodic_samples, simulation_walk, slope_line, stride_samples, walk
 
 COLORS = {
     "analytic": (31, 119, 180),
@@ -50,8 +62,18 @@ FRAME_RATE = 50.0  # [Hz] of the 3D animation
 LEG_Y = (0.06, -0.06)  # [m] legs drawn side by side so that they do not overlap
 
 
+SIDES = ("left", "right")
+
+
 def _color(name: str) -> tuple[int, int, int]:
     return COLORS.get(name, (23, 190, 207))
+
+
+def _side_shade(color, side: str) -> tuple[int, int, int]:
+    """The left leg darker, the right one lighter (as the legs of the 3D walker)."""
+    if side == "left":
+        return tuple(int(c * 0.6) for c in color)
+    return tuple(min(255, int(c * 0.55 + 110)) for c in color)
 
 
 def _xyz(xz: np.ndarray, y: float = 0.0) -> np.ndarray:
@@ -137,6 +159,45 @@ def _log_phase(rec, source: str, x, stance_leg, time_scale: float) -> None:
     rec.log(f"phase/{source}", rr.LineStrips2D(strips, colors=[_color(source)], radii=0.5), static=True)
 
 
+def _log_leg_series(rec, source: str, t, x, stance_leg, u_ff=None, u_fb=None) -> None:
+    """Two-step runs: angles and rates of each physical leg, each ankle's torque
+    (zero while that leg swings) and the hip torque."""
+    color = _color(source)
+    stance_leg = np.asarray(stance_leg)
+    ang, rate = leg_angles(np.asarray(x), stance_leg)
+    ang, rate = np.rad2deg(ang), np.rad2deg(rate)
+    for j, side in enumerate(SIDES):
+        shade = _side_shade(color, side)
+        _send_series(rec, f"series/angles/{source}/{side}_deg", t, ang[:, j], shade, f"{source} {side} leg [deg]")
+        _send_series(rec, f"series/rates/{source}/{side}_deg_s", t, rate[:, j], shade, f"{source} {side} leg [deg/s]")
+    for tag, u in (("ff", u_ff), ("fb", u_fb)):
+        if u is None:
+            continue
+        u = np.asarray(u)
+        for j, side in enumerate(SIDES):
+            ankle = np.where(stance_leg == j, u[:, 0], 0.0)
+            _send_series(rec, f"series/torques/{source}/ankle_{side}_{tag}_nm", t, ankle, _side_shade(color, side),
+                         f"{source} {side} ankle {tag} [N m]")
+        _send_series(rec, f"series/torques/{source}/hip_{tag}_nm", t, u[:, 1], color, f"{source} hip {tag} [N m]")
+
+
+def _log_phase_legs(rec, source: str, x, stance_leg, time_scale: float) -> None:
+    """Two-step runs: each leg's (angle [deg], rate x sqrt(L/g) [deg]), y up."""
+    ang, rate = leg_angles(np.asarray(x), np.asarray(stance_leg))
+    for j, side in enumerate(SIDES):
+        pts = np.rad2deg(np.c_[ang[:, j], rate[:, j]])
+        jumps = np.nonzero(np.abs(np.diff(pts[:, 1])) > 20.0)[0] + 1
+        pts = np.c_[pts[:, 0], -pts[:, 1] * time_scale]
+        strips = [s for s in np.split(pts, jumps) if len(s) > 1]
+        rec.log(f"phase/{source}/{side}", rr.LineStrips2D(strips, colors=[_side_shade(_color(source), side)],
+                                                          radii=0.5), static=True)
+
+
+def _walk_of_stride(params, slope, sol, n_steps: int) -> tuple[Walk, np.ndarray]:
+    t, x, u, step, leg = stride_samples(sol, max((n_steps + 1) // 2, 1))
+    return walk(params, slope, t, x, step, leg), u
+
+
 def _walk_of_gait(params, slope, gait, n_steps: int) -> tuple[Walk, np.ndarray]:
     t, x, u, step = periodic_samples(gait, n_steps)
     return walk(params, slope, t, x, step, step % 2), u
@@ -185,6 +246,54 @@ def _summary(result) -> str:
     return "\n".join(lines)
 
 
+def _asymmetry_table(result) -> list[str]:
+    """Two-step runs: the walker's legs and left / right / symmetry index of each gait."""
+    cfg, m = result.config, result.metrics
+    left, right = cfg.walker.leg("left"), cfg.walker.leg("right")
+    lines = [f"# Left and right steps, `{cfg.name}`", "",
+             f"**Status: {m.get('run/status')}**" + (f" — {m['run/reason']}" if m.get("run/reason") else ""), "",
+             "Left step: the left leg swings and strikes, the right one is the stance leg.",
+             f"Left leg mu = {left['mass_ratio']:g}, beta = {left['mass_distribution']:g}, "
+             f"L = {left['leg_length']:g} m; right leg mu = {right['mass_ratio']:g}, "
+             f"beta = {right['mass_distribution']:g}, L = {right['leg_length']:g} m; leg-length discrepancy "
+             f"{100 * m.get('walker/leg_length_discrepancy', 0.0):.3g}%.", ""]
+    quantities = (("step length [m]", "step_length_{}_m", "step_length_symmetry_index"),
+                  ("step period [s]", "step_period_{}_s", "step_period_symmetry_index"),
+                  ("RMS ankle torque [N m]", "torque_rms_ankle_{}_nm", None),
+                  ("RMS hip torque [N m]", "torque_rms_hip_{}_nm", None),
+                  ("effort [rad^2/s^4]", "effort_{}", "effort_symmetry_index"))
+    candidates = [("passive/stride", "passive"), ("passive/stride/last", "passive, last found"),
+                  ("opt/stride", "optimized"), ("opt_unconstrained/stride", "unconstrained"),
+                  *((f"mujoco/{mode}", f"MuJoCo {mode}") for mode in result.replays)]
+    sources = [(p, name) for p, name in candidates if f"{p}/step_length_left_m" in m]
+    if not sources:
+        return [*lines, "No stride was found."]
+    lines += ["| gait | " + " | ".join(q[0] for q in quantities) + " |", "| --- |" + " --- |" * len(quantities)]
+
+    def fmt(v):
+        return "-" if v is None else f"{v:.4g}"
+
+    for p, name in sources:
+        rows = {"L": [], "R": [], "SI": []}
+        for _, key, si in quantities:
+            a, b = m.get(f"{p}/{key.format('left')}"), m.get(f"{p}/{key.format('right')}")
+            if si:
+                index = m.get(f"{p}/{si}")
+            else:
+                index = 2 * (a - b) / (a + b) if a is not None and b is not None and max(a, b) > 1e-6 else None
+            rows["L"].append(fmt(a))
+            rows["R"].append(fmt(b))
+            rows["SI"].append("-" if a is None or b is None else fmt(index))
+        for tag, cells in rows.items():
+            lines.append(f"| {name} {tag} | " + " | ".join(cells) + " |")
+    if "passive/stride/lost_discrepancy_lo" in m:
+        lines += ["", f"No passive stride cycle: the leg homotopy loses it between leg-length discrepancy "
+                      f"{100 * m['passive/stride/lost_discrepancy_lo']:.4g}% and "
+                      f"{100 * m['passive/stride/lost_discrepancy_hi']:.4g}% ('passive, last found' is there)."]
+    return [*lines, "", "L: the left step (left leg swinging) or left leg; SI = 2 (L - R) / (L + R). "
+                        "Left legs are drawn darker than right legs."]
+
+
 def blueprint(result) -> rrb.Blueprint:
     has_sweep = result.sweep is not None
     walker_entity = "world/analytic/walker"
@@ -197,14 +306,17 @@ def blueprint(result) -> rrb.Blueprint:
         ),
         rrb.TextDocumentView(origin="summary", name="summary"),
     ]
+    if result.two_step:  # the left / right table first, the full summary behind its tab
+        left[1] = rrb.Tabs(rrb.TextDocumentView(origin="asymmetry", name="left / right"), left[1], active_tab=0)
     hidden = rrb.PlotLegend(visible=False)  # names show on hover; a legend would cover the curves
     middle = [
         rrb.TimeSeriesView(origin="series/angles", name="leg angles [deg]", plot_legend=hidden),
         rrb.TimeSeriesView(origin="series/rates", name="leg rates [deg/s]", plot_legend=hidden),
         rrb.TimeSeriesView(origin="series/torques", name="torques ff / fb [N m]", plot_legend=hidden),
     ]
+    legs = "left and right legs" if result.two_step else "leg 0"
     right = [
-        rrb.Spatial2DView(origin="phase", name="phase portrait, leg 0: angle [deg] vs rate x sqrt(L/g) [deg]"),
+        rrb.Spatial2DView(origin="phase", name=f"phase portrait, {legs}: angle [deg] vs rate x sqrt(L/g) [deg]"),
         rrb.Spatial2DView(origin="multipliers", name="multipliers (unit circle)"),
     ]
     if has_sweep:
@@ -229,13 +341,32 @@ def write_recording(result, path: Path) -> Path:
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("multipliers", rr.Transform3D(scale=(100.0, -100.0, 1.0)), static=True)
     rec.log("summary", rr.TextDocument(_summary(result), media_type=rr.MediaType.MARKDOWN), static=True)
+    if result.two_step:
+        rec.log("asymmetry", rr.TextDocument("\n".join(_asymmetry_table(result)), media_type=rr.MediaType.MARKDOWN),
+                static=True)
 
     n_steps = cfg.mujoco.steps if cfg.mujoco.modes else 6
     opt = result.optimization
     passive = result.passive
     # The analytic walker: the optimized gait, else the passive cycle, repeated.
     walks: list[Walk] = []
-    if opt is not None and opt.solution.success:
+    two_step = result.two_step
+    if two_step and opt is not None and opt.solution.success:
+        w, u = _walk_of_stride(params, slope, opt.solution, n_steps)
+        _log_walk(rec, "analytic", w)
+        _log_leg_series(rec, "analytic", w.t, w.x, w.stance_leg, u_ff=u)
+        walks.append(w)
+    elif two_step and passive is not None and passive.stride is not None:
+        from walker import simulate
+
+        sim = simulate(params, slope, passive.stride.state, n_steps, first_stance=passive.stride.stance[0])
+        w = simulation_walk(params, slope, sim)
+        _log_walk(rec, "analytic", w)
+        _log_leg_series(rec, "analytic", w.t, w.x, w.stance_leg)
+        walks.append(w)
+    elif two_step:
+        pass
+    elif opt is not None and opt.solution.success:
         w, u = _walk_of_gait(params, slope, opt.solution, n_steps)
         _log_walk(rec, "analytic", w)
         _log_state_series(rec, "analytic", w.t, w.x, u_ff=u)
@@ -253,8 +384,13 @@ def write_recording(result, path: Path) -> Path:
         w = _mujoco_walk(res, slope)
         _log_walk(rec, source, w, radius=0.012)
         walks.append(w)
-        _log_state_series(rec, source, res.t, res.x, u_ff=getattr(res, "u_ff", None), u_fb=getattr(res, "u_fb", None))
-        _log_phase(rec, source, np.asarray(res.x), np.asarray(res.stance_leg), params.time_scale)
+        u_ff, u_fb = getattr(res, "u_ff", None), getattr(res, "u_fb", None)
+        if two_step:
+            _log_leg_series(rec, source, res.t, res.x, res.stance_leg, u_ff=u_ff, u_fb=u_fb)
+            _log_phase_legs(rec, source, np.asarray(res.x), np.asarray(res.stance_leg), params.time_scale)
+        else:
+            _log_state_series(rec, source, res.t, res.x, u_ff=u_ff, u_fb=u_fb)
+            _log_phase(rec, source, np.asarray(res.x), np.asarray(res.stance_leg), params.time_scale)
 
     # Ground under the whole walk.
     if walks:
@@ -271,7 +407,15 @@ def write_recording(result, path: Path) -> Path:
     if passive is not None and passive.cycle is not None:
         tr = passive.cycle_trajectory
         _log_phase(rec, "passive", tr.x, tr.stance_leg, params.time_scale)
-    if opt is not None:
+    if two_step and passive is not None and passive.stride is not None and passive.cycle_trajectory is not None:
+        tr = passive.cycle_trajectory
+        _log_phase_legs(rec, "passive", tr.x, tr.stance_leg, params.time_scale)
+    if two_step and opt is not None:
+        for source, sol in (("optimized", opt.solution), ("unconstrained", opt.unconstrained)):
+            if sol is not None and sol.success:
+                _, x, _, _, leg = stride_samples(sol, 1)
+                _log_phase_legs(rec, source, x, leg, params.time_scale)
+    elif opt is not None:
         for source, sol in (("optimized", opt.solution), ("unconstrained", opt.unconstrained)):
             if sol is not None and sol.success:
                 _, x, _, step = periodic_samples(sol, 2)
@@ -283,8 +427,9 @@ def write_recording(result, path: Path) -> Path:
                                                        radii=0.004), static=True)
     rec.log("multipliers/axes", rr.LineStrips2D([[[-1.2, 0], [1.2, 0]], [[0, -1.2], [0, 1.2]]],
                                                 colors=[(170, 170, 170)], radii=0.002), static=True)
-    if passive is not None and passive.cycle is not None:
-        z = passive.cycle.multipliers
+    stride = getattr(passive, "stride", None) if passive is not None else None
+    if passive is not None and (passive.cycle is not None or stride is not None):
+        z = passive.cycle.multipliers if passive.cycle is not None else stride.multipliers
         rec.log("multipliers/passive", rr.Points2D(np.c_[z.real, z.imag], colors=[_color("passive")], radii=0.035),
                 static=True)
     if result.validation is not None and np.all(np.isfinite(result.validation.multipliers)):

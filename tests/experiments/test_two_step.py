@@ -1,0 +1,113 @@
+"""Two-step (stride) runs end to end, small (12 intervals, 2 MuJoCo steps): asymmetric
+walkers, per-side limits, the passive homotopy, failures in metrics and exit codes,
+the figures and the recording."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+from rerun.chunk import RrdReader
+
+from experiments.cli import main
+from experiments.config import from_dict
+from experiments.pipeline import compute
+
+REPO = Path(__file__).resolve().parent.parent.parent
+
+
+def _run(tmp_path: Path, data: dict, name: str = "two_step") -> tuple[int, dict, Path]:
+    cfg = tmp_path / f"{name}.yaml"
+    cfg.write_text(yaml.safe_dump(data))
+    out = tmp_path / "run"
+    code = main(["run", str(cfg), "--out", str(out), "-q"])
+    run_dir = out if out.exists() else next(tmp_path.glob("run.failed"))
+    return code, json.loads((run_dir / "metrics.json").read_text()), run_dir
+
+
+@pytest.mark.slow
+def test_lld_downhill_run_reports_where_the_passive_stride_is_lost(tmp_path):
+    """3% shorter right leg at 3 deg: no passive stride (a finding, passive.required
+    false), an optimized stride, validated, replayed, drawn and recorded per side."""
+    data = {"slope_deg": 3.0, "walker": {"right": {"leg_length": 0.97}},
+            "passive": {"simulate_steps": 5, "required": False},
+            "optimizer": {"intervals": 12}, "mujoco": {"modes": ["tracking"], "steps": 2}}
+    code, m, run = _run(tmp_path, data)
+    assert code == 0 and m["run/status"] == "ok" and m["run/two_step"] is True
+    assert m["walker/leg_length_discrepancy"] == pytest.approx(0.03 / 0.985)
+    assert m["passive/stride/exists"] is False and m["run/stage/passive"] == "failed"
+    assert 0.013 < m["passive/stride/lost_discrepancy_lo"] < m["passive/stride/lost_discrepancy_hi"] < 0.0145
+    assert "loses it between 1.3" in m["run/stage/passive_reason"]
+    assert m["passive/stride/last/leg_length_discrepancy"] == m["passive/stride/lost_discrepancy_lo"]
+    assert m["passive/stride/stable_below_discrepancy"] < m["passive/stride/unstable_from_discrepancy"] < 0.005
+    assert m["passive/sim/status"] == "fell"  # nothing to converge to
+    assert m["opt/success"] is True and m["opt/status"] == "Solve_Succeeded"
+    for side in ("left", "right"):
+        for key in ("step_period_{}_s", "step_length_{}_m", "torque_rms_ankle_{}_nm", "torque_rms_hip_{}",
+                    "effort_{}", "max_swing_rate_{}_deg_s", "strike_rate_{}_rad_s"):
+            assert math.isfinite(m["opt/stride/" + key.format(side)]), key
+        assert abs(m[f"validate/stride/strike_time_error_{side}_s"]) < 1e-3
+    # The two steps differ: the step over the longer left leg (the right step) takes longer.
+    assert m["opt/stride/step_period_right_s"] > m["opt/stride/step_period_left_s"]
+    assert abs(m["opt/stride/step_period_symmetry_index"]) > 0.1
+    assert m["opt/stride/stride_period_s"] == pytest.approx(
+        m["opt/stride/step_period_left_s"] + m["opt/stride/step_period_right_s"])
+    assert m["validate/ok"] is True and math.isfinite(m["validate/stride/max_multiplier"])
+    assert m["mujoco/tracking/steps_completed"] == 2
+    assert m["mujoco/tracking/step_period_left_s"] == pytest.approx(m["opt/stride/step_period_left_s"], rel=0.02)
+    for f in ("stride.png", "homotopy.png", "phase_portrait.png", "multipliers.png", "mujoco_vs_analytic.png"):
+        assert (run / "figures" / f).is_file(), f
+    header = (run / "solution.csv").read_text().splitlines()[0]
+    assert header.startswith("phase,stance_leg,swing_leg,t_s")
+    paths = set(RrdReader(str(run / "recording.rrd")).store().schema().entity_paths())
+    for entity in ("/world/analytic/walker/legs", "/series/angles/analytic/left_deg",
+                   "/series/rates/analytic/right_deg_s", "/series/torques/analytic/ankle_left_ff_nm",
+                   "/series/torques/mujoco_tracking/hip_fb_nm", "/phase/optimized/left", "/phase/mujoco_tracking/right",
+                   "/asymmetry", "/metrics/opt/stride/step_length_symmetry_index",
+                   "/metrics/passive/stride/lost_discrepancy_lo"):
+        assert entity in paths, entity
+
+
+def test_symmetric_stride_with_a_one_sided_limit_and_its_unconstrained_comparison():
+    """A right-only swing-rate limit makes the run two-step; the unconstrained stride
+    of the symmetric walker is its passive gait (eq. 13 -> zero torque), both steps equal."""
+    cfg = from_dict({"slope_deg": 3.0, "passive": {"simulate_steps": 0},
+                     "optimizer": {"intervals": 12, "constraints": {"right": {"swing_rate_limit_deg_s": 50.0}}},
+                     "validation": {"multipliers": False}})
+    assert cfg.two_step
+    m = compute(cfg).metrics
+    assert m["run/status"] == "ok"
+    assert m["passive/stride/exists"] is True
+    assert m["passive/stride/step_period_left_s"] == pytest.approx(0.7343, abs=1e-3)
+    assert m["passive/stride/step_period_symmetry_index"] == pytest.approx(0.0, abs=1e-9)
+    assert m["opt/stride/max_swing_rate_right_deg_s"] <= 50.0 + 1e-4
+    assert m["opt/stride/max_swing_rate_left_deg_s"] > 60.0  # the left swing is free
+    assert m["opt/stride/step_length_symmetry_index"] > 0.05  # the limited right step is shorter
+    u = "opt_unconstrained/stride"
+    assert m[f"{u}/step_period_left_s"] == pytest.approx(m["passive/stride/step_period_left_s"], rel=2e-3)
+    assert m[f"{u}/step_length_symmetry_index"] == pytest.approx(0.0, abs=1e-6)
+    assert m[f"{u}/effort_symmetry_index"] is None  # both steps torque-free: the ratio is round-off
+    assert m[f"{u}/torque_rms_hip_right_nm"] < 1e-6
+    assert "validate/stride/max_multiplier" not in m  # validation.multipliers: false
+
+
+def test_invalid_stride_fails_the_run_with_exit_1(tmp_path):
+    data = {"slope_deg": 0.0, "walker": {"right": {"leg_length": 0.97}}, "passive": {"enabled": False},
+            "optimizer": {"intervals": 12, "seed": "paper_small", "speed_m_s": 0.7, "stride_period_s": 0.2},
+            "outputs": {"recording": False, "figures": False}}
+    code, m, run = _run(tmp_path, data)
+    assert code == 1 and run.name.endswith(".failed")
+    assert m["opt/success"] is False and m["opt/status"] == "Invalid_Step"
+    assert m["run/status"] == "failed" and m["run/reason"].startswith("optimizer: Invalid_Step")
+    assert m["run/stage/validation"] == "skipped"
+
+
+def test_a_required_passive_stride_that_does_not_exist_fails_the_run(tmp_path):
+    data = {"slope_deg": 3.0, "walker": {"right": {"leg_length": 0.97}}, "passive": {"simulate_steps": 0},
+            "optimizer": {"enabled": False}, "outputs": {"recording": False, "figures": False}}
+    code, m, _ = _run(tmp_path, data)
+    assert code == 1 and m["passive/stride/exists"] is False
+    assert "no passive stride cycle at leg-length discrepancy 3.046%" in m["run/reason"]
