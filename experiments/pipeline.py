@@ -455,6 +455,8 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
     metrics: Metrics = {"run/config": cfg.name, "run/slope_deg": cfg.slope_deg}
     if cfg.two_step:
         metrics["run/two_step"] = True
+        walker = params.as_asymmetric() if isinstance(params, WalkerParams) else params
+        metrics["walker/leg_length_discrepancy"] = walker.leg_length_discrepancy  # (L_left - L_right) / mean L
     stages: dict[str, Stage] = {}
     plan = []
     if cfg.passive.enabled:

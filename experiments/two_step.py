@@ -135,7 +135,6 @@ def run_passive(cfg: ExperimentConfig, params, metrics: Metrics) -> tuple[Stage,
 
     walker = as_asymmetric(params)
     slope = cfg.slope_rad
-    metrics["walker/leg_length_discrepancy"] = walker.leg_length_discrepancy
     if slope <= 0.0:
         return Stage("skipped", f"no passive gait at slope {cfg.slope_deg:g} deg (level or uphill)"), None
     homotopy, cycle, stage = None, None, Stage("ok")
