@@ -9,7 +9,8 @@ import pytest
 from experiments.cli import main
 
 REPO = Path(__file__).resolve().parent.parent.parent
-CONFIGS = ("passive_downhill", "slope_sweep", "level", "uphill", "spasticity", "rom_limit")
+CONFIGS = ("passive_downhill", "slope_sweep", "level", "uphill", "spasticity", "rom_limit", "leg_length_discrepancy",
+           "leg_length_discrepancy_downhill", "hemiplegic_spasticity")
 
 
 @pytest.fixture(scope="session")
