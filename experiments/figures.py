@@ -144,14 +144,15 @@ def convergence(result, path: Path) -> Path | None:
     axes[1, 0].set_ylabel("angular velocity [deg/s]")
     axes[0, 0].legend(fontsize=8, loc="center right")
     axes[1, 0].legend(fontsize=8, loc="center right")
-    x0 = result.config.passive.initial_state
+    x0 = post[0]  # the config's passive.initial_state (theta_N on the section for unequal legs)
     conv = result.metrics.get("passive/sim/converged_step")
     if not fps:
-        note = f"no fixed point; {passive.simulation.status} after {passive.simulation.steps_completed} steps"
+        n = passive.simulation.steps_completed
+        note = f"no fixed point; {passive.simulation.status} after {n} step{'s' if n != 1 else ''}"
     else:
         what = "fixed point" if len(fps) == 1 else "fixed points of the two steps"
         note = f"thin lines: {what}; within 1e-4 of it from step {conv}"
-    fig.suptitle(f"Passive walker from ({x0[0]:g}, {x0[1]:g}) deg, ({x0[2]:g}, {x0[3]:g}) deg/s on a "
+    fig.suptitle(f"Passive walker from ({x0[0]:.4g}, {x0[1]:.4g}) deg, ({x0[2]:.4g}, {x0[3]:.4g}) deg/s on a "
                  f"{result.config.slope_deg:g} deg slope: state just after each foot strike\n({note})", fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
