@@ -18,7 +18,9 @@ model.strike_function = 0, swing foot ahead by at least ``min_step_lead``
 walker.simulate counts as a strike for a longer swing leg, and holds for the
 passive gait of any walker). Joint angles are within +-90 deg.
 
-Early-strike guard for unequal legs. walker.spacetime writes the guard in the
+Early-strike guard for unequal legs (phases with equal legs, no margin and no
+clearance use walker.spacetime's row in angles, which IPOPT handles far better where
+the feet pass). walker.spacetime writes the guard in the
 equal-leg angles sigma, delta; here it is written in the swing foot's lead a and
 height h (model.swing_foot_ahead, model.guard) of the phase's own legs: at every
 interior node and midpoint,
@@ -376,9 +378,10 @@ class _StrideProblem:
         self.N = N
         ps = [ca.SX.sym(f"p{k}", N_PARAMS) for k in range(2)]
         guard_on = ca.SX.sym("guard_on", 2)
+        equal_legs = ca.SX.sym("equal_legs", 2)
         speed_target = ca.SX.sym("speed_target")
         torque_scale = ca.SX.sym("torque_scale")
-        P = ca.vertcat(*ps, guard_on, speed_target, torque_scale)
+        P = ca.vertcat(*ps, guard_on, equal_legs, speed_target, torque_scale)
         self.n_p = P.numel()
         Xs, Us, Xcs, Ucs, dts = [], [], [], [], []
         for k in range(2):
@@ -432,7 +435,15 @@ class _StrideProblem:
                 need = self._clearance_sym * 4.0 * s * (1.0 - s) * ca.tanh(lead / _CLEARANCE_RAMP)
                 h = m.guard(xs, p) / L_N - need
                 d = lead - self._margin_sym
-                early_rows.append(h + (ca.sqrt(d**2 + _EPS**2) - d) / 2 + (1 - guard_on[k]) * 10.0)
+                by_height = h + (ca.sqrt(d**2 + _EPS**2) - d) / 2
+                # Equal legs (no margin, no clearance): walker.spacetime's row in angles
+                # (h / lead = tan sigma exactly for equal legs). h / L ~ 2 sigma delta has
+                # a vanishing gradient where the feet pass (delta -> 0), which costs
+                # IPOPT 10-20x the iterations (measured at 3 deg: 379 against 16-36).
+                sigma, delta = (xs[0] + xs[1]) / 2, (xs[1] - xs[0]) / 2
+                by_angle = sigma + (ca.sqrt(delta**2 + _EPS**2) - delta) / 2
+                row = equal_legs[k] * by_angle + (1 - equal_legs[k]) * by_height
+                early_rows.append(row + (1 - guard_on[k]) * 10.0)
             samples_x = [X[:, j] for j in range(N + 1)] + [Xc[:, j] for j in range(N)]
             samples_u = [U[:, j] for j in range(N + 1)] + [Uc[:, j] for j in range(N)]
             path["stance_angle"] += [xs[0] for xs in samples_x]
@@ -617,7 +628,11 @@ def optimize_stride(
     N = opts.intervals
     ps = [walker.vector(slope, s) for s in STANCE]
     guard = [1.0 if opts.early_strike_guard and not ps[k][7] > ps[k][4] * (1 + 1e-12) else 0.0 for k in range(2)]
-    P = np.r_[ps[0], ps[1], guard, opts.speed or 0.0, walker.torque_scale, opts.guard_margin, opts.swing_clearance]
+    plain = opts.guard_margin == 0.0 and opts.swing_clearance == 0.0
+    equal = [1.0 if ps[k][7] == ps[k][4] and plain else 0.0 for k in range(2)]
+    P = np.r_[
+        ps[0], ps[1], guard, equal, opts.speed or 0.0, walker.torque_scale, opts.guard_margin, opts.swing_clearance
+    ]
     T_lo, T_hi = _period_bounds(walker, opts)
     stages: list[str] = []
     iterations, solve_time = 0, 0.0
