@@ -217,6 +217,11 @@ class OptimizerSection:
     stride_period_s: float | None = _key(
         None, "fixed stride period, left plus right step (two-step runs; null: free)", "s", 0.0, None, lo_open=True
     )
+    min_strike_rate_rad_s: float = _key(
+        0.1, "two-step runs: the strike function (foot elevation seen from the stance foot) must fall at least this "
+        "fast at each strike; a tangential touchdown is what eq. 14 picks for a longer swing leg, and it is the foot "
+        "emerging from the mid-swing scuff, not a strike", "rad/s", 0.0, None,
+    )
     constraints: ConstraintsSection = _key(ConstraintsSection, "pathologic constraints")
     compare_unconstrained: bool = _key(
         True, "with constraints, also solve without them, for the overlay figures (paper Figs. 3-4)"
@@ -396,6 +401,7 @@ _HASH_OMIT_AT_DEFAULT: dict[str, Any] = {
     "optimizer.constraints.right": {k: None for k in LIMIT_KEYS},
     "optimizer.stride": "auto",
     "optimizer.stride_period_s": None,
+    "optimizer.min_strike_rate_rad_s": 0.1,
 }
 
 
@@ -743,6 +749,9 @@ def _check_two_step(cfg: ExperimentConfig) -> list[str]:
         if o.stride_period_s is not None:
             return [f"optimizer.stride_period_s: is for two-step runs (optimizer.stride, unequal legs or per-leg "
                     f"limits), received {o.stride_period_s:g} in a one-step run; use optimizer.step_period_s"]
+        if o.min_strike_rate_rad_s != 0.1:
+            return [f"optimizer.min_strike_rate_rad_s: is for two-step runs (optimizer.stride, unequal legs or "
+                    f"per-leg limits), received {o.min_strike_rate_rad_s:g} in a one-step run"]
         return []
     why = cfg.two_step_why()
     errors = []

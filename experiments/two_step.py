@@ -81,6 +81,7 @@ def stride_options(cfg: ExperimentConfig, constrained: bool = True):
         max_step_period=o.max_step_period_s,
         speed=o.speed_m_s,
         stride_period=o.stride_period_s,
+        min_strike_rate=o.min_strike_rate_rad_s,
     )
     if constrained:
         kwargs.update(left=side_limits(cfg, "left"), right=side_limits(cfg, "right"))

@@ -186,3 +186,18 @@ def test_two_step_conflicts_are_clear_errors():
     # A symmetric walker may ask for the two-step formulation.
     assert from_dict({"optimizer": {"stride": True, "stride_period_s": 1.4}}).two_step
     assert from_dict({}, ["walker.right.leg_length=0.97"]).two_step
+
+
+def test_min_strike_rate_is_a_two_step_key_and_reaches_the_optimizer():
+    from experiments.two_step import stride_options
+
+    assert "optimizer.min_strike_rate_rad_s: is for two-step runs" in error_of(
+        {"optimizer": {"min_strike_rate_rad_s": 0.5}}
+    )
+    assert "optimizer.min_strike_rate_rad_s" in error_of(
+        {"walker": {"right": {"leg_length": 0.97}}, "optimizer": {"min_strike_rate_rad_s": -1.0}}
+    )
+    cfg = from_dict({"walker": {"right": {"leg_length": 0.97}}, "optimizer": {"min_strike_rate_rad_s": 0.5}})
+    assert stride_options(cfg).min_strike_rate == 0.5
+    # at its default the key is left out of the hash (older configs keep theirs)
+    assert from_dict({}).config_hash() == from_dict({"optimizer": {"min_strike_rate_rad_s": 0.1}}).config_hash()
