@@ -82,6 +82,75 @@ _EARLY_STRIKE_EPS = 1e-4  # [rad] smoothing of the early-strike guard where the 
 _ANGLE_LIMIT = math.pi / 2  # +-90 deg joint-angle bounds (paper)
 
 
+# ----------------------------------------------------------------------------- shared checks and interpolants
+
+
+def check_positive_or_none(owner: object, names: Sequence[str]) -> None:
+    """ValueError naming ``Owner.name`` unless each named field is None or a finite number > 0."""
+    for name in names:
+        v = getattr(owner, name)
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{type(owner).__name__}.{name} must be a positive number or None, got {v!r}")
+
+
+def check_ranges_or_none(owner: object, names: Sequence[str]) -> None:
+    """ValueError naming ``Owner.name`` unless each named field is None or (lo, hi), lo < hi [rad]."""
+    for name in names:
+        v = getattr(owner, name)
+        if v is not None and not (len(v) == 2 and v[0] < v[1]):
+            raise ValueError(f"{type(owner).__name__}.{name} must be (lo, hi) with lo < hi [rad], got {v!r}")
+
+
+def check_intervals(owner: object) -> None:
+    """ValueError unless ``owner.intervals`` is an integer >= 4."""
+    n = owner.intervals  # type: ignore[attr-defined]
+    if not isinstance(n, int) or isinstance(n, bool) or n < 4:
+        raise ValueError(f"{type(owner).__name__}.intervals must be an integer >= 4, got {n!r}")
+
+
+def hermite_simpson_sample(
+    x: np.ndarray, xdot: np.ndarray, u: np.ndarray, u_mid: np.ndarray, h: float, t: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The Hermite-Simpson interpolants of one phase at time t [s] (clamped to
+    [0, N h]): cubic Hermite states through the nodes with the model's node
+    derivatives, quadratic torques through node, midpoint and node.
+
+    Args: x (N+1, 4) node states, xdot (N+1, 4) their derivatives, u (N+1, 2) node
+    torques [N m], u_mid (N, 2) midpoint torques, h the time step [s].
+    Returns: (x (4,), u (2,)).
+    """
+    N = len(x) - 1
+    s = min(max(float(t), 0.0), N * h)
+    k = min(int(s // h), N - 1)
+    tau = (s - k * h) / h  # in [0, 1]
+    h00, h10 = 2 * tau**3 - 3 * tau**2 + 1, tau**3 - 2 * tau**2 + tau
+    h01, h11 = -2 * tau**3 + 3 * tau**2, tau**3 - tau**2
+    xs = h00 * x[k] + h10 * h * xdot[k] + h01 * x[k + 1] + h11 * h * xdot[k + 1]
+    us = 2 * (tau - 0.5) * (tau - 1) * u[k] - 4 * tau * (tau - 1) * u_mid[k] + 2 * tau * (tau - 0.5) * u[k + 1]
+    return xs, us
+
+
+def hermite_simpson_torque(u: np.ndarray, u_mid: np.ndarray, h: float) -> PiecewiseTorque:
+    """The quadratic torque pieces of hermite_simpson_sample as a PiecewiseTorque
+    (u (N+1, 2) node and u_mid (N, 2) midpoint torques [N m], time step h [s])."""
+    u0, u1 = u[:-1], u[1:]
+    coeffs = np.stack([u0, (4 * u_mid - 3 * u0 - u1) / h, 2 * (u1 - 2 * u_mid + u0) / h**2], axis=1)
+    return PiecewiseTorque(h=h, coeffs=coeffs)
+
+
+def simpson_samples(u: np.ndarray, u_mid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Composite Simpson weights (2N+1,) (unnormalized: 1, 4, 2, ..., 4, 1) and the
+    samples (2N+1, 2) node, midpoint, node, ... of one Hermite-Simpson phase."""
+    N = len(u_mid)
+    w = np.zeros(2 * N + 1)
+    w[0:-1:2] += 1.0
+    w[2::2] += 1.0
+    w[1::2] = 4.0
+    samples = np.empty((2 * N + 1, u.shape[1]))
+    samples[0::2], samples[1::2] = u, u_mid
+    return w, samples
+
+
 @dataclass(frozen=True)
 class GaitOptions:
     """Options of ``optimize_gait``. Angles in rad, rates in rad/s, torques in N m.
@@ -142,25 +211,21 @@ class GaitOptions:
         choice("objective", OBJECTIVES)
         choice("objective_form", OBJECTIVE_FORMS)
         choice("seed", SEEDS)
-        if not isinstance(self.intervals, int) or isinstance(self.intervals, bool) or self.intervals < 4:
-            raise ValueError(f"GaitOptions.intervals must be an integer >= 4, got {self.intervals!r}")
-        for name in (
-            "max_step_period",
-            "min_step_period",
-            "swing_rate_limit",
-            "ankle_torque_limit",
-            "hip_torque_limit",
-            "step_period",
-            "speed",
-            "min_step_lead",
-        ):
-            v = getattr(self, name)
-            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"GaitOptions.{name} must be a positive number or None, got {v!r}")
-        for name in ("stance_angle_limits", "swing_angle_limits", "hip_angle_limits"):
-            v = getattr(self, name)
-            if v is not None and not (len(v) == 2 and v[0] < v[1]):
-                raise ValueError(f"GaitOptions.{name} must be (lo, hi) with lo < hi [rad], got {v!r}")
+        check_intervals(self)
+        check_positive_or_none(
+            self,
+            (
+                "max_step_period",
+                "min_step_period",
+                "swing_rate_limit",
+                "ankle_torque_limit",
+                "hip_torque_limit",
+                "step_period",
+                "speed",
+                "min_step_lead",
+            ),
+        )
+        check_ranges_or_none(self, ("stance_angle_limits", "swing_angle_limits", "hip_angle_limits"))
 
 
 @dataclass(frozen=True)
@@ -251,14 +316,7 @@ class GaitSolution:
     def _quadrature(self) -> tuple[np.ndarray, np.ndarray]:
         N = self.intervals
         if self.options.transcription == "hermite_simpson":
-            w = np.zeros(2 * N + 1)
-            w[0:-1:2] += 1.0
-            w[2::2] += 1.0
-            w[1::2] = 4.0
-            samples = np.empty((2 * N + 1, 2))
-            samples[0::2] = self.u
-            samples[1::2] = self.u_mid
-            return w, samples
+            return simpson_samples(self.u, self.u_mid)
         w = np.ones(N + 1)
         w[0] = w[-1] = 0.5
         return w, self.u
@@ -270,40 +328,28 @@ class GaitSolution:
         cubic Hermite states through the node angles and rates, linear torques.
         Outside [0, T] the end values are held."""
         N, h = self.intervals, self.dt
+        if self.options.transcription == "hermite_simpson":
+            return hermite_simpson_sample(self.x, self._node_rates, self.u, self.u_mid, h, t)
         s = min(max(float(t), 0.0), N * h)
         k = min(int(s // h), N - 1)
         tau = (s - k * h) / h  # in [0, 1]
         x0, x1 = self.x[k], self.x[k + 1]
         f0, f1 = self._rates(k), self._rates(k + 1)
+        u = (1 - tau) * self.u[k] + tau * self.u[k + 1]
         if self.options.transcription == "trapezoidal":
-            x = x0 + h * (f0 * tau + 0.5 * (f1 - f0) * tau**2)
-            u = (1 - tau) * self.u[k] + tau * self.u[k + 1]
-            return x, u
-        # Cubic Hermite on [0, 1] with end slopes h f.
+            return x0 + h * (f0 * tau + 0.5 * (f1 - f0) * tau**2), u
+        # paper: cubic Hermite on [0, 1] with end slopes h f.
         h00, h10 = 2 * tau**3 - 3 * tau**2 + 1, tau**3 - 2 * tau**2 + tau
         h01, h11 = -2 * tau**3 + 3 * tau**2, tau**3 - tau**2
-        x = h00 * x0 + h10 * h * f0 + h01 * x1 + h11 * h * f1
-        if self.options.transcription == "hermite_simpson":
-            um = self.u_mid[k]
-            u = (
-                2 * (tau - 0.5) * (tau - 1) * self.u[k]
-                - 4 * tau * (tau - 1) * um
-                + 2 * tau * (tau - 0.5) * self.u[k + 1]
-            )
-        else:
-            u = (1 - tau) * self.u[k] + tau * self.u[k + 1]
-        return x, u
+        return h00 * x0 + h10 * h * f0 + h01 * x1 + h11 * h * f1, u
 
     def torque_schedule(self) -> PiecewiseTorque:
         """The torque profile as sample() interpolates it (quadratic pieces through
         node, midpoint and node for Hermite-Simpson, linear otherwise)."""
-        h, u0, u1 = self.dt, self.u[:-1], self.u[1:]
         if self.options.transcription == "hermite_simpson":
-            um = self.u_mid
-            coeffs = np.stack([u0, (4 * um - 3 * u0 - u1) / h, 2 * (u1 - 2 * um + u0) / h**2], axis=1)
-        else:
-            coeffs = np.stack([u0, (u1 - u0) / h], axis=1)
-        return PiecewiseTorque(h=h, coeffs=coeffs)
+            return hermite_simpson_torque(self.u, self.u_mid, self.dt)
+        h, u0, u1 = self.dt, self.u[:-1], self.u[1:]
+        return PiecewiseTorque(h=h, coeffs=np.stack([u0, (u1 - u0) / h], axis=1))
 
     def _rates(self, k: int) -> np.ndarray:
         """State derivative (4,) at node k under the node torque (for a paper

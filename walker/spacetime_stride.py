@@ -75,7 +75,17 @@ from walker.limit_cycle import NoLimitCycleError, _swing_half_period
 from walker.model import model, numeric
 from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams
 from walker.simulate import PiecewiseTorque, SimulationOptions, simulate
-from walker.spacetime import GaitSolution, _linear_seed, ipopt_options
+from walker.spacetime import (
+    GaitSolution,
+    _linear_seed,
+    check_intervals,
+    check_positive_or_none,
+    check_ranges_or_none,
+    hermite_simpson_sample,
+    hermite_simpson_torque,
+    ipopt_options,
+    simpson_samples,
+)
 from walker.stride import _as_asymmetric, _mean_walker, find_stride_cycle, symmetry_index
 
 STANCE: tuple[str, str] = ("left", "right")  # stance leg of phase 0 and phase 1
@@ -110,14 +120,8 @@ class SideLimits:
     hip_torque_limit: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("swing_rate_limit", "ankle_torque_limit", "hip_torque_limit"):
-            v = getattr(self, name)
-            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"SideLimits.{name} must be a positive number or None, got {v!r}")
-        for name in ("swing_angle_limits", "hip_angle_limits", "stance_angle_limits"):
-            v = getattr(self, name)
-            if v is not None and not (len(v) == 2 and v[0] < v[1]):
-                raise ValueError(f"SideLimits.{name} must be (lo, hi) with lo < hi [rad], got {v!r}")
+        check_positive_or_none(self, ("swing_rate_limit", "ankle_torque_limit", "hip_torque_limit"))
+        check_ranges_or_none(self, ("swing_angle_limits", "hip_angle_limits", "stance_angle_limits"))
 
 
 @dataclass(frozen=True)
@@ -183,12 +187,8 @@ class StrideOptions:
         for name, allowed in (("objective", OBJECTIVES), ("objective_form", OBJECTIVE_FORMS), ("seed", SEEDS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"StrideOptions.{name} must be one of {list(allowed)}, got {getattr(self, name)!r}")
-        if not isinstance(self.intervals, int) or isinstance(self.intervals, bool) or self.intervals < 4:
-            raise ValueError(f"StrideOptions.intervals must be an integer >= 4, got {self.intervals!r}")
-        for name in ("max_step_period", "min_step_period", "min_step_lead", "speed", "stride_period"):
-            v = getattr(self, name)
-            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"StrideOptions.{name} must be a positive number or None, got {v!r}")
+        check_intervals(self)
+        check_positive_or_none(self, ("max_step_period", "min_step_period", "min_step_lead", "speed", "stride_period"))
         if not (math.isfinite(self.min_strike_rate) and self.min_strike_rate >= 0.0):
             raise ValueError(f"StrideOptions.min_strike_rate must be >= 0 [rad/s], got {self.min_strike_rate!r}")
         if not 0.0 <= self.swing_clearance < 0.1:
@@ -333,21 +333,7 @@ class StrideSolution:
         interpolants (cubic states with the model's node derivatives, quadratic
         torques through node, midpoint and node). Outside [0, T_k] the end values
         are held."""
-        N, h = self.x.shape[1] - 1, float(self.dt[k])
-        s = min(max(float(t), 0.0), N * h)
-        i = min(int(s // h), N - 1)
-        tau = (s - i * h) / h
-        x0, x1 = self.x[k, i], self.x[k, i + 1]
-        f0, f1 = self._node_rates[k, i], self._node_rates[k, i + 1]
-        h00, h10 = 2 * tau**3 - 3 * tau**2 + 1, tau**3 - 2 * tau**2 + tau
-        h01, h11 = -2 * tau**3 + 3 * tau**2, tau**3 - tau**2
-        x = h00 * x0 + h10 * h * f0 + h01 * x1 + h11 * h * f1
-        u = (
-            2 * (tau - 0.5) * (tau - 1) * self.u[k, i]
-            - 4 * tau * (tau - 1) * self.u_mid[k, i]
-            + 2 * tau * (tau - 0.5) * self.u[k, i + 1]
-        )
-        return x, u
+        return hermite_simpson_sample(self.x[k], self._node_rates[k], self.u[k], self.u_mid[k], float(self.dt[k]), t)
 
     @cached_property
     def _node_rates(self) -> np.ndarray:
@@ -361,9 +347,7 @@ class StrideSolution:
 
     def torque_schedule(self, k: int) -> PiecewiseTorque:
         """Phase k's torque profile, quadratic through node, midpoint and node."""
-        h, u0, u1, um = float(self.dt[k]), self.u[k, :-1], self.u[k, 1:], self.u_mid[k]
-        coeffs = np.stack([u0, (4 * um - 3 * u0 - u1) / h, 2 * (u1 - 2 * um + u0) / h**2], axis=1)
-        return PiecewiseTorque(h=h, coeffs=coeffs)
+        return hermite_simpson_torque(self.u[k], self.u_mid[k], float(self.dt[k]))
 
 
 # ----------------------------------------------------------------------------- NLP
@@ -714,14 +698,9 @@ def _solution(prob, walker, slope, opts, P, res, stats, bnds, iterations, solve_
     dt = np.array([w[prob.idx[k]["dt"]] for k in range(2)])
     effort, lengths = (np.array(v).ravel() for v in prob.aux(w, P))
     # RMS per phase by Simpson quadrature of the node and midpoint torques.
-    wq = np.zeros(2 * N + 1)
-    wq[0:-1:2] += 1.0
-    wq[2::2] += 1.0
-    wq[1::2] = 4.0
     rms = np.zeros((2, 2))
     for k in range(2):
-        samples = np.empty((2 * N + 1, 2))
-        samples[0::2], samples[1::2] = u[k], um[k]
+        wq, samples = simpson_samples(u[k], um[k])
         rms[k] = np.sqrt(wq @ samples**2 / wq.sum())
     success = bool(stats.get("success")) and max(viol.values()) < 1e-6
     status = str(stats.get("return_status"))
