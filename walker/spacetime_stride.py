@@ -86,7 +86,7 @@ from walker.spacetime import (
     ipopt_options,
     simpson_samples,
 )
-from walker.stride import _as_asymmetric, _mean_walker, find_stride_cycle, symmetry_index
+from walker.stride import TwoStepGait, _as_asymmetric, _mean_walker, find_stride_cycle, symmetry_index
 
 STANCE: tuple[str, str] = ("left", "right")  # stance leg of phase 0 and phase 1
 OBJECTIVES = ("effort", "effort_per_length")
@@ -202,7 +202,7 @@ class StrideOptions:
 
 
 @dataclass(frozen=True)
-class StrideSolution:
+class StrideSolution(TwoStepGait):
     """Result of ``optimize_stride``: arrays only. Index k = phase (0: left stance,
     1: right stance).
 
@@ -252,42 +252,16 @@ class StrideSolution:
         """Stance leg of each phase."""
         return STANCE
 
-    @property
-    def stride_period(self) -> float:
-        """T0 + T1 [s]."""
-        return float(np.sum(self.step_periods))
-
-    @property
-    def stride_length(self) -> float:
-        """Sum of the two step lengths [m]."""
-        return float(np.sum(self.step_lengths))
-
-    @property
-    def speed(self) -> float:
-        """stride length / stride period [m/s]."""
-        return self.stride_length / self.stride_period
-
-    def _phase_of_swing(self, side: str) -> int:
-        return STANCE.index(AsymmetricWalkerParams.other(side))
-
-    def step_length_of(self, side: str) -> float:
-        """Step length [m] of the step on which leg ``side`` swings and strikes."""
-        return float(self.step_lengths[self._phase_of_swing(side)])
-
-    def step_period_of(self, side: str) -> float:
-        """Period [s] of the step on which leg ``side`` swings."""
-        return float(self.step_periods[self._phase_of_swing(side)])
-
     def effort_of(self, side: str) -> float:
         """Normalized effort of the step on which leg ``side`` swings [rad^2/s^4]."""
-        return float(self.effort[self._phase_of_swing(side)])
+        return float(self.effort[self._step_of_swing(side)])
 
     def torque_rms_of(self, side: str) -> dict[str, float]:
         """RMS torques [N m] of leg ``side``: its ankle while it is the stance leg,
         and the hip while it swings."""
         return {
             "ankle": float(self.torque_rms[STANCE.index(side), 0]),
-            "hip": float(self.torque_rms[self._phase_of_swing(side), 1]),
+            "hip": float(self.torque_rms[self._step_of_swing(side), 1]),
         }
 
     def asymmetry(self) -> dict[str, float]:

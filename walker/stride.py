@@ -59,8 +59,46 @@ def symmetry_index(left: float, right: float) -> float:
     return 2.0 * (left - right) / (left + right)
 
 
+class TwoStepGait:
+    """Per-side views of a two-step gait. Needs ``stance`` (stance leg of step k),
+    ``step_periods`` (2,) [s] and ``step_lengths`` (2,) [m]; shared by StrideCycle
+    and walker.spacetime_stride.StrideSolution."""
+
+    stance: tuple[str, str]
+    step_periods: np.ndarray
+    step_lengths: np.ndarray
+
+    @property
+    def stride_period(self) -> float:
+        """T1 + T2 [s]."""
+        return float(np.sum(self.step_periods))
+
+    @property
+    def stride_length(self) -> float:
+        """Sum of the two step lengths [m] (distance a foot moves per stride)."""
+        return float(np.sum(self.step_lengths))
+
+    @property
+    def speed(self) -> float:
+        """Mean speed along the slope, stride length / stride period [m/s]."""
+        return self.stride_length / self.stride_period
+
+    def _step_of_swing(self, side: str) -> int:
+        """Index of the step on which ``side`` swings."""
+        return self.stance.index(AsymmetricWalkerParams.other(side))
+
+    def step_length_of(self, side: str) -> float:
+        """Step length [m] of the step on which leg ``side`` swings and strikes."""
+        return float(self.step_lengths[self._step_of_swing(side)])
+
+    def step_period_of(self, side: str) -> float:
+        """Step period [s] of the step on which leg ``side`` swings (it is that
+        leg's swing time and the other leg's stance time)."""
+        return float(self.step_periods[self._step_of_swing(side)])
+
+
 @dataclass(frozen=True)
-class StrideCycle:
+class StrideCycle(TwoStepGait):
     """A two-step (stride) passive gait. Index k = 0, 1 is the step number.
 
     "Left step" means the step on which the left leg swings and strikes (the right
@@ -106,34 +144,6 @@ class StrideCycle:
     def stable(self) -> bool:
         """True when every |multiplier| < 1."""
         return self.max_multiplier < 1.0
-
-    @property
-    def stride_period(self) -> float:
-        """T1 + T2 [s]."""
-        return float(np.sum(self.step_periods))
-
-    @property
-    def stride_length(self) -> float:
-        """Sum of the two step lengths [m] (distance a foot moves per stride)."""
-        return float(np.sum(self.step_lengths))
-
-    @property
-    def speed(self) -> float:
-        """Mean speed along the slope, stride length / stride period [m/s]."""
-        return self.stride_length / self.stride_period
-
-    def _step_of_swing(self, side: str) -> int:
-        """Index of the step on which ``side`` swings."""
-        return self.stance.index(AsymmetricWalkerParams.other(side))
-
-    def step_length_of(self, side: str) -> float:
-        """Step length [m] of the step on which leg ``side`` swings and strikes."""
-        return float(self.step_lengths[self._step_of_swing(side)])
-
-    def step_period_of(self, side: str) -> float:
-        """Step period [s] of the step on which leg ``side`` swings (it is that
-        leg's swing time and the other leg's stance time)."""
-        return float(self.step_periods[self._step_of_swing(side)])
 
     @property
     def step_length_symmetry_index(self) -> float:
