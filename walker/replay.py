@@ -931,22 +931,21 @@ def _run(
     nan4 = np.full(4, np.nan)
     use_ref = reference.reference is not None
 
-    log_t, log_q, log_v, log_leg, log_ff, log_f, log_site, log_ref = [], [], [], [], [], [], [], []
-    strikes, pre, post, analytic, slips, step_legs, leads = [], [], [x0.copy()], [], [], [stance], []
+    rec = _Record(post=[x0.copy()], step_legs=[stance])
     pending_post = False
     status, reason, fall_time = "completed", "", math.nan
     advances = 0
     careful_until = -math.inf  # redo a batch per control interval up to this time
 
     def log() -> None:
-        log_t.append(d.time)
-        log_q.append(d.qpos.copy())
-        log_v.append(d.qvel.copy())
-        log_leg.append(stance)
-        log_ff.append(u_ff.copy())
-        log_f.append(d.actuator_force.copy())
-        log_site.append(d.site_xpos.copy())  # all sites; the feet are picked in _result
-        log_ref.append(reference.sample(stance, min(d.time - t_strike, period))[0] if use_ref else nan4)
+        rec.t.append(d.time)
+        rec.q.append(d.qpos.copy())
+        rec.v.append(d.qvel.copy())
+        rec.leg.append(stance)
+        rec.ff.append(u_ff.copy())
+        rec.force.append(d.actuator_force.copy())
+        rec.site.append(d.site_xpos.copy())  # all sites; the feet are picked in _result
+        rec.ref.append(reference.sample(stance, min(d.time - t_strike, period))[0] if use_ref else nan4)
 
     def restore(state: np.ndarray) -> None:
         mujoco.mj_setState(m, d, state, _STATE_SIG)
@@ -1044,24 +1043,24 @@ def _run(
         if struck:
             # d holds the state just before the impact step.
             if pending_post:  # a very short step: measure the last post-impact state now
-                post.append(_back_extrapolate(w, stance, t_strike, dyn, p_of[stance]))
+                rec.post.append(_back_extrapolate(w, stance, t_strike, dyn, p_of[stance]))
                 pending_post = False
             x_minus = w.state(stance)
-            strikes.append(d.time)
+            rec.strikes.append(d.time)
             if on_step is not None:
-                on_step(len(strikes))
-            pre.append(x_minus)
-            leads.append(w.ground_x(swing) - w.ground_x(stance))
+                on_step(len(rec.strikes))
+            rec.pre.append(x_minus)
+            rec.leads.append(w.ground_x(swing) - w.ground_x(stance))
             # the impact map of the step that ends: its stance leg's parameter vector
-            analytic.append(impact(x_minus, p_of[stance]))
-            slips.append(slip_max)
+            rec.analytic.append(impact(x_minus, p_of[stance]))
+            rec.slips.append(slip_max)
             t_strike = d.time
             if w.pinned:
                 w.pin_to(swing)
             else:
                 w.set_contact(stance, False)
             stance, swing = swing, stance
-            step_legs.append(stance)
+            rec.step_legs.append(stance)
             period = reference.period(stance)
             armed = False
             w.set_gains(stance, kp, kd)
@@ -1080,10 +1079,10 @@ def _run(
             slip_max = 0.0
         # --- bookkeeping after the advance --------------------------------------
         if pending_post and d.time - t_strike >= opts.settle_time - 0.5 * dt:
-            post.append(_back_extrapolate(w, stance, t_strike, dyn, p_of[stance]))
+            rec.post.append(_back_extrapolate(w, stance, t_strike, dyn, p_of[stance]))
             pending_post = False
             slip_anchor = w.rolling_anchor(stance, d.qpos[w.hinge_q[stance]])
-            if len(strikes) >= opts.n_steps:
+            if len(rec.strikes) >= opts.n_steps:
                 break
         if d.time >= next_log - 0.5 * dt:
             log()
@@ -1123,34 +1122,11 @@ def _run(
     if status == "completed" and (warning := w.warning()) is not None:
         status, reason, fall_time = "error", warning + (f": {texts[0].strip()}" if texts else ""), d.time
     if pending_post:
-        post.append(_back_extrapolate(w, stance, t_strike, dyn, p_of[stance]))
-    slips.append(slip_max)
-    if log_t[-1] != d.time:
+        rec.post.append(_back_extrapolate(w, stance, t_strike, dyn, p_of[stance]))
+    rec.slips.append(slip_max)
+    if rec.t[-1] != d.time:
         log()
-    return _result(
-        w,
-        mode,
-        opts,
-        log_t,
-        log_q,
-        log_v,
-        log_leg,
-        log_ff,
-        log_f,
-        log_site,
-        log_ref,
-        strikes,
-        pre,
-        post,
-        analytic,
-        slips,
-        status,
-        reason,
-        fall_time,
-        step_legs,
-        leads,
-        asymmetric,
-    )
+    return _result(w, mode, opts, rec, status, reason, fall_time, asymmetric)
 
 
 def _back_extrapolate(w: _Walker, stance: int, t_strike: float, dyn: NumericFunction, p: np.ndarray) -> np.ndarray:
@@ -1160,62 +1136,71 @@ def _back_extrapolate(w: _Walker, stance: int, t_strike: float, dyn: NumericFunc
     return x - (w.d.time - t_strike) * dyn(x, np.array(w.role_torques(stance)), p)
 
 
+@dataclass
+class _Record:
+    """What a replay appends to as it runs: per log sample (t, qpos, qvel, stance
+    leg, feedforward, actuator force, site positions, reference state) and per
+    strike (times, pre/post-impact and analytic states, slips, stance legs, leads)."""
+
+    t: list = field(default_factory=list)
+    q: list = field(default_factory=list)
+    v: list = field(default_factory=list)
+    leg: list = field(default_factory=list)
+    ff: list = field(default_factory=list)
+    force: list = field(default_factory=list)
+    site: list = field(default_factory=list)
+    ref: list = field(default_factory=list)
+    strikes: list = field(default_factory=list)
+    pre: list = field(default_factory=list)
+    post: list = field(default_factory=list)
+    analytic: list = field(default_factory=list)
+    slips: list = field(default_factory=list)
+    step_legs: list = field(default_factory=list)
+    leads: list = field(default_factory=list)
+
+
 def _result(
-    w,
-    mode,
-    opts,
-    log_t,
-    log_q,
-    log_v,
-    log_leg,
-    log_ff,
-    log_f,
-    log_site,
-    log_ref,
-    strikes,
-    pre,
-    post,
-    analytic,
-    slips,
-    status,
-    reason,
-    fall_time,
-    step_legs,
-    leads,
-    asymmetric,
+    w: _Walker,
+    mode: str,
+    opts: ReplayOptions,
+    rec: _Record,
+    status: str,
+    reason: str,
+    fall_time: float,
+    asymmetric: bool,
 ) -> ReplayResult:
     """Turn the raw per-leg logs into role arrays."""
-    Q, V = np.array(log_q), np.array(log_v)
-    leg = np.array(log_leg, dtype=int)
+    Q, V = np.array(rec.q), np.array(rec.v)
+    leg = np.array(rec.leg, dtype=int)
     k = np.arange(len(leg))
     hq, hv = np.array(w.hinge_q), np.array(w.hinge_v)
     x = np.column_stack([Q[k, hq[leg]], Q[k, hq[1 - leg]], V[k, hv[leg]], V[k, hv[1 - leg]]])
-    u_ff = np.array(log_ff)
-    F = np.array(log_f)
+    u_ff = np.array(rec.ff)
+    F = np.array(rec.force)
     sign = np.where(leg == 0, 1.0, -1.0)  # hip tendon is q_1 - q_0
     u = np.column_stack([F[k, np.array(w.ankle)[leg]], sign * F[:, w.hip_motor]])
     hip = np.column_stack([Q[:, w.hip_q[0]], np.zeros(len(k)), Q[:, w.hip_q[1]]])
     return ReplayResult(
         mode=mode,
         contact=opts.contact,
-        t=np.array(log_t),
+        t=np.array(rec.t),
         x=x,
-        x_ref=np.array(log_ref, dtype=float),
+        x_ref=np.array(rec.ref, dtype=float),
         stance_leg=leg,
         u_ff=u_ff,
         u_fb=u - u_ff,
         hip_pos=hip,
-        foot_pos=np.array(log_site)[:, w.foot_site],
-        strike_times=np.array(strikes),
-        pre_impact_states=np.array(pre).reshape(-1, 4),
-        post_impact_states=np.array(post).reshape(-1, 4),
-        analytic_post_impact_states=np.array(analytic).reshape(-1, 4),
-        step_slip=np.array(slips),
+        foot_pos=np.array(rec.site)[:, w.foot_site],
+        strike_times=np.array(rec.strikes),
+        pre_impact_states=np.array(rec.pre).reshape(-1, 4),
+        post_impact_states=np.array(rec.post).reshape(-1, 4),
+        analytic_post_impact_states=np.array(rec.analytic).reshape(-1, 4),
+        step_slip=np.array(rec.slips),
         status=status,
         reason=reason,
         fall_time=fall_time,
-        step_stance_leg=np.array(step_legs, dtype=int),
-        step_lengths=np.array(leads, dtype=float),
+        step_stance_leg=np.array(rec.step_legs, dtype=int),
+        step_lengths=np.array(rec.leads, dtype=float),
         leg_lengths=np.array(w.length),
         asymmetric=bool(asymmetric),
     )
