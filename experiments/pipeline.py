@@ -209,10 +209,6 @@ def gait_options(cfg: ExperimentConfig, constrained: bool = True):
     """walker.spacetime.GaitOptions from the config (degrees -> radians here)."""
     st = _spacetime()
     o, c = cfg.optimizer, cfg.optimizer.constraints
-
-    def rad(pair):
-        return None if pair is None else (math.radians(pair[0]), math.radians(pair[1]))
-
     kwargs = dict(
         transcription=o.transcription,
         intervals=o.intervals,
@@ -224,15 +220,26 @@ def gait_options(cfg: ExperimentConfig, constrained: bool = True):
         speed=o.speed_m_s,
     )
     if constrained:
-        kwargs.update(
-            swing_rate_limit=None if c.swing_rate_limit_deg_s is None else math.radians(c.swing_rate_limit_deg_s),
-            stance_angle_limits=rad(c.stance_angle_limits_deg),
-            swing_angle_limits=rad(c.swing_angle_limits_deg),
-            hip_angle_limits=rad(c.hip_angle_limits_deg),
-            ankle_torque_limit=c.ankle_torque_limit_nm,
-            hip_torque_limit=c.hip_torque_limit_nm,
-        )
+        kwargs.update(limits_si({k: getattr(c, k) for k in LIMIT_KEYS}))
     return st.GaitOptions(**kwargs)
+
+
+def limits_si(values: dict[str, Any]) -> dict[str, Any]:
+    """Pathologic limits of the config (the LIMIT_KEYS, in deg, deg/s and N m) as the
+    keyword arguments of GaitOptions and SideLimits (rad, rad/s, N m; None stays None)."""
+
+    def rad(pair):
+        return None if pair is None else (math.radians(pair[0]), math.radians(pair[1]))
+
+    rate = values["swing_rate_limit_deg_s"]
+    return {
+        "swing_rate_limit": None if rate is None else math.radians(rate),
+        "stance_angle_limits": rad(values["stance_angle_limits_deg"]),
+        "swing_angle_limits": rad(values["swing_angle_limits_deg"]),
+        "hip_angle_limits": rad(values["hip_angle_limits_deg"]),
+        "ankle_torque_limit": values["ankle_torque_limit_nm"],
+        "hip_torque_limit": values["hip_torque_limit_nm"],
+    }
 
 
 def has_constraints(cfg: ExperimentConfig) -> bool:

@@ -30,7 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from experiments.config import SIDES, ExperimentConfig
-from experiments.pipeline import Metrics, OptimizationResult, PassiveResult, Stage, _deg
+from experiments.pipeline import Metrics, OptimizationResult, PassiveResult, Stage, _deg, limits_si
 from walker import NoLimitCycleError, WalkerParams
 from walker import simulate as simulate_walker
 from walker.params import AsymmetricWalkerParams
@@ -51,20 +51,7 @@ def side_limits(cfg: ExperimentConfig, side: str):
     """walker.spacetime_stride.SideLimits of leg ``side`` (degrees -> radians here)."""
     from walker.spacetime_stride import SideLimits
 
-    c = cfg.optimizer.constraints.side(side)
-
-    def rad(pair):
-        return None if pair is None else (math.radians(pair[0]), math.radians(pair[1]))
-
-    rate = c["swing_rate_limit_deg_s"]
-    return SideLimits(
-        swing_rate_limit=None if rate is None else math.radians(rate),
-        swing_angle_limits=rad(c["swing_angle_limits_deg"]),
-        hip_angle_limits=rad(c["hip_angle_limits_deg"]),
-        stance_angle_limits=rad(c["stance_angle_limits_deg"]),
-        ankle_torque_limit=c["ankle_torque_limit_nm"],
-        hip_torque_limit=c["hip_torque_limit_nm"],
-    )
+    return SideLimits(**limits_si(cfg.optimizer.constraints.side(side)))
 
 
 def stride_options(cfg: ExperimentConfig, constrained: bool = True):

@@ -659,14 +659,20 @@ def _sym(limit: float | None) -> tuple[float, float] | None:
     return None if limit is None else (-limit, limit)
 
 
-def _period_bounds(params: WalkerParams, options: GaitOptions) -> tuple[float, float]:
-    if options.step_period is not None:
-        return options.step_period, options.step_period
-    lo = options.min_step_period if options.min_step_period is not None else 0.05 * params.time_scale
-    hi = options.max_step_period if options.max_step_period is not None else 2 * math.pi * params.time_scale
+def step_period_bounds(time_scale: float, lo: float | None, hi: float | None) -> tuple[float, float]:
+    """(lo, hi) step-period bounds [s]; None gives the defaults 0.05 sqrt(L/g) and
+    2 pi sqrt(L/g) (one full swing) for time_scale = sqrt(L/g) [s]."""
+    lo = lo if lo is not None else 0.05 * time_scale
+    hi = hi if hi is not None else 2 * math.pi * time_scale
     if lo >= hi:
         raise ValueError(f"min_step_period {lo:.4g} s must be below max_step_period {hi:.4g} s")
     return lo, hi
+
+
+def _period_bounds(params: WalkerParams, options: GaitOptions) -> tuple[float, float]:
+    if options.step_period is not None:
+        return options.step_period, options.step_period
+    return step_period_bounds(params.time_scale, options.min_step_period, options.max_step_period)
 
 
 def optimize_gait(

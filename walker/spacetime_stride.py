@@ -85,6 +85,7 @@ from walker.spacetime import (
     hermite_simpson_torque,
     ipopt_options,
     simpson_samples,
+    step_period_bounds,
 )
 from walker.stride import TwoStepGait, _as_asymmetric, _mean_walker, find_stride_cycle, symmetry_index
 
@@ -506,11 +507,7 @@ def _bounds(prob: _StrideProblem, walker: AsymmetricWalkerParams, opts: StrideOp
 
 
 def _period_bounds(walker: AsymmetricWalkerParams, opts: StrideOptions) -> tuple[float, float]:
-    lo = opts.min_step_period if opts.min_step_period is not None else 0.05 * walker.time_scale
-    hi = opts.max_step_period if opts.max_step_period is not None else 2 * math.pi * walker.time_scale
-    if lo >= hi:
-        raise ValueError(f"min_step_period {lo:.4g} s must be below max_step_period {hi:.4g} s")
-    return lo, hi
+    return step_period_bounds(walker.time_scale, opts.min_step_period, opts.max_step_period)
 
 
 # ------------------------------------------------------------------ seeds
