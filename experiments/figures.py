@@ -40,6 +40,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from experiments.kinematics import leg_angles, periodic_samples, stride_samples
+from walker.params import AsymmetricWalkerParams
+
+_other = AsymmetricWalkerParams.other  # the other leg's name
 
 C_PASSIVE = "#1f77b4"  # analytic passive
 C_OPT = "#d62728"  # optimized (with constraints)
@@ -331,10 +334,6 @@ def _shade_phases(ax, sol, label: bool = False) -> None:
         for t0, t1, side in ((0.0, T0, _other(sol.stance[0])), (T0, T, _other(sol.stance[1]))):
             ax.text(0.5 * (t0 + t1), 1.02, f"{side} step ({_other(side)} stance)", transform=ax.get_xaxis_transform(),
                     ha="center", va="bottom", fontsize=8, color=C_SIDE[side])
-
-
-def _other(side: str) -> str:
-    return "right" if side == "left" else "left"
 
 
 def _per_leg(sol):

@@ -40,7 +40,7 @@ from experiments.config import LIMIT_KEYS, ExperimentConfig, dump_yaml, with_val
 from experiments.rundir import AtomicRunDir, provenance
 from walker import LimitCycle, NoLimitCycleError, SimulationResult, WalkerParams, continue_slope, find_limit_cycle
 from walker import simulate as simulate_walker
-from walker.params import AsymmetricWalkerParams, LegParams
+from walker.params import AsymmetricWalkerParams, LegParams, as_asymmetric
 
 log = logging.getLogger("experiments")
 
@@ -462,7 +462,7 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
     metrics: Metrics = {"run/config": cfg.name, "run/slope_deg": cfg.slope_deg}
     if cfg.two_step:
         metrics["run/two_step"] = True
-        walker = params.as_asymmetric() if isinstance(params, WalkerParams) else params
+        walker = as_asymmetric(params)
         metrics["walker/leg_length_discrepancy"] = walker.leg_length_discrepancy  # (L_left - L_right) / mean L
     stages: dict[str, Stage] = {}
     plan = []

@@ -31,9 +31,9 @@ from tqdm import tqdm
 
 from experiments.config import SIDES, ExperimentConfig
 from experiments.pipeline import Metrics, OptimizationResult, PassiveResult, Stage, _deg, limits_si
-from walker import NoLimitCycleError, WalkerParams
+from walker import NoLimitCycleError
 from walker import simulate as simulate_walker
-from walker.params import AsymmetricWalkerParams
+from walker.params import AsymmetricWalkerParams, as_asymmetric
 from walker.simulate import SimulationOptions
 
 HOMOTOPY_MAX_STEP = 0.025  # [-] largest homotopy step, dense enough to see where stability changes (~1 s more)
@@ -41,10 +41,6 @@ EFFORT_FLOOR = 1e-9  # [rad^2/s^4] below this on both sides the effort symmetry 
 
 
 # ----------------------------------------------------------------------------- parameters and options
-
-
-def as_asymmetric(params: WalkerParams | AsymmetricWalkerParams) -> AsymmetricWalkerParams:
-    return params.as_asymmetric() if isinstance(params, WalkerParams) else params
 
 
 def side_limits(cfg: ExperimentConfig, side: str):
@@ -85,10 +81,6 @@ def has_limits(cfg: ExperimentConfig) -> bool:
 # ----------------------------------------------------------------------------- passive
 
 
-def _other(side: str) -> str:
-    return "right" if side == "left" else "left"
-
-
 def stride_cycle_metrics(cycle, prefix: str) -> Metrics:
     """A walker.stride.StrideCycle: per-side step periods [s] and lengths [m],
     symmetry indices [-], stride period [s], length [m] and speed [m/s], the
@@ -103,7 +95,7 @@ def stride_cycle_metrics(cycle, prefix: str) -> Metrics:
         f"{prefix}/newton_iterations": cycle.newton_iterations,
     })
     for side in SIDES:  # the side's step starts with the other leg in stance
-        x = cycle.states[cycle.stance.index(_other(side))]
+        x = cycle.states[cycle.stance.index(AsymmetricWalkerParams.other(side))]
         m[f"{prefix}/theta_s_{side}_deg"] = _deg(x[0])
         m[f"{prefix}/rate_s_{side}_deg_s"] = _deg(x[2])
         m[f"{prefix}/rate_n_{side}_deg_s"] = _deg(x[3])
@@ -220,7 +212,7 @@ def stride_solution_metrics(sol, prefix: str = "opt") -> Metrics:
     x_all = np.concatenate([sol.x, sol.x_mid], axis=1)  # (2, 2N+1, 4) nodes and midpoints
     u_all = np.concatenate([sol.u, sol.u_mid], axis=1)
     for side in SIDES:
-        swing = sol.stance.index(_other(side))  # phase in which this leg swings: its step
+        swing = sol.stance.index(AsymmetricWalkerParams.other(side))  # phase in which this leg swings: its step
         stance = sol.stance.index(side)
         x0 = sol.x[swing, 0]
         m[f"{s}/theta_s_{side}_deg"] = _deg(x0[0])
@@ -234,7 +226,7 @@ def stride_solution_metrics(sol, prefix: str = "opt") -> Metrics:
     # d(swing-foot elevation)/dt at each strike [rad/s]: < 0 descends; the bound
     # -min_strike_rate keeps a tangential (grazing) touchdown out.
     for k, rate in enumerate(sol.strike_rates):
-        m[f"{s}/strike_rate_{_other(sol.stance[k])}_rad_s"] = float(rate)
+        m[f"{s}/strike_rate_{AsymmetricWalkerParams.other(sol.stance[k])}_rad_s"] = float(rate)
     for name, v in sorted(sol.violations.items()):
         m[f"{prefix}/violation/{name}"] = float(v)
     return m
@@ -317,7 +309,7 @@ def validation_metrics(val: StrideValidation, sol) -> Metrics:
     if not val.ok:
         m["validate/reason"] = val.reason
     for k, stance in enumerate(sol.stance):
-        side = _other(stance)  # phase k is the step of the leg that swings in it
+        side = AsymmetricWalkerParams.other(stance)  # phase k is the step of the leg that swings in it
         m[f"validate/stride/strike_time_error_{side}_s"] = val.errors.get(f"strike_time_error_{k}", math.nan)
         m[f"validate/stride/end_state_error_{side}"] = val.errors.get(f"end_state_error_{k}", math.nan)
     m["validate/stride/impact_link"] = val.errors.get("impact_link", math.nan)

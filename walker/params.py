@@ -224,3 +224,12 @@ class AsymmetricWalkerParams:
             leg = self.leg(side)
             legs += [leg.mass_ratio * self.hip_mass, leg.leg_length, leg.mass_distribution]
         return np.array([self.hip_mass, self.gravity, float(slope), *legs])
+
+
+def as_asymmetric(params: WalkerParams | AsymmetricWalkerParams) -> AsymmetricWalkerParams:
+    """Either kind of walker as an AsymmetricWalkerParams (equal legs for WalkerParams)."""
+    if isinstance(params, WalkerParams):
+        return params.as_asymmetric()
+    if isinstance(params, AsymmetricWalkerParams):
+        return params
+    raise TypeError(f"params must be WalkerParams or AsymmetricWalkerParams, got {type(params).__name__}")

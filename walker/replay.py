@@ -114,9 +114,9 @@ from scipy.interpolate import CubicHermiteSpline
 import mjcf
 from walker.limit_cycle import LimitCycle
 from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, NumericFunction, numeric
-from walker.params import LEGS, AsymmetricWalkerParams, WalkerParams
+from walker.params import LEGS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
 from walker.simulate import simulate
-from walker.stride import StrideCycle, _as_asymmetric, symmetry_index
+from walker.stride import StrideCycle, symmetry_index
 
 MODES: tuple[str, ...] = ("passive", "open_loop", "tracking")
 CONTACTS: tuple[str, ...] = ("contact", "pinned")
@@ -252,7 +252,7 @@ def passive_stride_reference(
     vector, and each step is interpolated by cubic Hermite splines with the model's
     own derivatives, as in ``passive_reference``.
     """
-    walker = _as_asymmetric(params)
+    walker = as_asymmetric(params)
     sim = simulate(walker, slope, cycle.state, 2, first_stance=cycle.stance[0])
     if sim.steps_completed != 2:
         raise ValueError(f"the cycle's state does not complete a stride: {sim.reason}")
@@ -569,7 +569,7 @@ def build_model(
     For tests and viewers; ``replay`` builds its own.
     """
     opts = options or ReplayOptions()
-    walker = _as_asymmetric(params)
+    walker = as_asymmetric(params)
     spec = mujoco.MjSpec.from_file(mjcf.path())
     r = opts.foot_radius
     g = walker.gravity
@@ -608,7 +608,7 @@ def verify_model(
     checked per leg, ``leg_0`` against the left leg and ``leg_1`` against the right
     one, and the message names the leg ("body leg_1 mass [kg] (right leg) is ...")."""
     opts = options or ReplayOptions()
-    walker = _as_asymmetric(params)
+    walker = as_asymmetric(params)
     g = walker.gravity
     checks: list[tuple[str, object, object]] = [
         ("nq", m.nq, 4),
@@ -882,7 +882,7 @@ def replay(
     opts = replace(opts, integrator=_integrator(opts, mode))
     asymmetric = isinstance(params, AsymmetricWalkerParams) or phases.stride
     with _captured_warnings() as texts:
-        return _run(_as_asymmetric(params), slope, mode, x0, phases, first, asymmetric, opts, texts, on_step)
+        return _run(as_asymmetric(params), slope, mode, x0, phases, first, asymmetric, opts, texts, on_step)
 
 
 def _run(

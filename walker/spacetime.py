@@ -108,6 +108,25 @@ def check_intervals(owner: object) -> None:
         raise ValueError(f"{type(owner).__name__}.intervals must be an integer >= 4, got {n!r}")
 
 
+def smooth_behind(d: ca.SX) -> ca.SX:
+    """(sqrt(d^2 + eps^2) - d) / 2, eps = 1e-4: about |d| for d < 0 (swing foot
+    behind the stance foot) and about 0 for d > 0, the smooth relaxation of the
+    early-strike guard."""
+    return (ca.sqrt(d**2 + _EARLY_STRIKE_EPS**2) - d) / 2
+
+
+def equal_leg_guard(x: ca.SX) -> ca.SX:
+    """Early-strike guard row (>= 0) at state x for equal legs, in angles:
+    sigma + smooth_behind(delta), sigma = (theta_S + theta_N) / 2, delta =
+    (theta_N - theta_S) / 2. The foot is ahead when delta > 0 and then above the slope
+    when sigma >= 0 (height / lead = tan sigma). Written in angles, not metres,
+    because near the feet passing the invalid orbit's penetration is tiny (0.07 mm)
+    while its sigma is -0.6 deg, and the height 2 L sin(sigma) sin(delta) has a
+    vanishing gradient there."""
+    sigma, delta = (x[0] + x[1]) / 2, (x[1] - x[0]) / 2
+    return sigma + smooth_behind(delta)
+
+
 def hermite_simpson_sample(
     x: np.ndarray, xdot: np.ndarray, u: np.ndarray, u_mid: np.ndarray, h: float, t: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -481,13 +500,8 @@ class _Problem:
         strike = ca.vertcat(m.strike_function(x_last, p), m.swing_foot_ahead(x_last, p))
         clearance = []
         for xs in interior:
-            # Equal legs: lead > 0 <=> delta > 0 and height >= 0 <=> sigma >= 0 there.
-            # Written in angles, not metres, because near the feet passing the
-            # invalid orbit's penetration is tiny (0.07 mm) while its sigma is -0.6 deg.
-            sigma, delta = (xs[0] + xs[1]) / 2, (xs[1] - xs[0]) / 2
-            smooth_behind = (ca.sqrt(delta**2 + _EARLY_STRIKE_EPS**2) - delta) / 2
             # guard_on = 0 relaxes the row to "sigma + 10 >= 0".
-            clearance.append(sigma + smooth_behind + (1 - guard_on) * 10.0)
+            clearance.append(equal_leg_guard(xs) + (1 - guard_on) * 10.0)
         early = ca.vertcat(*clearance)
         path = {
             "stance_angle": ca.vertcat(*[xs[0] for xs in samples_x]),

@@ -73,7 +73,7 @@ import numpy as np
 
 from walker.limit_cycle import NoLimitCycleError, _swing_half_period
 from walker.model import model, numeric
-from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams
+from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
 from walker.simulate import PiecewiseTorque, SimulationOptions, simulate
 from walker.spacetime import (
     GaitSolution,
@@ -81,20 +81,21 @@ from walker.spacetime import (
     check_intervals,
     check_positive_or_none,
     check_ranges_or_none,
+    equal_leg_guard,
     hermite_simpson_sample,
     hermite_simpson_torque,
     ipopt_options,
     simpson_samples,
+    smooth_behind,
     step_period_bounds,
 )
-from walker.stride import TwoStepGait, _as_asymmetric, _mean_walker, find_stride_cycle, symmetry_index
+from walker.stride import TwoStepGait, _mean_walker, find_stride_cycle, symmetry_index
 
 STANCE: tuple[str, str] = ("left", "right")  # stance leg of phase 0 and phase 1
 OBJECTIVES = ("effort", "effort_per_length")
 OBJECTIVE_FORMS = ("sum", "integral")
 SEEDS = ("passive", "paper_small", "paper_large")
 _ANGLE_LIMIT = math.pi / 2
-_EPS = 1e-4  # [-] smoothing of the early-strike guard
 _CLEARANCE_RAMP = 0.05  # [-] swing-foot lead / L_N over which the clearance ramps in
 _PATH = ("stance_angle", "swing_angle", "hip_angle", "swing_rate", "ankle_torque", "hip_torque")
 
@@ -338,6 +339,7 @@ class _StrideProblem:
         ps = [ca.SX.sym(f"p{k}", N_PARAMS) for k in range(2)]
         guard_on = ca.SX.sym("guard_on", 2)
         equal_legs = ca.SX.sym("equal_legs", 2)
+        margin, clearance = ca.SX.sym("guard_margin"), ca.SX.sym("swing_clearance")
         speed_target = ca.SX.sym("speed_target")
         torque_scale = ca.SX.sym("torque_scale")
         P = ca.vertcat(*ps, guard_on, equal_legs, speed_target, torque_scale)
@@ -391,17 +393,13 @@ class _StrideProblem:
                 lead = m.swing_foot_ahead(xs, p) / L_N
                 # Required clearance: zero at both strikes, ramped in with the lead
                 # (the equal-leg foot is at the slope as it passes the stance foot).
-                need = self._clearance_sym * 4.0 * s * (1.0 - s) * ca.tanh(lead / _CLEARANCE_RAMP)
+                need = clearance * 4.0 * s * (1.0 - s) * ca.tanh(lead / _CLEARANCE_RAMP)
                 h = m.guard(xs, p) / L_N - need
-                d = lead - self._margin_sym
-                by_height = h + (ca.sqrt(d**2 + _EPS**2) - d) / 2
-                # Equal legs (no margin, no clearance): walker.spacetime's row in angles
-                # (h / lead = tan sigma exactly for equal legs). h / L ~ 2 sigma delta has
-                # a vanishing gradient where the feet pass (delta -> 0), which costs
-                # IPOPT 10-20x the iterations (measured at 3 deg: 379 against 16-36).
-                sigma, delta = (xs[0] + xs[1]) / 2, (xs[1] - xs[0]) / 2
-                by_angle = sigma + (ca.sqrt(delta**2 + _EPS**2) - delta) / 2
-                row = equal_legs[k] * by_angle + (1 - equal_legs[k]) * by_height
+                by_height = h + smooth_behind(lead - margin)
+                # Equal legs (no margin, no clearance): walker.spacetime's row in angles;
+                # the height form's vanishing gradient where the feet pass costs IPOPT
+                # 10-20x the iterations (measured at 3 deg: 379 against 16-36).
+                row = equal_legs[k] * equal_leg_guard(xs) + (1 - equal_legs[k]) * by_height
                 early_rows.append(row + (1 - guard_on[k]) * 10.0)
             samples_x = [X[:, j] for j in range(N + 1)] + [Xc[:, j] for j in range(N)]
             samples_u = [U[:, j] for j in range(N + 1)] + [Uc[:, j] for j in range(N)]
@@ -435,13 +433,10 @@ class _StrideProblem:
         self.n_g = start
         self.n_samples = 2 * N + 1  # path samples per phase
         g = ca.vertcat(*[e for _, e in parts])
-        self.nlp = {"x": w, "p": ca.vertcat(P, self._margin_sym, self._clearance_sym), "f": J, "g": g}
+        self.nlp = {"x": w, "p": ca.vertcat(P, margin, clearance), "f": J, "g": g}
         self.aux = ca.Function("aux", [w, self.nlp["p"]], [ca.vertcat(*effort), ca.vertcat(*lengths)])
         self._solvers: dict[tuple, ca.Function] = {}
         self.build_time = time.perf_counter() - t0
-
-    _margin_sym = ca.SX.sym("guard_margin")
-    _clearance_sym = ca.SX.sym("swing_clearance")
 
     def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool) -> ca.Function:
         key = (tol, max_iter, verbose, warm)
@@ -578,7 +573,7 @@ def optimize_stride(
     slope = float(slope)
     if not abs(slope) < math.pi / 2:
         raise ValueError(f"slope must be within +-90 deg, got {math.degrees(slope):.4g} deg")
-    walker = _as_asymmetric(params)
+    walker = as_asymmetric(params)
     prob, build_time = _problem(opts)
     N = opts.intervals
     ps = [walker.vector(slope, s) for s in STANCE]

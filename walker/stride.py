@@ -47,7 +47,7 @@ from walker.limit_cycle import (
     find_limit_cycle,
 )
 from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, numeric
-from walker.params import LEGS, AsymmetricWalkerParams, LegParams, WalkerParams
+from walker.params import LEGS, AsymmetricWalkerParams, LegParams, WalkerParams, as_asymmetric
 from walker.simulate import SimulationOptions, simulate
 
 _FREE = [THETA_S, RATE_S, RATE_N]
@@ -165,14 +165,6 @@ class StrideCycle(TwoStepGait):
             "step_length_symmetry_index": self.step_length_symmetry_index,
             "step_period_symmetry_index": self.step_period_symmetry_index,
         }
-
-
-def _as_asymmetric(params: WalkerParams | AsymmetricWalkerParams) -> AsymmetricWalkerParams:
-    if isinstance(params, WalkerParams):
-        return params.as_asymmetric()
-    if isinstance(params, AsymmetricWalkerParams):
-        return params
-    raise TypeError(f"params must be WalkerParams or AsymmetricWalkerParams, got {type(params).__name__}")
 
 
 def section_state(theta_s: float, rate_s: float, rate_n: float, p: np.ndarray) -> tuple[np.ndarray, float]:
@@ -416,7 +408,7 @@ def find_stride_cycle(
     slope = float(slope)
     if not slope > 0.0:
         raise NoLimitCycleError(f"no passive gait at slope {math.degrees(slope):.3g} deg: it needs a downhill slope")
-    walker = _as_asymmetric(params)
+    walker = as_asymmetric(params)
     mean = _mean_walker(walker)
     t_max = 4.0 * _swing_half_period(mean)
     if guess is not None:
@@ -442,7 +434,7 @@ def find_stride_cycle(
         if cycle is None:
             raise NoLimitCycleError(f"the one-step gait at {math.degrees(slope):.4g} deg is not a valid stride")
         return cycle
-    path = follow_leg_homotopy(walker, slope, first_stance=first_stance, initial_stages=homotopy_stages, _start=lc)
+    path = follow_leg_homotopy(walker, slope, first_stance=first_stance, initial_stages=homotopy_stages, start=lc)
     if not path.complete:
         raise NoLimitCycleError(
             f"two-step gait lost on the leg homotopy from the mean walker at fraction {path.fractions[-1]:.4g} "
@@ -512,7 +504,7 @@ def follow_leg_homotopy(
     tol: float = 1e-3,
     initial_stages: int = 4,
     max_step: float = 1.0,
-    _start: LimitCycle | None = None,
+    start: LimitCycle | None = None,
 ) -> LegHomotopy:
     """Follow the passive stride cycle from the mean walker towards ``params``.
 
@@ -528,6 +520,8 @@ def follow_leg_homotopy(
         initial_stages: initial step 1 / initial_stages.
         max_step: largest step in fraction (smaller samples the path more densely,
             e.g. to see where the cycle's stability changes) [-].
+        start: the mean walker's long-period LimitCycle at this slope, if known
+            (else found here).
 
     Returns:
         LegHomotopy (complete or not; never raises for a lost gait).
@@ -537,10 +531,10 @@ def follow_leg_homotopy(
     """
     if first_stance not in LEGS:
         raise ValueError(f"first_stance must be 'left' or 'right', got {first_stance!r}")
-    walker = _as_asymmetric(params)
+    walker = as_asymmetric(params)
     slope = float(slope)
     mean = _mean_walker(walker)
-    lc = _start if _start is not None else find_limit_cycle(mean, slope)
+    lc = start if start is not None else find_limit_cycle(mean, slope)
     t_max = 4.0 * _swing_half_period(mean)
     z = np.r_[lc.state[_FREE], lc.step_period, lc.step_period]
     start = _solve(_blend(walker, 0.0), slope, z, first_stance, t_max)
