@@ -108,6 +108,20 @@ def check_intervals(owner: object) -> None:
         raise ValueError(f"{type(owner).__name__}.intervals must be an integer >= 4, got {n!r}")
 
 
+def constraint_violations(
+    groups: dict[str, slice], w: np.ndarray, g: np.ndarray, bounds: tuple[np.ndarray, ...]
+) -> dict[str, float]:
+    """Largest violation (>= 0) of each constraint group and of the variable bounds
+    ("bounds") at the NLP point w with constraint values g; bounds = (lbx, ubx, lbg, ubg)."""
+    lbx, ubx, lbg, ubg = bounds
+    viol = {}
+    for name, sl in groups.items():
+        excess = np.maximum(lbg[sl] - g[sl], g[sl] - ubg[sl])
+        viol[name] = float(max(0.0, np.max(excess))) if excess.size else 0.0
+    viol["bounds"] = float(max(0.0, np.max(np.maximum(lbx - w, w - ubx))))
+    return viol
+
+
 def smooth_behind(d: ca.SX) -> ca.SX:
     """(sqrt(d^2 + eps^2) - d) / 2, eps = 1e-4: about |d| for d < 0 (swing foot
     behind the stance foot) and about 0 for d > 0, the smooth relaxation of the
@@ -806,17 +820,13 @@ def _solution(prob, params, slope, opts, res, stats, bnds, iterations, solve_tim
     lay, N = prob.layout, prob.N
     w = np.array(res["x"]).ravel()
     g = np.array(res["g"]).ravel()
-    lbx, ubx, lbg, ubg = bnds
+    _, ubx, lbg, ubg = bnds
     X = np.array(prob.x_fn(w)).T  # (N+1, 4)
     U = w[lay.U.T.ravel()].reshape(N + 1, 2)
     Xc = w[lay.Xc.T.ravel()].reshape(-1, 4) if lay.Xc.size else np.zeros((0, 4))
     Uc = w[lay.Uc.T.ravel()].reshape(-1, 2) if lay.Uc.size else np.zeros((0, 2))
     dt = float(w[lay.dt])
-    viol = {}
-    for name, sl in lay.groups.items():
-        excess = np.maximum(lbg[sl] - g[sl], g[sl] - ubg[sl])
-        viol[name] = float(max(0.0, np.max(excess))) if excess.size else 0.0
-    viol["bounds"] = float(max(0.0, np.max(np.maximum(lbx - w, w - ubx))))
+    viol = constraint_violations(lay.groups, w, g, bnds)
     active = {}
     set_limits = {
         "swing_rate": opts.swing_rate_limit,

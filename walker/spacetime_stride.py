@@ -81,6 +81,7 @@ from walker.spacetime import (
     check_intervals,
     check_positive_or_none,
     check_ranges_or_none,
+    constraint_violations,
     equal_leg_guard,
     hermite_simpson_sample,
     hermite_simpson_torque,
@@ -651,12 +652,7 @@ def _solution(prob, walker, slope, opts, P, res, stats, bnds, iterations, solve_
     N = prob.N
     w = np.array(res["x"]).ravel()
     g = np.array(res["g"]).ravel()
-    lbx, ubx, lbg, ubg = bnds
-    viol = {}
-    for name, sl in prob.groups.items():
-        excess = np.maximum(lbg[sl] - g[sl], g[sl] - ubg[sl])
-        viol[name] = float(max(0.0, np.max(excess))) if excess.size else 0.0
-    viol["bounds"] = float(max(0.0, np.max(np.maximum(lbx - w, w - ubx))))
+    viol = constraint_violations(prob.groups, w, g, bnds)
     x = np.stack([w[prob.idx[k]["X"]] for k in range(2)])
     u = np.stack([w[prob.idx[k]["U"]] for k in range(2)])
     xm = np.stack([w[prob.idx[k]["Xc"]] for k in range(2)])
