@@ -46,8 +46,25 @@ class NoLimitCycleError(RuntimeError):
     """Raised when no period-one passive gait is found for the given walker and slope."""
 
 
+class PeriodicOrbit:
+    """Stability of a fixed point of a return map; needs ``multipliers`` (complex
+    eigenvalues of the map's Jacobian). Shared by LimitCycle and walker.stride.StrideCycle."""
+
+    multipliers: np.ndarray
+
+    @property
+    def max_multiplier(self) -> float:
+        """max |multiplier| [-]."""
+        return float(np.max(np.abs(self.multipliers)))
+
+    @property
+    def stable(self) -> bool:
+        """True when every |multiplier| < 1."""
+        return self.max_multiplier < 1.0
+
+
 @dataclass(frozen=True)
-class LimitCycle:
+class LimitCycle(PeriodicOrbit):
     """A period-one passive gait.
 
     Attributes:
@@ -71,16 +88,6 @@ class LimitCycle:
     gait: str
     newton_iterations: int
     residual: float
-
-    @property
-    def max_multiplier(self) -> float:
-        """max |multiplier| [-]."""
-        return float(np.max(np.abs(self.multipliers)))
-
-    @property
-    def stable(self) -> bool:
-        """True when every |multiplier| < 1."""
-        return self.max_multiplier < 1.0
 
     @property
     def step_angle(self) -> float:

@@ -40,6 +40,7 @@ import numpy as np
 from walker.limit_cycle import (
     LimitCycle,
     NoLimitCycleError,
+    PeriodicOrbit,
     _sorted_eigenvalues,
     _strike_gradient,
     _swing_half_period,
@@ -98,7 +99,7 @@ class TwoStepGait:
 
 
 @dataclass(frozen=True)
-class StrideCycle(TwoStepGait):
+class StrideCycle(TwoStepGait, PeriodicOrbit):
     """A two-step (stride) passive gait. Index k = 0, 1 is the step number.
 
     "Left step" means the step on which the left leg swings and strikes (the right
@@ -134,16 +135,6 @@ class StrideCycle(TwoStepGait):
     params: AsymmetricWalkerParams
     newton_iterations: int
     residual: float
-
-    @property
-    def max_multiplier(self) -> float:
-        """max |multiplier| of the stride map [-]."""
-        return float(np.max(np.abs(self.multipliers)))
-
-    @property
-    def stable(self) -> bool:
-        """True when every |multiplier| < 1."""
-        return self.max_multiplier < 1.0
 
     @property
     def step_length_symmetry_index(self) -> float:
