@@ -251,6 +251,8 @@ def test_tracking_the_optimized_level_stride_walks(gait3, tracking3):
     assert m["mujoco/tracking/feedback_torque_fraction"] < 0.25
     for side in LEGS:
         assert m[f"mujoco/tracking/step_period_{side}_s"] == pytest.approx(gait3.step_period_of(side), rel=5e-3)
+        # 2%: MuJoCo's lead is between the foot spheres' contact points, which roll and
+        # sink into the floor (measured 0.4% on the left step, 0.1% on the right).
         assert m[f"mujoco/tracking/step_length_{side}_m"] == pytest.approx(gait3.step_length_of(side), rel=0.02)
     # the steps alternate between the legs, starting on the left (phase 0)
     assert np.all(res.step_stance_leg == np.arange(len(res.step_stance_leg)) % 2)

@@ -51,10 +51,11 @@ def test_symmetric_reduction_on_level_ground(params: WalkerParams) -> None:
     gait = optimize_gait(params, 0.0, GaitOptions(objective="effort_per_length", seed="paper_small", speed=0.3))
     stride = optimize_stride(params, 0.0, StrideOptions(objective="effort_per_length", seed="paper_small", speed=0.3))
     assert gait.success and stride.success, stride.reason
+    # The bars of the 3 deg test; measured 5e-11 s, 3e-10 rad(/s), 3e-11 M_H L^2.
     for k in range(2):
         assert abs(stride.step_periods[k] - gait.step_period) < 1e-6
-        assert np.max(np.abs(stride.x[k] - gait.x)) < 1e-5
-        assert np.max(np.abs(stride.u[k] - gait.u)) < 1e-4 * params.torque_scale
+        assert np.max(np.abs(stride.x[k] - gait.x)) < 1e-6
+        assert np.max(np.abs(stride.u[k] - gait.u)) < 1e-6 * params.torque_scale
     assert stride.objective == pytest.approx(gait.objective, rel=1e-6)
 
 
