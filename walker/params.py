@@ -29,18 +29,46 @@ PARAM_NAMES: tuple[str, ...] = (
 )
 N_PARAMS = len(PARAM_NAMES)
 
+# Accepted ranges [lo, hi] of the physical parameters, in their units. They span
+# every walker from a toy (1 mg, 1 mm) to a large machine (1000 t, 1 km) and any
+# planetary gravity, and keep the model's products (masses x L^2 x g, their
+# squares in the mass-matrix determinant) far inside double range: hip_mass=1e300
+# overflows the mass matrix and CVODES then fails on its first right-hand side.
+# mass_ratio reaches down to 1e-12 for the light-leg limit (tests/test_limit_cycle.py
+# uses 1e-9).
+PLAUSIBLE_RANGES: dict[str, tuple[float, float, str]] = {
+    "mass_ratio": (1e-12, 1e3, "-"),
+    "leg_length": (1e-3, 1e3, "m"),
+    "hip_mass": (1e-6, 1e6, "kg"),
+    "gravity": (1e-3, 1e3, "m/s^2"),
+}
+
+
+def _check_plausible(owner: str, name: str, value: float) -> None:
+    """ValueError naming owner.name unless value is > 0 and inside PLAUSIBLE_RANGES[name]."""
+    if value <= 0.0:
+        raise ValueError(f"{owner}.{name} must be > 0, got {value!r}")
+    lo, hi, unit = PLAUSIBLE_RANGES[name]
+    if not lo <= value <= hi:
+        raise ValueError(
+            f"{owner}.{name} = {value:.6g} {unit} is outside the physically plausible range [{lo:g}, {hi:g}] {unit}"
+        )
+
 
 @dataclass(frozen=True)
 class WalkerParams:
     """Symmetric compass-gait walker.
 
     Attributes:
-        mass_ratio: mu = m_L / M_H, leg mass over hip mass [-], > 0.
+        mass_ratio: mu = m_L / M_H, leg mass over hip mass [-], in [1e-12, 1e3].
         mass_distribution: beta = d_CM / L, distance of each leg's point mass from
             the hip as a fraction of the leg length [-], in (0, 1].
-        leg_length: L, hip-to-foot length [m], > 0.
-        hip_mass: M_H [kg], > 0.
-        gravity: g [m/s^2], > 0.
+        leg_length: L, hip-to-foot length [m], in [1e-3, 1e3].
+        hip_mass: M_H [kg], in [1e-6, 1e6].
+        gravity: g [m/s^2], in [1e-3, 1e3].
+
+    Every value must be a finite real number in its range (PLAUSIBLE_RANGES);
+    anything else is a ValueError naming the field.
     """
 
     mass_ratio: float = 0.5
@@ -59,8 +87,7 @@ class WalkerParams:
                 raise ValueError(f"WalkerParams.{f.name} must be finite, got {value!r}")
             object.__setattr__(self, f.name, value)
         for name in ("mass_ratio", "leg_length", "hip_mass", "gravity"):
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f"WalkerParams.{name} must be > 0, got {getattr(self, name)!r}")
+            _check_plausible("WalkerParams", name, getattr(self, name))
         if not 0.0 < self.mass_distribution <= 1.0:
             raise ValueError(f"WalkerParams.mass_distribution must be in (0, 1], got {self.mass_distribution!r}")
 
@@ -113,10 +140,10 @@ class LegParams:
     """One leg of a compass-gait walker: a point mass on a massless rod.
 
     Attributes:
-        mass_ratio: mu = m_L / M_H, this leg's mass over the hip mass [-], > 0.
+        mass_ratio: mu = m_L / M_H, this leg's mass over the hip mass [-], in [1e-12, 1e3].
         mass_distribution: beta = d_CM / L, distance of the leg's point mass from
             the hip as a fraction of this leg's length [-], in (0, 1].
-        leg_length: L, hip-to-foot length of this leg [m], > 0.
+        leg_length: L, hip-to-foot length of this leg [m], in [1e-3, 1e3].
     """
 
     mass_ratio: float = 0.5
@@ -127,8 +154,7 @@ class LegParams:
         for f in fields(self):
             object.__setattr__(self, f.name, _check_real("LegParams", f.name, getattr(self, f.name)))
         for name in ("mass_ratio", "leg_length"):
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f"LegParams.{name} must be > 0, got {getattr(self, name)!r}")
+            _check_plausible("LegParams", name, getattr(self, name))
         if not 0.0 < self.mass_distribution <= 1.0:
             raise ValueError(f"LegParams.mass_distribution must be in (0, 1], got {self.mass_distribution!r}")
 
@@ -144,8 +170,8 @@ class AsymmetricWalkerParams:
 
     Attributes:
         left, right: the two legs.
-        hip_mass: M_H [kg], > 0.
-        gravity: g [m/s^2], > 0.
+        hip_mass: M_H [kg], in [1e-6, 1e6].
+        gravity: g [m/s^2], in [1e-3, 1e3].
     """
 
     left: LegParams = LegParams()
@@ -159,8 +185,7 @@ class AsymmetricWalkerParams:
                 raise ValueError(f"AsymmetricWalkerParams.{name} must be a LegParams, got {getattr(self, name)!r}")
         for name in ("hip_mass", "gravity"):
             value = _check_real("AsymmetricWalkerParams", name, getattr(self, name))
-            if value <= 0.0:
-                raise ValueError(f"AsymmetricWalkerParams.{name} must be > 0, got {value!r}")
+            _check_plausible("AsymmetricWalkerParams", name, value)
             object.__setattr__(self, name, value)
 
     @classmethod

@@ -32,6 +32,7 @@ state (4,), and returns (tau_A, tau_H) [N m]; it is applied afresh on every step
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
@@ -91,6 +92,14 @@ class PiecewiseTorque:
 
 _GRID_POINTS = 24  # dense-output points per integration chunk
 
+# Work bounds of ``simulate`` (so that no call can run for hours): at most
+# MAX_STEPS foot strikes, each integrated for at most MAX_STEP_TIME_FACTOR sqrt(L/g)
+# of simulated time. CVODES itself gives up after 10,000 internal steps per output
+# interval (CV_TOO_MUCH_WORK), which then comes back as status "error".
+MAX_STEPS = 10_000
+MAX_STEP_TIME_FACTOR = 100.0
+TOLERANCE_RANGE = (1e-14, 1e-2)  # accepted rtol and atol; tighter than 1e-14 is below round-off
+
 
 @dataclass(frozen=True)
 class SimulationOptions:
@@ -98,8 +107,9 @@ class SimulationOptions:
 
     Attributes:
         max_step_time: a step with no foot strike within this time is a fall [s];
-            None means 6 sqrt(L/g), about 2.6 passive step periods.
-        rtol, atol: integrator tolerances (CVODES or DOP853).
+            None means 6 sqrt(L/g), about 2.6 passive step periods. Finite and
+            > 0, and ``simulate`` refuses more than MAX_STEP_TIME_FACTOR sqrt(L/g).
+        rtol, atol: integrator tolerances (CVODES or DOP853), in TOLERANCE_RANGE.
         engine: "casadi" or "scipy"; None picks casadi without torque, scipy with.
     """
 
@@ -107,6 +117,59 @@ class SimulationOptions:
     rtol: float = 1e-12
     atol: float = 1e-12
     engine: str | None = None
+
+    def __post_init__(self) -> None:
+        t = self.max_step_time
+        if t is not None and not (_is_real(t) and math.isfinite(t) and t > 0.0):
+            raise ValueError(f"SimulationOptions.max_step_time must be a finite number > 0 [s] or None, got {t!r}")
+        lo, hi = TOLERANCE_RANGE
+        for name in ("rtol", "atol"):
+            v = getattr(self, name)
+            if not (_is_real(v) and lo <= v <= hi):
+                raise ValueError(f"SimulationOptions.{name} must be in [{lo:g}, {hi:g}], got {v!r}")
+        if self.engine not in (None, "casadi", "scipy"):
+            raise ValueError(f"SimulationOptions.engine must be 'casadi', 'scipy' or None, got {self.engine!r}")
+
+
+def _is_real(v: object) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+def check_slope(slope: object, name: str = "slope") -> float:
+    """slope as a float [rad], or a ValueError naming ``name`` unless it is a finite
+    real number within +-90 deg."""
+    if not _is_real(slope) or not math.isfinite(float(slope)):  # type: ignore[arg-type]
+        raise ValueError(f"{name} must be a finite number [rad], got {slope!r}")
+    value = float(slope)  # type: ignore[arg-type]
+    if not abs(value) < math.pi / 2:
+        raise ValueError(f"{name} must be within +-90 deg, got {math.degrees(value):.4g} deg")
+    return value
+
+
+def check_state(x: object, name: str = "x0") -> np.ndarray:
+    """x as a (4,) float array, or a ValueError naming ``name`` unless it is four
+    finite numbers (theta_S, theta_N, rate_S, rate_N) [rad, rad/s]."""
+    try:
+        arr = np.asarray(x, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be 4 finite numbers (theta_S, theta_N, rate_S, rate_N), got {x!r}") from None
+    if arr.shape != (4,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be 4 finite numbers (theta_S, theta_N, rate_S, rate_N), got {x!r}")
+    return arr.copy()
+
+
+def integrator_message(err: BaseException) -> str:
+    """The integrator's own words from a CasADi error (e.g. 'CVode returned
+    "CV_TOO_MUCH_WORK"'), for a failure status. A KeyboardInterrupt that CasADi
+    turned into an ordinary error (DESIGN.md, Known pitfalls) is raised again."""
+    text = str(err)
+    if "KeyboardInterrupt" in text:
+        raise KeyboardInterrupt from err
+    found = re.search(r'CVode returned "?(\w+)"?', text) or re.search(r"(CV_\w+)", text)
+    if found:
+        return f"CVODES failed: {found.group(1)}"
+    lines = [line for line in text.splitlines() if line.strip()]
+    return f"integrator failed: {lines[-1].strip() if lines else type(err).__name__}"
 
 
 @dataclass(frozen=True)
@@ -124,7 +187,8 @@ class SimulationResult:
         step_lengths: (n,) distance between the feet at each strike, along the
             slope [m]; 2 L sin(theta_S+) for the symmetric walker (paper eq. 15,
             its "stride length").
-        status: "completed", "fell" or "stopped".
+        status: "completed", "fell", "stopped", or "error" (the integrator gave up;
+            the reason carries its message, e.g. CVODES's CV_TOO_MUCH_WORK).
         reason: human-readable reason when status is not "completed".
     """
 
@@ -446,7 +510,7 @@ def _step_scipy(
             rhs, (t_start, t_end), x_start, method="DOP853", rtol=opts.rtol, atol=opts.atol, dense_output=True
         )
         if sol.status < 0:
-            return np.concatenate(ts), np.vstack(xs), None, None, ("fell", f"integrator failed: {sol.message}")
+            return np.concatenate(ts), np.vstack(xs), None, None, ("error", f"integrator failed: {sol.message}")
         # Sample at least as finely as the CVODES path, and at every solver step.
         n = max(math.ceil((t_end - t_start) / spacing), 1)
         times = np.union1d(sol.t, np.linspace(t_start, t_end, n + 1))
@@ -474,8 +538,16 @@ def flow(
 ) -> np.ndarray:
     """State (4,) after integrating the swing ODE for duration [s] from x0, with no
     foot-strike events (CVODES; a PiecewiseTorque is followed interval by interval).
-    ``stance`` names the stance leg of AsymmetricWalkerParams ("left" or "right")."""
+    ``stance`` names the stance leg of AsymmetricWalkerParams ("left" or "right").
+
+    Raises ValueError for a non-finite x0, slope or duration, and RuntimeError
+    (CasADi's) when CVODES gives up; ``simulate`` is the entry point that turns
+    integrator failures into a status."""
     opts = options or SimulationOptions()
+    check_state(x0)
+    slope = check_slope(slope)
+    if not (_is_real(duration) and math.isfinite(duration) and duration >= 0.0):
+        raise ValueError(f"duration must be a finite number >= 0 [s], got {duration!r}")
     p = params.vector(slope, stance) if isinstance(params, AsymmetricWalkerParams) else params.vector(slope)
     x = np.asarray(x0, dtype=float).reshape(4).copy()
     if torque is None:
@@ -510,8 +582,9 @@ def simulate(
             vector alternates with the stance leg, ``first_stance`` first, and
             ``stance_leg`` reports 0 for the left leg and 1 for the right one.
         slope: gamma [rad], > 0 downhill.
-        x0: (4,) initial state (theta_S, theta_N, rate_S, rate_N) [rad, rad/s].
-        n_steps: number of foot strikes to simulate (>= 1).
+        x0: (4,) initial state (theta_S, theta_N, rate_S, rate_N) [rad, rad/s],
+            finite.
+        n_steps: number of foot strikes to simulate, an integer in [1, MAX_STEPS].
         torque: optional law u(t_since_strike [s], x (4,)) -> (tau_A, tau_H) [N m];
             a PiecewiseTorque is integrated by CVODES, any other callable by scipy.
         options: SimulationOptions.
@@ -520,12 +593,25 @@ def simulate(
 
     Returns:
         SimulationResult. A fall or stop ends the run early with status "fell" or
-        "stopped" and a reason; it never raises for a fall and never hangs.
+        "stopped" and a reason; an integrator failure (CVODES or DOP853 giving up,
+        e.g. on a huge rate) with status "error" and the integrator's message. It
+        never raises for these.
+
+    Raises:
+        ValueError: bad input, named in the message: a non-finite or misshapen x0,
+            a non-finite slope or one beyond +-90 deg, n_steps outside
+            [1, MAX_STEPS], a max_step_time above MAX_STEP_TIME_FACTOR sqrt(L/g).
+
+    Work bound: at most n_steps swing phases of at most max_step_time each (so
+    n_steps * max_step_time of simulated time), and CVODES stops itself after
+    10,000 internal steps per output interval; a state that is already fallen
+    (|theta| >= 90 deg) returns at once.
     """
     opts = options or SimulationOptions()
-    if n_steps < 1:
-        raise ValueError(f"n_steps must be >= 1, got {n_steps}")
-    x0 = np.asarray(x0, dtype=float).reshape(4)
+    if not isinstance(n_steps, (int, np.integer)) or isinstance(n_steps, bool) or not 1 <= n_steps <= MAX_STEPS:
+        raise ValueError(f"n_steps must be an integer in [1, {MAX_STEPS}], got {n_steps!r}")
+    x0 = check_state(x0)
+    slope = check_slope(slope)
     if first_stance not in LEGS:
         raise ValueError(f"first_stance must be 'left' or 'right', got {first_stance!r}")
     if isinstance(params, AsymmetricWalkerParams):
@@ -544,6 +630,11 @@ def simulate(
             "for a general torque law"
         )
     max_time = opts.max_step_time or 6.0 * params.time_scale
+    if max_time > MAX_STEP_TIME_FACTOR * params.time_scale:
+        raise ValueError(
+            f"SimulationOptions.max_step_time {max_time:.4g} s is above the bound {MAX_STEP_TIME_FACTOR:g} sqrt(L/g) "
+            f"= {MAX_STEP_TIME_FACTOR * params.time_scale:.4g} s"
+        )
     impact = numeric("impact")
     ts, xs, legs, idx = [], [], [], []
     post, pre, strikes = [x0.copy()], [], []
@@ -552,12 +643,20 @@ def simulate(
     step_vectors = []
     chunk = 2.5 * params.time_scale
     for k in range(n_steps):
-        if engine == "casadi" and schedule:
-            st, sx, t_strike, x_minus, bad = _step_schedule(x, p, max_time, torque, opts)
-        elif engine == "casadi":
-            st, sx, t_strike, x_minus, bad = _step_casadi(x, p, max_time, chunk, opts)
+        bad = _abnormal(x, x[THETA_S])  # a start (or post-impact state) that has already fallen
+        if bad is not None:
+            st, sx, t_strike, x_minus = np.zeros(1), x[None, :].copy(), None, None
         else:
-            st, sx, t_strike, x_minus, bad = _step_scipy(x, p, max_time, chunk, torque, opts)
+            try:
+                if engine == "casadi" and schedule:
+                    st, sx, t_strike, x_minus, bad = _step_schedule(x, p, max_time, torque, opts)
+                elif engine == "casadi":
+                    st, sx, t_strike, x_minus, bad = _step_casadi(x, p, max_time, chunk, opts)
+                else:
+                    st, sx, t_strike, x_minus, bad = _step_scipy(x, p, max_time, chunk, torque, opts)
+            except RuntimeError as err:  # CasADi's wrapper of a CVODES failure
+                st, sx, t_strike, x_minus = np.zeros(1), x[None, :].copy(), None, None
+                bad = ("error", f"{integrator_message(err)} in step {k + 1}")
         ts.append(st + t_abs)
         xs.append(sx)
         legs.append(np.full(len(st), leg))
