@@ -37,7 +37,7 @@ import scipy.linalg
 
 from walker.model import THETA_S, NumericFunction, model, numeric
 from walker.params import N_PARAMS, WalkerParams
-from walker.simulate import SimulationOptions, simulate
+from walker.simulate import SimulationOptions, check_finite, check_state, simulate
 
 _FREE = [0, 2, 3]  # theta_S, rate_S, rate_N: the coordinates of the section
 
@@ -321,10 +321,21 @@ def find_limit_cycle(
 
     Raises:
         NoLimitCycleError: no period-one gait was found (for example on a level or
-            uphill slope, where a passive walker has no energy source).
+            uphill slope, where a passive walker has no energy source); CVODES
+            failures on trial states count as trials that found nothing.
+        ValueError: bad input, named in the message: a non-finite slope or guess,
+            a non-positive step_period_guess, an unknown gait.
+
+    Work bound: at most 8 cold trials plus one slope continuation, each a
+    Newton search of at most 25 iterations of one integrated step.
     """
     if gait not in ("long", "short"):
         raise ValueError(f"gait must be 'long' or 'short', got {gait!r}")
+    check_finite(slope, "slope")
+    if step_period_guess is not None and not (math.isfinite(step_period_guess) and step_period_guess > 0.0):
+        raise ValueError(f"step_period_guess must be a finite number > 0 [s] or None, got {step_period_guess!r}")
+    if guess is not None and not isinstance(guess, LimitCycle):
+        guess = check_state(guess, "guess")
     slope = float(slope)
     if not slope > 0.0:
         raise NoLimitCycleError(

@@ -135,12 +135,17 @@ def _is_real(v: object) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
 
 
+def check_finite(value: object, name: str, unit: str = "rad") -> float:
+    """value as a float, or a ValueError naming ``name`` unless it is a finite real number."""
+    if not _is_real(value) or not math.isfinite(float(value)):  # type: ignore[arg-type]
+        raise ValueError(f"{name} must be a finite number [{unit}], got {value!r}")
+    return float(value)  # type: ignore[arg-type]
+
+
 def check_slope(slope: object, name: str = "slope") -> float:
     """slope as a float [rad], or a ValueError naming ``name`` unless it is a finite
     real number within +-90 deg."""
-    if not _is_real(slope) or not math.isfinite(float(slope)):  # type: ignore[arg-type]
-        raise ValueError(f"{name} must be a finite number [rad], got {slope!r}")
-    value = float(slope)  # type: ignore[arg-type]
+    value = check_finite(slope, name)
     if not abs(value) < math.pi / 2:
         raise ValueError(f"{name} must be within +-90 deg, got {math.degrees(value):.4g} deg")
     return value

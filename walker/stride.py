@@ -49,7 +49,7 @@ from walker.limit_cycle import (
 )
 from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, numeric
 from walker.params import LEGS, AsymmetricWalkerParams, LegParams, WalkerParams, as_asymmetric
-from walker.simulate import SimulationOptions, simulate
+from walker.simulate import SimulationOptions, check_finite, simulate
 
 _FREE = [THETA_S, RATE_S, RATE_N]
 
@@ -295,8 +295,15 @@ def _guess_z(guess, params: AsymmetricWalkerParams, slope: float, first_stance: 
         return np.r_[guess.state[_FREE], guess.step_periods]
     if isinstance(guess, LimitCycle):
         return np.r_[guess.state[_FREE], guess.step_period, guess.step_period]
-    g = np.asarray(guess, dtype=float).ravel()
+    try:
+        g = np.asarray(guess, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ValueError(f"guess must be a StrideCycle, LimitCycle, z (5,) or state (4,), got {guess!r}") from None
+    if g.shape in ((4,), (5,)) and not np.all(np.isfinite(g)):
+        raise ValueError(f"guess must be finite numbers, got {g!r}")
     if g.shape == (5,):
+        if not (g[3] > 0.0 and g[4] > 0.0):
+            raise ValueError(f"guess z (5,) must have positive step times T1, T2 [s], got {g!r}")
         return g
     if g.shape == (4,):
         sim = simulate(params, slope, g, 2, first_stance=first_stance)
@@ -393,10 +400,17 @@ def find_stride_cycle(
     Raises:
         NoLimitCycleError: no two-step gait was found; for unequal legs the message
             gives the fraction of the homotopy from the mean walker that was reached.
+            CVODES failures on trial states count as trials that found nothing.
+        ValueError: bad input, named in the message: a non-finite slope or guess,
+            an unknown first_stance.
+
+    Work bound: Newton searches of at most 30 iterations each, one per stage of
+    the leg homotopy (a step is halved only until the bracket where the gait is
+    lost is narrower than 1e-3 in fraction).
     """
     if first_stance not in LEGS:
         raise ValueError(f"first_stance must be 'left' or 'right', got {first_stance!r}")
-    slope = float(slope)
+    slope = check_finite(slope, "slope")
     if not slope > 0.0:
         raise NoLimitCycleError(f"no passive gait at slope {math.degrees(slope):.3g} deg: it needs a downhill slope")
     walker = as_asymmetric(params)
