@@ -163,13 +163,18 @@ def check_state(x: object, name: str = "x0") -> np.ndarray:
     return arr.copy()
 
 
+def raise_if_interrupt(err: BaseException) -> None:
+    """Raise KeyboardInterrupt again if CasADi turned one into an ordinary error
+    (DESIGN.md, Known pitfalls), so that catching solver failures never hides Ctrl-C."""
+    if "KeyboardInterrupt" in str(err):
+        raise KeyboardInterrupt from err
+
+
 def integrator_message(err: BaseException) -> str:
     """The integrator's own words from a CasADi error (e.g. 'CVode returned
-    "CV_TOO_MUCH_WORK"'), for a failure status. A KeyboardInterrupt that CasADi
-    turned into an ordinary error (DESIGN.md, Known pitfalls) is raised again."""
+    "CV_TOO_MUCH_WORK"'), for a failure status (see raise_if_interrupt)."""
+    raise_if_interrupt(err)
     text = str(err)
-    if "KeyboardInterrupt" in text:
-        raise KeyboardInterrupt from err
     found = re.search(r'CVode returned "?(\w+)"?', text) or re.search(r"(CV_\w+)", text)
     if found:
         return f"CVODES failed: {found.group(1)}"

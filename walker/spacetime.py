@@ -68,8 +68,8 @@ import numpy as np
 
 from walker.limit_cycle import NoLimitCycleError, _swing_half_period, find_limit_cycle
 from walker.model import model, numeric
-from walker.params import N_PARAMS, WalkerParams
-from walker.simulate import PiecewiseTorque, SimulationOptions, flow, simulate
+from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams
+from walker.simulate import PiecewiseTorque, SimulationOptions, check_slope, flow, raise_if_interrupt, simulate
 
 TRANSCRIPTIONS = ("paper", "trapezoidal", "hermite_simpson")
 OBJECTIVES = ("effort", "effort_per_length")
@@ -101,11 +101,52 @@ def check_ranges_or_none(owner: object, names: Sequence[str]) -> None:
             raise ValueError(f"{type(owner).__name__}.{name} must be (lo, hi) with lo < hi [rad], got {v!r}")
 
 
+# Work bounds of the space-time solves. intervals > 400 is refused: the NLP's size,
+# build time and memory grow with N (intervals=2000 took 84 s and 3.4 GB), and 400
+# is ten times the default 40. Each IPOPT call is also bounded by max_iter and by a
+# wall-time limit (ipopt max_wall_time).
+MAX_INTERVALS = 400
+MAX_ITER_LIMIT = 10_000
+MAX_SOLVE_TIME_LIMIT = 3600.0  # [s], the largest accepted max_solve_time
+
+
 def check_intervals(owner: object) -> None:
-    """ValueError unless ``owner.intervals`` is an integer >= 4."""
+    """ValueError unless ``owner.intervals`` is an integer in [4, MAX_INTERVALS]."""
     n = owner.intervals  # type: ignore[attr-defined]
-    if not isinstance(n, int) or isinstance(n, bool) or n < 4:
-        raise ValueError(f"{type(owner).__name__}.intervals must be an integer >= 4, got {n!r}")
+    if not isinstance(n, int) or isinstance(n, bool) or not 4 <= n <= MAX_INTERVALS:
+        raise ValueError(
+            f"{type(owner).__name__}.intervals must be an integer in [4, {MAX_INTERVALS}], got {n!r}"
+            + (" (the NLP's build time and memory grow with it)" if isinstance(n, int) and n > MAX_INTERVALS else "")
+        )
+
+
+def check_ipopt_settings(owner: object) -> None:
+    """ValueError naming ``Owner.field`` unless tol, max_iter, max_solve_time and
+    verbose are settings IPOPT accepts, within the work bounds: 0 < tol <= 1 (IPOPT
+    refuses tol <= 0 as an invalid option), max_iter an integer in [0, MAX_ITER_LIMIT],
+    0 < max_solve_time <= MAX_SOLVE_TIME_LIMIT [s]."""
+    name = type(owner).__name__
+    tol, max_iter = owner.tol, owner.max_iter  # type: ignore[attr-defined]
+    wall, verbose = owner.max_solve_time, owner.verbose  # type: ignore[attr-defined]
+    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0.0 < tol <= 1.0:
+        raise ValueError(f"{name}.tol must be a number in (0, 1], got {tol!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or not 0 <= max_iter <= MAX_ITER_LIMIT:
+        raise ValueError(f"{name}.max_iter must be an integer in [0, {MAX_ITER_LIMIT}], got {max_iter!r}")
+    if isinstance(wall, bool) or not isinstance(wall, (int, float)) or not 0.0 < wall <= MAX_SOLVE_TIME_LIMIT:
+        raise ValueError(f"{name}.max_solve_time must be a number in (0, {MAX_SOLVE_TIME_LIMIT:g}] s, got {wall!r}")
+    if not isinstance(verbose, bool):
+        raise ValueError(f"{name}.verbose must be True or False, got {verbose!r}")
+
+
+def solver_error(err: RuntimeError, w: np.ndarray, n_g: int) -> tuple[dict, dict]:
+    """(res, stats) of an IPOPT call that raised instead of returning a status
+    (CasADi's RuntimeError): the start point w (n_w,), NaN constraint values (n_g,)
+    and a "Solver_Error" status whose error text is CasADi's last line."""
+    raise_if_interrupt(err)
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    res = {"x": w, "f": math.nan, "g": np.full(n_g, math.nan), "lam_x": np.zeros(len(w)), "lam_g": np.zeros(n_g)}
+    stats = {"success": False, "return_status": "Solver_Error", "iter_count": 0, "error": lines[-1] if lines else ""}
+    return res, stats
 
 
 def constraint_violations(
@@ -209,8 +250,15 @@ class GaitOptions:
         early_strike_guard: keep the swing foot out of the ground once it is ahead
             (see the module docstring). Turn off only to reproduce the pitfall.
         staged: solve first with T >= the swing half period, then release it.
-        tol: IPOPT tolerance. max_iter: IPOPT iteration limit.
+        tol: IPOPT tolerance, in (0, 1]. max_iter: IPOPT iteration limit, in
+            [0, 10000].
+        max_solve_time: wall-time limit of each IPOPT call [s] (ipopt
+            max_wall_time), in (0, 3600]; beyond it the solve fails with
+            Maximum_WallTime_Exceeded.
         verbose: let IPOPT print.
+
+    Invalid values (an unknown choice, intervals outside [4, 400], tol <= 0, ...)
+    are a ValueError naming the field, at construction.
     """
 
     transcription: str = "hermite_simpson"
@@ -233,6 +281,7 @@ class GaitOptions:
     staged: bool = True
     tol: float = 1e-10
     max_iter: int = 1000
+    max_solve_time: float = 300.0
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -245,6 +294,7 @@ class GaitOptions:
         choice("objective_form", OBJECTIVE_FORMS)
         choice("seed", SEEDS)
         check_intervals(self)
+        check_ipopt_settings(self)
         check_positive_or_none(
             self,
             (
@@ -560,20 +610,23 @@ class _Problem:
         self.x_fn = ca.Function("states", [w], [X])
         self.build_time = time.perf_counter() - t0
 
-    def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool) -> ca.Function:
-        key = (tol, max_iter, verbose, warm)
+    def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool, max_time: float) -> ca.Function:
+        key = (tol, max_iter, verbose, warm, max_time)
         if key not in self._solvers:
             t0 = time.perf_counter()
-            self._solvers[key] = ca.nlpsol("spacetime", "ipopt", self.nlp, ipopt_options(tol, max_iter, verbose, warm))
+            opts = ipopt_options(tol, max_iter, verbose, warm, max_time)
+            self._solvers[key] = ca.nlpsol("spacetime", "ipopt", self.nlp, opts)
             self.build_time += time.perf_counter() - t0
         return self._solvers[key]
 
 
-def ipopt_options(tol: float, max_iter: int, verbose: bool, warm: bool) -> dict:
+def ipopt_options(tol: float, max_iter: int, verbose: bool, warm: bool, max_time: float) -> dict:
     """nlpsol options shared by the space-time problems: MUMPS, silent unless
-    verbose, no 'acceptable' early exit, and the warm-start settings that roughly
-    halve the iterations along a continuation (LIBRARY-NOTES)."""
+    verbose, no 'acceptable' early exit, a wall-time limit max_time [s] per call,
+    and the warm-start settings that roughly halve the iterations along a
+    continuation (LIBRARY-NOTES)."""
     opts = {
+        "ipopt.max_wall_time": float(max_time),
         "print_time": verbose,
         "ipopt.print_level": 5 if verbose else 0,
         "ipopt.sb": "yes",
@@ -703,8 +756,28 @@ def _period_bounds(params: WalkerParams, options: GaitOptions) -> tuple[float, f
     return step_period_bounds(params.time_scale, options.min_step_period, options.max_step_period)
 
 
+def one_step_walker(params: WalkerParams | AsymmetricWalkerParams) -> WalkerParams:
+    """The WalkerParams of a walker with equal legs. AsymmetricWalkerParams with
+    two equal legs are converted (the same walker); unequal legs are a ValueError:
+    their periodic gait is a two-step stride, whose two steps differ, and a one-step
+    gait repeated with the legs swapped is not a gait of that walker (it fell on the
+    third step in the report of issue 12)."""
+    if isinstance(params, WalkerParams):
+        return params
+    if isinstance(params, AsymmetricWalkerParams):
+        if not params.symmetric:
+            raise ValueError(
+                f"params has unequal legs (left {params.left}, right {params.right}): optimize_gait solves one "
+                "step of a walker with equal legs; use walker.spacetime_stride.optimize_stride for a stride "
+                "of two different steps"
+            )
+        leg = params.left
+        return WalkerParams(leg.mass_ratio, leg.mass_distribution, leg.leg_length, params.hip_mass, params.gravity)
+    raise TypeError(f"params must be WalkerParams or AsymmetricWalkerParams, got {type(params).__name__}")
+
+
 def optimize_gait(
-    params: WalkerParams,
+    params: WalkerParams | AsymmetricWalkerParams,
     slope: float,
     options: GaitOptions | None = None,
     initial: GaitSolution | None = None,
@@ -712,7 +785,10 @@ def optimize_gait(
     """Solve for one periodic step and its torques together.
 
     Args:
-        params: walker parameters.
+        params: walker parameters. AsymmetricWalkerParams are accepted only with
+            two equal legs, and converted to the same WalkerParams (which is what
+            GaitSolution.params then holds); unequal legs are a ValueError that
+            points to walker.spacetime_stride.optimize_stride (one_step_walker).
         slope: gamma [rad], > 0 downhill, < 0 uphill.
         options: GaitOptions (transcription, objective, constraints, seed, ...).
         initial: a previous solution to warm-start from (states, torques and IPOPT
@@ -720,12 +796,25 @@ def optimize_gait(
 
     Returns:
         GaitSolution. A failed or infeasible solve returns success=False with the
-        solver's status and a reason; it never raises for a solver failure.
+        solver's status and a reason; it never raises for a solver failure (an
+        IPOPT call that raises inside CasADi comes back as status "Solver_Error"
+        with CasADi's message). A converged solve whose forward integration is not
+        a valid step comes back as status "Invalid_Step".
+
+    Raises:
+        ValueError: bad input, named in the message: a non-finite slope or one
+            beyond +-90 deg, unequal legs, an ``initial`` of another size,
+            seed="passive" where there is no passive gait, inconsistent bounds.
+
+    Work bound: at most four IPOPT calls (two homotopy stages, the final solve
+    and a cold retry), each limited to options.max_iter iterations and
+    options.max_solve_time seconds, on an NLP of at most 400 intervals.
     """
     opts = options or GaitOptions()
-    slope = float(slope)
-    if not abs(slope) < math.pi / 2:
-        raise ValueError(f"slope must be within +-90 deg, got {math.degrees(slope):.4g} deg")
+    if not isinstance(opts, GaitOptions):
+        raise TypeError(f"options must be a GaitOptions, got {type(opts).__name__}")
+    params = one_step_walker(params)
+    slope = check_slope(slope)
     prob, build_time = _problem(opts)
     p = params.vector(slope)
     guard = 1.0 if opts.early_strike_guard else 0.0
@@ -763,15 +852,18 @@ def optimize_gait(
         w_init = np.clip(w_init, lbx, ubx)
         is_warm = lam_x is not None
         before = prob.build_time
-        solver = prob.solver(opts.tol, opts.max_iter, opts.verbose, is_warm)
+        solver = prob.solver(opts.tol, opts.max_iter, opts.verbose, is_warm, opts.max_solve_time)
         build_time += prob.build_time - before
         args = {"x0": w_init, "p": P, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
         if is_warm:
             args.update({"lam_x0": lam_x, "lam_g0": lam_g})
         t0 = time.perf_counter()
-        res = solver(**args)
+        try:
+            res = solver(**args)
+            stats = solver.stats()
+        except RuntimeError as err:  # e.g. an evaluation error CasADi raises instead of a status
+            res, stats = solver_error(err, w_init, prob.layout.n_g)
         solve_time += time.perf_counter() - t0
-        stats = solver.stats()
         iterations += int(stats.get("iter_count", 0))
         stages.append(f"{label}: T in [{T_range[0]:.4g}, {T_range[1]:.4g}] s, {stats.get('return_status')}")
         return res, stats, (lbx, ubx, lbg, ubg)
@@ -848,11 +940,13 @@ def _solution(prob, params, slope, opts, res, stats, bnds, iterations, solve_tim
         active["max_step_period"] = bool(abs(T - (ubx[lay.dt] * N)) < 1e-6 * T)
     if opts.speed is not None:
         active["speed"] = True
-    feasible = max(viol.values()) < 1e-6
-    success = bool(stats.get("success")) and feasible
+    feasible = max(viol.values()) < 1e-6 and np.all(np.isfinite(w))
+    success = bool(stats.get("success")) and bool(feasible) and math.isfinite(float(res["f"]))
     status = str(stats.get("return_status"))
     reason = ""
-    if not success:
+    if stats.get("error"):
+        reason = f"IPOPT: {status}: {stats['error']}"
+    elif not success:
         worst = max(viol, key=viol.get)
         reason = (
             f"IPOPT: {status}; largest violation {viol[worst]:.3g} in '{worst}'"
@@ -1005,14 +1099,15 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5)
     strike time, the state error, the multipliers of the stride map under that
     feedforward torque (for a torque-free downhill solution, the passive
     multipliers) and recomputed defects.
+
+    Never raises for a bad solution: non-finite arrays, a step period beyond the
+    forward integration's bound, or an integrator failure give ok=False with a
+    reason. Work bound: 1 + 8 (multipliers) one-step integrations of at most 3 T.
     """
     params, slope = sol.params, sol.slope
     T = sol.step_period
-    torque = sol.torque_schedule()
-    opts = SimulationOptions(max_step_time=3.0 * T)
-    sim = simulate(params, slope, sol.x[0], 1, torque=torque, options=opts)
-    defect = recompute_defects(sol)
-    if not sim.ok:
+
+    def failed(reason: str, defect: float = math.inf) -> Validation:
         return Validation(
             strike_time=math.nan,
             step_period_error=math.nan,
@@ -1024,12 +1119,31 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5)
             stable=False,
             max_defect=defect,
             ok=False,
-            reason=f"forward integration: {sim.status}: {sim.reason}",
+            reason=reason,
         )
+
+    arrays = (sol.x, sol.u, sol.x_mid, sol.u_mid, np.array([sol.dt]))
+    if not (all(np.all(np.isfinite(a)) for a in arrays) and T > 0.0):
+        return failed("the solution is not finite (a failed solve's iterate): nothing to integrate")
+    torque = sol.torque_schedule()
+    try:
+        opts = SimulationOptions(max_step_time=3.0 * T)
+        sim = simulate(params, slope, sol.x[0], 1, torque=torque, options=opts)
+    except ValueError as err:  # 3 T beyond simulate's bound on the step time
+        return failed(f"forward integration refused: {err}")
+    defect = recompute_defects(sol)
+    if not np.isfinite(defect):
+        defect = math.inf
+    if not sim.ok:
+        return failed(f"forward integration: {sim.status}: {sim.reason}", defect)
     t_strike = float(sim.strike_times[0])
     early = t_strike < T - 0.02 * T
     # State at the optimizer's final time T, integrated without events.
-    state_error = float(np.max(np.abs(flow(params, slope, sol.x[0], T, torque) - sol.x[-1])))
+    try:
+        state_error = float(np.max(np.abs(flow(params, slope, sol.x[0], T, torque) - sol.x[-1])))
+    except RuntimeError as err:  # CVODES gave up past the strike
+        raise_if_interrupt(err)
+        state_error = math.inf
     end_error = float(np.max(np.abs(sim.post_impact_states[1] - sol.x[0])))
     mult = np.full(4, np.nan + 0j)
     if multipliers and not early:

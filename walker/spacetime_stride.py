@@ -74,11 +74,12 @@ import numpy as np
 from walker.limit_cycle import NoLimitCycleError, _swing_half_period
 from walker.model import model, numeric
 from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
-from walker.simulate import PiecewiseTorque, SimulationOptions, simulate
+from walker.simulate import PiecewiseTorque, SimulationOptions, check_slope, simulate
 from walker.spacetime import (
     GaitSolution,
     _linear_seed,
     check_intervals,
+    check_ipopt_settings,
     check_positive_or_none,
     check_ranges_or_none,
     constraint_violations,
@@ -88,6 +89,7 @@ from walker.spacetime import (
     ipopt_options,
     simpson_samples,
     smooth_behind,
+    solver_error,
     step_period_bounds,
 )
 from walker.stride import TwoStepGait, _mean_walker, find_stride_cycle, symmetry_index
@@ -163,7 +165,13 @@ class StrideOptions:
         left, right: SideLimits of each leg.
         early_strike_guard: see the module docstring.
         staged: homotopy on the step periods (module docstring).
-        tol, max_iter, verbose: IPOPT settings.
+        tol, max_iter, verbose: IPOPT settings: 0 < tol <= 1, max_iter in
+            [0, 10000].
+        max_solve_time: wall-time limit of each IPOPT call [s] (ipopt
+            max_wall_time), in (0, 3600].
+
+    Invalid values (intervals outside [4, 400], tol <= 0, ...) are a ValueError
+    naming the field, at construction.
     """
 
     intervals: int = 40
@@ -184,6 +192,7 @@ class StrideOptions:
     staged: bool = True
     tol: float = 1e-10
     max_iter: int = 1000
+    max_solve_time: float = 300.0
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -191,6 +200,7 @@ class StrideOptions:
             if getattr(self, name) not in allowed:
                 raise ValueError(f"StrideOptions.{name} must be one of {list(allowed)}, got {getattr(self, name)!r}")
         check_intervals(self)
+        check_ipopt_settings(self)
         check_positive_or_none(self, ("max_step_period", "min_step_period", "min_step_lead", "speed", "stride_period"))
         if not (math.isfinite(self.min_strike_rate) and self.min_strike_rate >= 0.0):
             raise ValueError(f"StrideOptions.min_strike_rate must be >= 0 [rad/s], got {self.min_strike_rate!r}")
@@ -439,10 +449,10 @@ class _StrideProblem:
         self._solvers: dict[tuple, ca.Function] = {}
         self.build_time = time.perf_counter() - t0
 
-    def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool) -> ca.Function:
-        key = (tol, max_iter, verbose, warm)
+    def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool, max_time: float) -> ca.Function:
+        key = (tol, max_iter, verbose, warm, max_time)
         if key not in self._solvers:
-            opts = ipopt_options(tol, max_iter, verbose, warm)
+            opts = ipopt_options(tol, max_iter, verbose, warm, max_time)
             t0 = time.perf_counter()
             self._solvers[key] = ca.nlpsol("spacetime_stride", "ipopt", self.nlp, opts)
             self.build_time += time.perf_counter() - t0
@@ -568,12 +578,21 @@ def optimize_stride(
 
     Returns:
         StrideSolution; a solver failure or an invalid step gives success=False
-        with a reason, never an exception.
+        with a reason, never an exception (an IPOPT call that raises inside
+        CasADi comes back as status "Solver_Error" with CasADi's message).
+
+    Raises:
+        ValueError: bad input, named in the message: a non-finite slope or one
+            beyond +-90 deg, an ``initial`` of another size, inconsistent bounds.
+
+    Work bound: at most four IPOPT calls (two homotopy stages, the final solve
+    and a cold retry), each limited to options.max_iter iterations and
+    options.max_solve_time seconds, on an NLP of at most 2 x 400 intervals.
     """
     opts = options or StrideOptions()
-    slope = float(slope)
-    if not abs(slope) < math.pi / 2:
-        raise ValueError(f"slope must be within +-90 deg, got {math.degrees(slope):.4g} deg")
+    if not isinstance(opts, StrideOptions):
+        raise TypeError(f"options must be a StrideOptions, got {type(opts).__name__}")
+    slope = check_slope(slope)
     walker = as_asymmetric(params)
     prob, build_time = _problem(opts)
     N = opts.intervals
@@ -611,15 +630,18 @@ def optimize_stride(
         nonlocal iterations, solve_time, build_time
         lbx, ubx, lbg, ubg = _bounds(prob, walker, opts, T_range)
         before = prob.build_time
-        solver = prob.solver(opts.tol, opts.max_iter, opts.verbose, lam_x is not None)
+        solver = prob.solver(opts.tol, opts.max_iter, opts.verbose, lam_x is not None, opts.max_solve_time)
         build_time += prob.build_time - before
         args = {"x0": np.clip(w_init, lbx, ubx), "p": P, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
         if lam_x is not None:
             args.update({"lam_x0": lam_x, "lam_g0": lam_g})
         t0 = time.perf_counter()
-        res = solver(**args)
+        try:
+            res = solver(**args)
+            stats = solver.stats()
+        except RuntimeError as err:  # an error CasADi raises instead of a status
+            res, stats = solver_error(err, args["x0"], prob.n_g)
         solve_time += time.perf_counter() - t0
-        stats = solver.stats()
         iterations += int(stats.get("iter_count", 0))
         stages.append(f"{label}: T_k in [{T_range[0]:.4g}, {T_range[1]:.4g}] s, {stats.get('return_status')}")
         return res, stats, (lbx, ubx, lbg, ubg)
@@ -664,10 +686,13 @@ def _solution(prob, walker, slope, opts, P, res, stats, bnds, iterations, solve_
     for k in range(2):
         wq, samples = simpson_samples(u[k], um[k])
         rms[k] = np.sqrt(wq @ samples**2 / wq.sum())
-    success = bool(stats.get("success")) and max(viol.values()) < 1e-6
+    finite = bool(np.all(np.isfinite(w))) and math.isfinite(float(res["f"]))
+    success = bool(stats.get("success")) and max(viol.values()) < 1e-6 and finite
     status = str(stats.get("return_status"))
     reason = ""
-    if not success:
+    if stats.get("error"):
+        reason = f"IPOPT: {status}: {stats['error']}"
+    elif not success:
         worst = max(viol, key=viol.get)
         reason = f"IPOPT: {status}" + (
             f"; largest violation {viol[worst]:.3g} in '{worst}'" if viol[worst] > 1e-6 else ""
@@ -707,20 +732,33 @@ def validate_stride(sol: StrideSolution, tol: float = 0.02) -> tuple[bool, dict[
     (strike time - T_k [s]) and ``end_state_error_k`` (max |post-impact state -
     next phase's first node| [rad, rad/s]). ok: every phase strikes within
     tol T_k of its last node (not early) and the errors are finite.
+
+    Never raises for a bad solution: non-finite arrays, a step period beyond
+    simulate's bound or an integrator failure give ok=False with a reason.
     """
     errors: dict[str, float] = {}
+    arrays = (sol.x, sol.u, sol.x_mid, sol.u_mid, sol.dt)
+    if not (all(np.all(np.isfinite(a)) for a in arrays) and np.all(sol.step_periods > 0.0)):
+        nan = {f"{name}_{k}": math.nan for k in range(2) for name in ("strike_time_error", "end_state_error")}
+        return False, {**nan, "impact_link": math.nan}, "the solution is not finite: nothing to integrate"
     reasons = []
     for k, stance in enumerate(STANCE):
         T = float(sol.step_periods[k])
-        sim = simulate(
-            sol.params,
-            sol.slope,
-            sol.x[k, 0],
-            1,
-            torque=sol.torque_schedule(k),
-            options=SimulationOptions(max_step_time=3.0 * T),
-            first_stance=stance,
-        )
+        try:
+            sim = simulate(
+                sol.params,
+                sol.slope,
+                sol.x[k, 0],
+                1,
+                torque=sol.torque_schedule(k),
+                options=SimulationOptions(max_step_time=3.0 * T),
+                first_stance=stance,
+            )
+        except ValueError as err:  # 3 T beyond simulate's bound on the step time
+            errors[f"strike_time_error_{k}"] = math.nan
+            errors[f"end_state_error_{k}"] = math.inf
+            reasons.append(f"phase {k} ({stance} stance) cannot be integrated: {err}")
+            continue
         if not sim.ok:
             errors[f"strike_time_error_{k}"] = math.nan
             errors[f"end_state_error_{k}"] = math.inf
