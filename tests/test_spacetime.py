@@ -170,7 +170,7 @@ def test_ipopt_is_quiet(params, slope, capfd):
 
 
 def test_bad_options_are_refused():
-    with pytest.raises(ValueError, match="intervals must be an integer >= 4, got 0"):
+    with pytest.raises(ValueError, match=r"intervals must be an integer in \[4, 400\], got 0"):
         GaitOptions(intervals=0)
     with pytest.raises(ValueError, match="transcription must be one of"):
         GaitOptions(transcription="rk4")

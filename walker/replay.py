@@ -115,7 +115,7 @@ import mjcf
 from walker.limit_cycle import LimitCycle
 from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, NumericFunction, numeric
 from walker.params import LEGS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
-from walker.simulate import simulate
+from walker.simulate import check_slope, simulate
 from walker.stride import StrideCycle, symmetry_index
 
 MODES: tuple[str, ...] = ("passive", "open_loop", "tracking")
@@ -133,6 +133,18 @@ DEFAULT_INTEGRATORS: dict[str, str] = {"passive": "Euler", "open_loop": "implici
 _STATE_SIG = mujoco.mjtState.mjSTATE_INTEGRATION
 _WARNINGS = [name for name in mujoco.mjtWarning.__members__ if name != "mjNWARNING"]
 _FOOT_CONTYPE, _FOOT_CONAFFINITY = 2, 1  # feet touch the floor only (see the MJCF)
+# Work bounds of a replay (ReplayOptions, replay): at most MAX_STEPS_PER_SECOND
+# MuJoCo steps per simulated second (timestep >= 1e-5 s), at most MAX_REPLAY_STEPS
+# foot strikes, and at most MAX_STEP_TIME_FACTOR sqrt(L/g) of simulated time per step
+# (the default is at most 2 x 2 pi sqrt(L/g), twice the optimizer's longest step).
+# A walker that stands still runs for the whole max_step_time: measured here, 1.9 s
+# of it (the default at L = 1 m) took 1.6 s of wall time on a loaded machine.
+MAX_STEPS_PER_SECOND = 100_000
+MAX_REPLAY_STEPS = 10_000
+MAX_STEP_TIME_FACTOR = 20.0
+# MuJoCo clamps a contact's friction coefficient to at least mjMINMU (1e-5): a
+# smaller ReplayOptions.friction would be ignored, so it is refused.
+MIN_FRICTION = float(mujoco.mjMINMU)
 # Features the walker has none of (no springs, damping, joint limits, friction loss
 # or meshes; verify_model checks damping and armature): skipping them is exact.
 _UNUSED = (
@@ -315,9 +327,15 @@ def _is_stride(reference: object) -> bool:
 class ReplayOptions:
     """Options of ``replay`` and ``build_model``.
 
+    Every field is checked at construction (a ValueError naming it); the work
+    bounds are timestep >= 1e-5 s (at most MAX_STEPS_PER_SECOND = 100,000 MuJoCo
+    steps per simulated second) and n_steps <= MAX_REPLAY_STEPS = 10,000; replay
+    also bounds max_step_time by 20 sqrt(L/g).
+
     Attributes:
-        timestep: MuJoCo timestep [s]; the stiff contact is unstable at >= 5e-4.
-        n_steps: foot strikes to replay (>= 1).
+        timestep: MuJoCo timestep [s], in [1e-5, 0.01]; the stiff contact is
+            unstable at >= 5e-4.
+        n_steps: foot strikes to replay, an integer in [1, 10000].
         integrator: "Euler", "implicitfast", "implicit", "RK4", or None (default):
             Euler in passive mode, implicitfast in open_loop and tracking (and Euler
             for build_model and swing_phase). Measured at timestep 1e-4
@@ -346,11 +364,16 @@ class ReplayOptions:
             Set it to control_interval for per-interval checks throughout.
         foot_radius: radius of the foot spheres [m]; the walker rolls on them, so
             the pivot moves by foot_radius per radian (0.05% of L by default).
-        friction: sliding friction coefficient of the feet [-].
+        friction: sliding friction coefficient of foot-floor contact [-], in
+            [1e-5, 1e3] (MuJoCo clamps smaller values to mjMINMU = 1e-5). It is
+            written into both the feet and the floor, because MuJoCo combines two
+            geoms' friction by taking the larger one. With contact="pinned" there
+            is no contact, and a friction other than the default is refused.
         contact_solref: (-stiffness [1/s²], -damping [1/s]) of foot contact and pins.
         settle_time: delay after a strike before the post-impact state is measured [s].
         max_step_time: no strike within this time is a fall [s]; None: the larger of
             6 sqrt(L/g) (mean leg length) and twice the reference's longest step.
+            Finite; replay refuses more than 20 sqrt(L/g).
         min_hip_height: the hip below this height, as a fraction of L, is a fall [-].
         max_slip: stance-foot slip above this is "slipped" [m].
     """
@@ -372,10 +395,23 @@ class ReplayOptions:
     max_slip: float = 0.01
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.timestep <= 0.01:
-            raise ValueError(f"ReplayOptions.timestep must be in (0, 0.01] s, got {self.timestep!r}")
-        if int(self.n_steps) != self.n_steps or self.n_steps < 1:
-            raise ValueError(f"ReplayOptions.n_steps must be an integer >= 1, got {self.n_steps!r}")
+        def real(v: object) -> bool:
+            return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+        lo_dt = 1.0 / MAX_STEPS_PER_SECOND
+        if not (real(self.timestep) and lo_dt <= self.timestep <= 0.01):
+            raise ValueError(
+                f"ReplayOptions.timestep must be in [{lo_dt:g}, 0.01] s (at most {MAX_STEPS_PER_SECOND:,} MuJoCo "
+                f"steps per simulated second), got {self.timestep!r}"
+            )
+        if not (real(self.n_steps) and int(self.n_steps) == self.n_steps and 1 <= self.n_steps <= MAX_REPLAY_STEPS):
+            raise ValueError(
+                f"ReplayOptions.n_steps must be an integer in [1, {MAX_REPLAY_STEPS}], got {self.n_steps!r}"
+            )
+        for name in ("control_interval", "log_interval", "foot_radius", "friction", "settle_time", "min_hip_height",
+                     "max_slip"):
+            if not (real(getattr(self, name)) and math.isfinite(getattr(self, name))):
+                raise ValueError(f"ReplayOptions.{name} must be a finite number, got {getattr(self, name)!r}")
         if self.integrator is not None and self.integrator not in _INTEGRATORS:
             raise ValueError(f"ReplayOptions.integrator must be one of {sorted(_INTEGRATORS)}, got {self.integrator!r}")
         if self.contact not in CONTACTS:
@@ -389,8 +425,19 @@ class ReplayOptions:
         for name in ("log_interval", "foot_radius", "friction", "settle_time", "min_hip_height", "max_slip"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"ReplayOptions.{name} must be > 0, got {getattr(self, name)!r}")
-        if self.max_step_time is not None and not self.max_step_time > 0.0:
-            raise ValueError(f"ReplayOptions.max_step_time must be > 0 or None, got {self.max_step_time!r}")
+        t = self.max_step_time
+        if t is not None and not (real(t) and math.isfinite(t) and t > 0.0):
+            raise ValueError(f"ReplayOptions.max_step_time must be a finite number > 0 [s] or None, got {t!r}")
+        if not MIN_FRICTION <= self.friction <= 1e3:
+            raise ValueError(
+                f"ReplayOptions.friction must be in [{MIN_FRICTION:g}, 1000] (MuJoCo clamps a smaller coefficient "
+                f"to mjMINMU = {MIN_FRICTION:g}), got {self.friction!r}"
+            )
+        if self.contact == "pinned" and self.friction != ReplayOptions.friction:
+            raise ValueError(
+                f"ReplayOptions.friction = {self.friction!r} has no effect with contact='pinned' (the stance foot "
+                "is held by an equality constraint, with no contact): use contact='contact'"
+            )
 
 
 @dataclass(frozen=True)
@@ -590,6 +637,9 @@ def build_model(
         foot.solref = list(opts.contact_solref)
         spec.site(f"foot_{leg}").pos = [0.0, 0.0, -L]
         spec.equality(f"pin_{leg}").solref = list(opts.contact_solref)
+    # MuJoCo's contact friction is the larger of the two geoms' (the "max rule"), so
+    # the floor gets the same coefficient: otherwise the floor's 1 would win.
+    spec.geom("floor").friction = [opts.friction, 0.0, 0.0]
     m = spec.compile()
     # One kinematic tree: island discovery only costs time (about 10% of a step).
     m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_ISLAND
@@ -621,6 +671,8 @@ def verify_model(
         ("body hip pos [m]", m.body("hip").pos, [0.0, 0.0, 0.0]),
         ("joint hip_x axis", m.joint("hip_x").axis, [1.0, 0.0, 0.0]),
         ("joint hip_z axis", m.joint("hip_z").axis, [0.0, 0.0, 1.0]),
+        # both geoms of the foot-floor contact: MuJoCo uses the larger friction
+        ("geom floor sliding friction", m.geom("floor").friction[0], opts.friction),
     ]
     for leg, side in enumerate(LEGS):
         L, beta = walker.leg(side).leg_length, walker.leg(side).mass_distribution
@@ -634,6 +686,7 @@ def verify_model(
             (f"site foot_{leg} pos [m]", m.site(f"foot_{leg}").pos, [0.0, 0.0, -L]),
             (f"geom foot_{leg} lowest point [m]", foot.pos[2] - foot.size[0], -L),
             (f"geom foot_{leg} radius [m]", foot.size[0], opts.foot_radius),
+            (f"geom foot_{leg} sliding friction", foot.friction[0], opts.friction),
             (f"dof hinge_{leg} armature", m.dof_armature[m.joint(f"hinge_{leg}").dofadr[0]], 0.0),
             (f"dof hinge_{leg} damping", m.dof_damping[m.joint(f"hinge_{leg}").dofadr[0]], 0.0),
         ]
@@ -859,8 +912,30 @@ def replay(
     Returns:
         ReplayResult. Falls, slips, MuJoCo warnings and NaNs are reported in its
         status and reason; they never raise.
+
+    Raises:
+        ValueError: bad input, named in the message: an unknown mode, a missing
+            reference, a non-finite x0 or slope, a slope beyond +-90 deg, a
+            max_step_time above 20 sqrt(L/g).
+
+    Work bound: at most n_steps steps of at most max_step_time each, i.e. at most
+    n_steps * max_step_time of simulated time and n_steps * max_step_time /
+    timestep MuJoCo steps (an advance in which an event may have happened is
+    redone once per control interval and once per step, at most three times
+    the steps). With the defaults (50 steps, 1e-4 s, 6 sqrt(L/g) = 1.9 s per step
+    for L = 1 m) that is at most about 1e6 steps, a few seconds at 150-300k
+    steps/s; a walker that stands still ends as "fell" after max_step_time.
     """
     opts = options or ReplayOptions()
+    if not isinstance(opts, ReplayOptions):
+        raise TypeError(f"options must be a ReplayOptions, got {type(opts).__name__}")
+    slope = check_slope(slope)
+    bound = MAX_STEP_TIME_FACTOR * as_asymmetric(params).time_scale
+    if opts.max_step_time is not None and opts.max_step_time > bound:
+        raise ValueError(
+            f"ReplayOptions.max_step_time {opts.max_step_time:.4g} s is above the bound {MAX_STEP_TIME_FACTOR:g} "
+            f"sqrt(L/g) = {bound:.4g} s"
+        )
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if mode != "passive" and reference is None:
