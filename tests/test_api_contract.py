@@ -107,6 +107,9 @@ REFUSED: list[tuple[str, Callable[[], object], str]] = [
                                                 options=ReplayOptions(max_step_time=1e3)), "max_step_time"),
     ("replay nan x0", lambda: replay(P, S3, "passive", x0=NAN4), "x0"),
     ("replay nan slope", lambda: replay(P, math.nan, "passive", x0=X0), "slope"),
+    # m_L L^2 = 1e-12 kg m^2: MuJoCo's compile error about mjMINVAL before, now named up front
+    ("replay light legs", lambda: replay(WalkerParams(mass_ratio=1e-12, hip_mass=1e-6, leg_length=1e3), S3,
+                                         "passive", x0=X0), "params"),
 ]
 
 

@@ -617,6 +617,7 @@ def build_model(
     """
     opts = options or ReplayOptions()
     walker = as_asymmetric(params)
+    _check_replayable(walker)
     spec = mujoco.MjSpec.from_file(mjcf.path())
     r = opts.foot_radius
     g = walker.gravity
@@ -645,6 +646,27 @@ def build_model(
     m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_ISLAND
     verify_model(m, walker, slope, opts)
     return m
+
+
+# The MJCF's point masses carry a rotational inertia of 1e-12 kg m^2 (MuJoCo needs
+# one >= mjMINVAL); verify_model requires it below 1e-10 of each leg's m_L L^2.
+_PLACEHOLDER_INERTIA = 1e-12  # [kg m^2], compass_walker.xml
+MIN_LEG_INERTIA = _PLACEHOLDER_INERTIA / 1e-10  # [kg m^2], least m_L L^2 of a replayable leg
+
+
+def _check_replayable(walker: AsymmetricWalkerParams) -> None:
+    """ValueError naming the params unless MuJoCo can model each leg as a point
+    mass: m_L L^2 >= MIN_LEG_INERTIA (1e-2 kg m^2), so that the MJCF's tiny
+    rotational inertia is negligible (otherwise compiling or verify_model fails
+    with a message about inertia)."""
+    for side in LEGS:
+        moment = walker.leg_mass(side) * walker.leg(side).leg_length ** 2
+        if moment < MIN_LEG_INERTIA:
+            raise ValueError(
+                f"params: the {side} leg's m_L L^2 = {moment:.3g} kg m^2 is below {MIN_LEG_INERTIA:g} kg m^2, the "
+                "lightest leg the MuJoCo replay can model as a point mass (its bodies carry a rotational inertia "
+                f"of {_PLACEHOLDER_INERTIA:g} kg m^2)"
+            )
 
 
 def verify_model(
@@ -916,7 +938,8 @@ def replay(
     Raises:
         ValueError: bad input, named in the message: an unknown mode, a missing
             reference, a non-finite x0 or slope, a slope beyond +-90 deg, a
-            max_step_time above 20 sqrt(L/g).
+            max_step_time above 20 sqrt(L/g), a leg too light for MuJoCo
+            (m_L L^2 < 1e-2 kg m^2).
 
     Work bound: at most n_steps steps of at most max_step_time each, i.e. at most
     n_steps * max_step_time of simulated time and n_steps * max_step_time /
