@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from walker import WalkerParams
-from walker.params import PARAM_NAMES
+from walker import AsymmetricWalkerParams, LegParams, WalkerParams
+from walker.params import PARAM_NAMES, PLAUSIBLE_RANGES
 
 
 @pytest.mark.parametrize(
@@ -40,3 +40,18 @@ def test_beta_one_is_allowed_and_vector_layout():
     with pytest.raises(dataclasses.FrozenInstanceError):
         p.mass_ratio = 0.3  # type: ignore[misc]
     assert np.isclose(p.total_mass, 12.0)
+
+
+@pytest.mark.parametrize("name", sorted(PLAUSIBLE_RANGES))
+def test_plausible_ranges_are_closed_and_enforced(name):
+    lo, hi, _ = PLAUSIBLE_RANGES[name]
+    for value in (lo, hi):  # both ends are accepted, for both kinds of walker
+        assert getattr(WalkerParams(**{name: value}), name) == value
+        if name in ("mass_ratio", "leg_length"):
+            assert getattr(LegParams(**{name: value}), name) == value
+    for value in (lo / 2, hi * 2):
+        with pytest.raises(ValueError, match=f"WalkerParams.{name} = .* outside the physically plausible range"):
+            WalkerParams(**{name: value})
+        if name in ("hip_mass", "gravity"):
+            with pytest.raises(ValueError, match=f"AsymmetricWalkerParams.{name}"):
+                AsymmetricWalkerParams(**{name: value})
