@@ -25,6 +25,7 @@ import hashlib
 import itertools
 import json
 import math
+import reprlib
 import types
 import typing
 from dataclasses import dataclass, field
@@ -196,7 +197,9 @@ class OptimizerSection:
     transcription: Literal["paper", "trapezoidal", "hermite_simpson"] = _key(
         "hermite_simpson", "collocation: the paper's finite differences (eqs. 11-12), trapezoidal or Hermite-Simpson"
     )
-    intervals: int = _key(40, "number of time intervals N of the step", "intervals", 4, 2000)
+    intervals: int = _key(
+        40, "number of time intervals N of the step (more than 400 is refused as too costly)", "intervals", 4, 2000
+    )
     objective: Literal["effort", "effort_per_length"] = _key(
         "effort", "effort: sum of squared torques (eq. 13); effort_per_length: divided by step length (eq. 14)"
     )
@@ -289,6 +292,13 @@ class SweepAxis:
     range: RangeSpec | None = _key(None, "start, stop, num (or give values)")
 
     @property
+    def n_values(self) -> int:
+        """len(points), without building them."""
+        if self.values is not None:
+            return len(self.values)
+        return self.range.num if self.range is not None else 0
+
+    @property
     def points(self) -> tuple[float, ...]:
         if self.values is not None:
             return tuple(self.values)
@@ -333,7 +343,12 @@ class SweepSection:
 
     @property
     def n_points(self) -> int:
-        return len(self.rows())
+        """Number of points, from the axis lengths (the rows are not built, so a huge
+        grid costs nothing to count)."""
+        sizes = [a.n_values for a in self.axes]
+        if not sizes:
+            return 0
+        return math.prod(sizes) if self.grid else min(sizes)
 
 
 @dataclass(frozen=True)
@@ -421,11 +436,19 @@ def _to_plain(obj: Any) -> Any:
     return obj
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict = 3, 6, 6, 6
+_REPR.maxstring, _REPR.maxother, _REPR.maxlong = 50, 50, 40
+
+
+def _truncate(text: str, limit: int = 60) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _describe(value: Any) -> str:
-    text = repr(value)
-    if len(text) > 60:
-        text = text[:57] + "..."
-    return f"{text} ({type(value).__name__})"
+    """Short repr for error messages: reprlib stops at a few items and levels, so a
+    huge value (an expanded alias bomb) costs nothing to describe."""
+    return f"{_truncate(_REPR.repr(value))} ({type(value).__name__})"
 
 
 def _bounds_text(meta: dict) -> str:
@@ -642,8 +665,8 @@ def parse_override(text: str) -> tuple[str, Any]:
     key, raw = text.split("=", 1)
     key = key.strip()
     try:
-        value = yaml.safe_load(raw) if raw.strip() else None
-    except yaml.YAMLError as err:
+        value = parse_yaml(raw) if raw.strip() else None
+    except ConfigError as err:
         raise ConfigError(f"--set {key}: the value is not valid YAML ({err})") from None
     return key, value
 
@@ -728,6 +751,89 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
         errors.append("sweep.period_doubling_deg: needs sweep.chain: slope_deg (one search per walker)")
     if len(set(keys)) < len(keys):
         errors.append(f"sweep.axes: a key is swept twice: {keys}")
+    errors.extend(_check_periods(cfg))
+    v = cfg.validation
+    if v.enabled and v.require_stable and not v.multipliers:
+        errors.append("validation.require_stable: true needs the multipliers, but validation.multipliers is false; "
+                      "set validation.multipliers: true or validation.require_stable: false")
+    errors.extend(_check_cost(cfg))
+    return errors
+
+
+# Options whose cost is absurd are refused before any work, with the estimate. Each
+# limit is far above the configs in configs/ and below where a run stops being one.
+MAX_SWEEP_POINTS = 100_000  # a point is one passive solve at least: 0.1-1 s, so 3-30 h on 1 core
+MAX_INTERVALS = 400  # optimizer.intervals: 40 solves in 0.1 s; 2000 took 84 s and 3.4 GB (issue 12)
+MAX_MUJOCO_RATE = 100_000  # MuJoCo steps per simulated second (timestep_s >= 1e-5 s)
+# 120-240k MuJoCo steps/s from Python (LIBRARY-NOTES), so 1e8 steps is 7-14 minutes.
+MAX_MUJOCO_STEPS = 100_000_000
+# The optimizer's default minimum step period is 0.05 sqrt(L/g) (walker.spacetime
+# step_period_bounds, which this layer does not import: it pulls in casadi); a
+# tests/experiments/test_config.py test holds the two equal.
+MIN_STEP_PERIOD_SCALE = 0.05
+
+
+def _time_scale(cfg: ExperimentConfig) -> float:
+    """sqrt(L/g) [s] with the mean leg length, as WalkerParams.time_scale and
+    AsymmetricWalkerParams.time_scale."""
+    legs = [cfg.walker.leg(s)["leg_length"] for s in SIDES]
+    return math.sqrt(sum(legs) / len(legs) / cfg.walker.gravity)
+
+
+def _check_periods(cfg: ExperimentConfig) -> list[str]:
+    """The step-period bound is used only with a free period and must exceed the
+    optimizer's minimum step period."""
+    o = cfg.optimizer
+    errors = []
+    if o.max_step_period_s is not None and o.step_period_s is not None:
+        errors.append(f"optimizer.max_step_period_s: is ignored with a fixed period, received max_step_period_s "
+                      f"{o.max_step_period_s:g} and optimizer.step_period_s {o.step_period_s:g}; set only one")
+    floor = MIN_STEP_PERIOD_SCALE * _time_scale(cfg)
+    if o.max_step_period_s is not None and not o.max_step_period_s > floor:
+        errors.append(f"optimizer.max_step_period_s: expected a number > {floor:.4g} [s], the optimizer's minimum "
+                      f"step period 0.05 sqrt(L/g) for L = {_time_scale(cfg) ** 2 * cfg.walker.gravity:g} m, "
+                      f"received {o.max_step_period_s:g}")
+    return errors
+
+
+def _intervals_error(where: str, n: int) -> str | None:
+    if n <= MAX_INTERVALS:
+        return None
+    return (f"{where}: {n} intervals is too costly, the limit is {MAX_INTERVALS} (the NLP grows as N: about "
+            f"{12 * n:,} variables; 40 intervals solve in about 0.1 s, 2000 took 84 s and 3.4 GB)")
+
+
+def _check_cost(cfg: ExperimentConfig) -> list[str]:
+    """Refuse, with the estimate, a sweep, an NLP or a MuJoCo replay too large to run."""
+    errors = []
+    sw = cfg.sweep
+    if sw.axes and all(a.n_values for a in sw.axes) and sw.n_points > MAX_SWEEP_POINTS:
+        sizes = " x ".join(str(a.n_values) for a in sw.axes)
+        errors.append(f"sweep.axes: a grid of {sizes} = {sw.n_points:,} points, more than the limit of "
+                      f"{MAX_SWEEP_POINTS:,} (each point is at least a passive solve, 0.1-1 s)")
+    bad = _intervals_error("optimizer.intervals", cfg.optimizer.intervals) if cfg.optimizer.enabled else None
+    errors.extend([bad] if bad else [])
+    for i, axis in enumerate(sw.axes):
+        if axis.key == "optimizer.intervals" and axis.n_values:
+            bad = _intervals_error(f"sweep.axes[{i}] (optimizer.intervals)", int(max(axis.points)))
+            errors.extend([bad] if bad else [])
+    m = cfg.mujoco
+    if m.modes:
+        rate = 1.0 / m.timestep_s
+        if rate > MAX_MUJOCO_RATE:
+            errors.append(f"mujoco.timestep_s: {m.timestep_s:g} s is {rate:.3g} MuJoCo steps per simulated second, "
+                          f"more than the limit of {MAX_MUJOCO_RATE:,} (timestep_s >= {1 / MAX_MUJOCO_RATE:g} s; "
+                          f"MuJoCo runs 120-240k steps per wall-clock second)")
+        else:
+            # Each foot strike lasts at most the optimizer's default maximum step
+            # period 2 pi sqrt(L/g) (step_period_bounds), or the configured one.
+            period = cfg.optimizer.step_period_s or cfg.optimizer.max_step_period_s or 2 * math.pi * _time_scale(cfg)
+            total = len(m.modes) * m.steps * period / m.timestep_s
+            if total > MAX_MUJOCO_STEPS:
+                errors.append(f"mujoco: {len(m.modes)} replays x {m.steps} steps x up to {period:.3g} s / "
+                              f"timestep_s {m.timestep_s:g} s = {total:.3g} MuJoCo steps, more than the limit of "
+                              f"{MAX_MUJOCO_STEPS:.0e} (about 7-14 minutes); lower mujoco.steps or raise "
+                              "mujoco.timestep_s")
     return errors
 
 
@@ -770,22 +876,150 @@ def _check_two_step(cfg: ExperimentConfig) -> list[str]:
     return errors
 
 
+# ----------------------------------------------------------------------------- YAML
+
+# Limits of a config document, far above any real config (configs/ nests at most 6
+# levels and the largest, stability_atlas.yaml, has under 200 nodes) and far below
+# what hurts: the composer recurses once per level (Python's limit of 1000 frames is
+# hit at a few hundred levels), and aliases let 1 KB of text expand to 10^9 nodes,
+# which the schema walk and its error messages would then visit.
+MAX_YAML_DEPTH = 64  # nested mappings and lists
+MAX_YAML_NODES = 100_000  # scalars, lists and mappings after expanding every alias
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that refuses documents nested deeper than MAX_YAML_DEPTH while it
+    composes them (before Python's recursion limit is reached)."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                raise yaml.composer.ComposerError(
+                    None, None, f"nested deeper than {MAX_YAML_DEPTH} levels (the limit of a config)",
+                    self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    return []
+
+
+def _check_expansion(root: yaml.Node) -> None:
+    """Raise a ComposerError when the document, with every alias expanded, has more
+    than MAX_YAML_NODES nodes or an alias inside its own anchor. Each distinct node
+    is visited once (sizes memoized), so an anchor bomb costs its text size, not
+    its expansion."""
+    size: dict[int, int] = {}
+    active: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, finished = stack.pop()
+        key = id(node)
+        if finished:
+            active.discard(key)
+            size[key] = 1 + sum(size[id(c)] for c in _children(node))
+            if size[key] > MAX_YAML_NODES:
+                raise yaml.composer.ComposerError(
+                    None, None, f"aliases expand this node to {size[key]:.3g} nodes, more than the "
+                    f"{MAX_YAML_NODES:,} of a config (an alias bomb?)", node.start_mark)
+            continue
+        if key in size:
+            continue
+        if key in active:  # reached again from inside its own subtree
+            raise yaml.composer.ComposerError(None, None, "an alias refers to its own anchor (a recursive "
+                                              "structure), which a config cannot hold", node.start_mark)
+        active.add(key)
+        stack.append((node, True))
+        stack.extend((c, False) for c in _children(node) if id(c) not in size)
+
+
+def _check_duplicate_keys(root: yaml.Node) -> list[str]:
+    """'walker.hip_mass: duplicate key, on lines 3 and 7' for each key given twice in
+    one mapping (YAML itself would keep the last one silently); merge keys (<<) are
+    not duplicates."""
+    errors = []
+    seen: set[int] = set()
+    stack: list[tuple[yaml.Node, str]] = [(root, "")]
+    while stack:
+        node, path = stack.pop()
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        if isinstance(node, yaml.SequenceNode):
+            stack.extend((c, f"{path}[{i}]") for i, c in enumerate(node.value))
+        elif isinstance(node, yaml.MappingNode):
+            first: dict[str, int] = {}
+            for k, v in node.value:
+                if k.tag == "tag:yaml.org,2002:merge" or not isinstance(k, yaml.ScalarNode):
+                    continue
+                where = f"{path}.{k.value}" if path else str(k.value)
+                line = k.start_mark.line + 1
+                if k.value in first:
+                    errors.append(f"{where}: duplicate key, on lines {first[k.value]} and {line}")
+                else:
+                    first[k.value] = line
+                stack.append((v, where))
+    return sorted(errors)
+
+
+def parse_yaml(text: str, source: str | None = None) -> Any:
+    """The YAML document in ``text`` as plain Python (safe types only), or None when
+    it is empty. Raises ConfigError for invalid YAML, nesting deeper than
+    MAX_YAML_DEPTH, more than MAX_YAML_NODES nodes once aliases are expanded, and
+    duplicate keys, each with its line."""
+    loader = _StrictLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_expansion(node)
+        dup = _check_duplicate_keys(node)
+        if dup:
+            raise ConfigError(dup, source)
+        return loader.construct_document(node)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+        problem = getattr(err, "problem", None) or _truncate(str(err))
+        raise ConfigError(f"invalid YAML{where}: {problem}", source) from None
+    finally:
+        loader.dispose()
+
+
 def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> ExperimentConfig:
-    """Read and validate a YAML config file. Raises ConfigError (a bad-input error)."""
+    """Read and validate a YAML config file. Raises ConfigError (a bad-input error).
+
+    The file is parsed by ``parse_yaml`` (nesting, alias and duplicate-key limits) and
+    must be a non-empty mapping: an empty file, or one of only comments, is an error
+    rather than a run of every default (every config in configs/ sets at least a
+    ``description``, which ``python -m experiments list`` shows)."""
     path = Path(path)
     if not path.exists():
         raise ConfigError(f"config file not found: {path}")
     if path.is_dir():
         raise ConfigError(f"{path}: is a directory, expected a YAML config file")
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
-        problem = getattr(err, "problem", None) or str(err)
-        raise ConfigError(f"invalid YAML{where}: {problem}", str(path)) from None
+        text = path.read_text()
     except UnicodeDecodeError as err:
         raise ConfigError(f"not a text file: {err}", str(path)) from None
+    except OSError as err:
+        raise ConfigError(f"cannot read the config file: {err.strerror or err}", str(path)) from None
+    data = parse_yaml(text, str(path))
+    if data is None or data == {}:
+        raise ConfigError("empty config: a config file must be a mapping with at least one key, e.g. "
+                          "`description: what this experiment does` (keys and defaults: python -m experiments keys)",
+                          str(path))
     return from_dict(data, overrides, source=str(path), default_name=path.stem)
 
 
