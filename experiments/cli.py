@@ -17,7 +17,7 @@ from pathlib import Path
 from experiments import baseline as bl
 from experiments import reproduce as rp
 from experiments.config import ConfigError, load, reference
-from experiments.rundir import default_run_dir, is_complete
+from experiments.rundir import default_run_dir, is_complete, output_dir_problem
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 REPO = Path(__file__).resolve().parent.parent
@@ -146,13 +146,21 @@ def cmd_keys(markdown: bool = False) -> int:
     return EXIT_OK
 
 
+def _check_output(flag: str, path: str | Path, new: bool, run_name: bool = True) -> Path:
+    """``path`` as a Path, or BadInputError naming the flag when no run or sweep can
+    be written there (rundir.output_dir_problem); checked before any work."""
+    problem = output_dir_problem(path, new, run_name)
+    if problem:
+        raise BadInputError(f"{flag} {str(path)!r}: {problem}")
+    return Path(path)
+
+
 def cmd_run(args) -> int:
     cfg = load(args.config, args.overrides)
-    if args.out:
-        out = Path(args.out)
-        if out.exists():
-            raise BadInputError(f"--out {out}: already exists; a run never overwrites another")
+    if args.out is not None:
+        out = _check_output("--out", args.out, new=True)
     else:
+        _check_output("--runs-root", args.runs_root, new=False, run_name=False)
         out = default_run_dir(cfg.name, args.runs_root)
     from experiments import pipeline  # heavy imports only once the input is valid
 
@@ -182,14 +190,22 @@ def cmd_sweep(args) -> int:
         raise BadInputError(f"{args.config}: no sweep section (sweep.axes is empty); use `run`")
     if args.workers is not None and args.workers < 1:
         raise BadInputError(f"--workers {args.workers}: expected at least 1")
+    if args.scheduler is not None and args.backend != "dask":
+        raise BadInputError(f"--scheduler {args.scheduler!r}: needs --backend dask (received --backend {args.backend})")
     from experiments import sweeps
 
+    if args.out is not None:
+        _check_output("--out", args.out, new=False)
+    else:
+        _check_output("sweep directory", sweeps.default_sweep_dir(cfg), new=False)
     argv = ["python", "-m", "experiments", "sweep", args.config, *(x for o in args.overrides for x in ("--set", o))]
     try:
         res = sweeps.run_sweep(cfg, args.out, backend=args.backend, workers=args.workers, scheduler=args.scheduler,
                                progress=not args.quiet and sys.stderr.isatty(), argv=argv)
     except FileExistsError as err:
         raise BadInputError(str(err)) from None
+    except sweeps.SchedulerError as err:
+        raise BadInputError(f"--scheduler {err}") from None
     if not args.quiet:
         print(f"{cfg.name}: {res.points} points ({res.computed} computed, {res.reused} reused), "
               f"{res.failed} failed, {res.missing} missing in {res.wall_time_s:.1f} s -> {res.out_dir}")

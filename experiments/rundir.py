@@ -23,6 +23,7 @@ import secrets
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 COMPLETE_MARKER = "metrics.json"
@@ -49,6 +50,52 @@ def is_complete(run_dir: str | Path) -> bool:
         and not path.name.endswith((".failed", ".interrupted"))
         and (path / COMPLETE_MARKER).is_file()
     )
+
+
+def output_dir_problem(path: str | Path, new: bool, run_name: bool = True) -> str | None:
+    """Why ``path`` cannot become a run (``new``: it must not exist) or sweep
+    directory, or None when it can. Nothing is left on disk: the nearest existing
+    ancestor is checked with os.access and then by creating and removing a hidden
+    probe directory in it (os.access says yes to root on a read-only mount).
+
+    Refused: an empty path; a name that tools read as not a successful run (hidden
+    ``.name``, ``*.failed``, ``*.interrupted``; see is_complete); an existing file;
+    a path under a file; an ancestor where a directory cannot be created. The name
+    rule is skipped for a root of run directories (``run_name`` false)."""
+    text = str(path)
+    if not text.strip():
+        return "expected a directory path, received an empty string"
+    p = Path(text)
+    name = p.name
+    if run_name and (name.startswith(".") or name.endswith((".failed", ".interrupted"))):
+        return (f"the name {name!r} is reserved (hidden, .failed and .interrupted directories are not "
+                "successful runs, so `baseline` would refuse it); choose another name")
+    try:
+        return _dir_problem(p, new)
+    except OSError as err:  # e.g. a name too long, an unreadable ancestor
+        return f"cannot be used: {err.strerror or err}"
+
+
+def _dir_problem(p: Path, new: bool) -> str | None:
+    if p.exists():
+        if not p.is_dir():
+            return "exists and is a file, expected a directory"
+        if new:
+            return "already exists; a run never overwrites another"
+        return None if os.access(p, os.W_OK | os.X_OK) else "the directory is not writable"
+    parent = p.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        return f"cannot be created: {parent} is a file, not a directory"
+    try:
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise PermissionError
+        os.rmdir(tempfile.mkdtemp(prefix=".write-probe-", dir=parent))
+    except OSError as err:
+        why = f" ({err.strerror})" if err.strerror else ""
+        return f"cannot be created: {parent} is not writable{why}"
+    return None
 
 
 def _free_name(target: Path) -> Path:

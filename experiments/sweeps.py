@@ -50,6 +50,8 @@ import math
 import multiprocessing
 import os
 import random
+import re
+import socket
 import time
 import traceback
 from collections.abc import Callable, Iterable
@@ -473,6 +475,31 @@ def _run_local(jobs, workers, progress, store, wanted, collect, errors) -> None:
             raise
 
 
+class SchedulerError(ValueError):
+    """A --scheduler address that is malformed or where nothing answers."""
+
+
+_SCHEDULER = re.compile(r"^(?:(?P<proto>tcp|tls|ws|wss)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(?P<port>\d{1,5})$")
+SCHEDULER_TIMEOUT_S = 2.0  # [s] to open a TCP connection to the scheduler; a local one answers in < 10 ms
+
+
+def check_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> None:
+    """Raise SchedulerError unless ``address`` is ``[tcp|tls|ws|wss://]host:port`` and
+    a TCP connection to it opens within ``timeout`` [s]. Called before the sweep
+    directory is created, so that a dead scheduler fails in seconds (dask's own
+    connect timeout is 30 s) and leaves nothing behind."""
+    m = _SCHEDULER.match(address.strip())
+    if not m or not 0 < int(m["port"]) < 65536:
+        raise SchedulerError(f"{address!r}: expected a dask scheduler address [tcp://]HOST:PORT, "
+                             "e.g. tcp://127.0.0.1:8786")
+    host = m["host"].strip("[]")
+    try:
+        socket.create_connection((host, int(m["port"])), timeout=timeout).close()
+    except OSError as err:
+        why = "timed out" if isinstance(err, TimeoutError) else (err.strerror or str(err))
+        raise SchedulerError(f"{address}: no dask scheduler answers ({why} within {timeout:g} s)") from None
+
+
 def _run_dask(jobs, workers, scheduler, progress, store, wanted, collect, errors) -> None:
     try:
         from dask.distributed import Client, LocalCluster, wait
@@ -511,6 +538,8 @@ def run_sweep(cfg: ExperimentConfig, out_dir: str | Path | None = None, *, backe
     t0 = time.perf_counter()
     pl = plan(cfg)
     out = Path(out_dir) if out_dir is not None else default_sweep_dir(cfg)
+    if backend == "dask" and scheduler:
+        check_scheduler(scheduler)  # before the directory exists
     marker = out / "config.yaml"
     if marker.is_file():
         first = marker.read_text().splitlines()[0]
