@@ -18,6 +18,7 @@ from experiments import baseline as bl
 from experiments import reproduce as rp
 from experiments.config import ConfigError, load, reference
 from experiments.rundir import default_run_dir, is_complete, output_dir_problem
+from experiments.scheduler import SchedulerError, check_scheduler
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 REPO = Path(__file__).resolve().parent.parent
@@ -190,13 +191,19 @@ def cmd_sweep(args) -> int:
         raise BadInputError(f"{args.config}: no sweep section (sweep.axes is empty); use `run`")
     if args.workers is not None and args.workers < 1:
         raise BadInputError(f"--workers {args.workers}: expected at least 1")
-    if args.scheduler is not None and args.backend != "dask":
-        raise BadInputError(f"--scheduler {args.scheduler!r}: needs --backend dask (received --backend {args.backend})")
-    from experiments import sweeps
-
+    if args.scheduler is not None:
+        if args.backend != "dask":
+            raise BadInputError(f"--scheduler {args.scheduler!r}: needs --backend dask (received --backend "
+                                f"{args.backend})")
+        try:
+            check_scheduler(args.scheduler)  # before the heavy imports: refused in about a second
+        except SchedulerError as err:
+            raise BadInputError(f"--scheduler {err}") from None
     if args.out is not None:
         _check_output("--out", args.out, new=False)
-    else:
+    from experiments import sweeps
+
+    if args.out is None:
         _check_output("sweep directory", sweeps.default_sweep_dir(cfg), new=False)
     argv = ["python", "-m", "experiments", "sweep", args.config, *(x for o in args.overrides for x in ("--set", o))]
     try:
@@ -204,7 +211,7 @@ def cmd_sweep(args) -> int:
                                progress=not args.quiet and sys.stderr.isatty(), argv=argv)
     except FileExistsError as err:
         raise BadInputError(str(err)) from None
-    except sweeps.SchedulerError as err:
+    except SchedulerError as err:  # run_sweep checks again: the scheduler may have died since
         raise BadInputError(f"--scheduler {err}") from None
     if not args.quiet:
         print(f"{cfg.name}: {res.points} points ({res.computed} computed, {res.reused} reused), "

@@ -737,9 +737,9 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
         lengths.add(len(points))
         if not points:
             errors.append(f"{where}.values: expected at least one value")
+        tp, meta = _numeric_leaf(axis.key)  # once per axis: get_type_hints costs 2 ms
         for j, v in enumerate(points):
             sub = _Loader()
-            tp, meta = _numeric_leaf(axis.key)
             sub.value(tp, v, axis.key, meta)
             errors.extend(f"{where}.values[{j}] -> {e}" for e in sub.errors)
     if len(lengths) > 1 and not cfg.sweep.grid:
@@ -889,7 +889,7 @@ MAX_YAML_NODES = 100_000  # scalars, lists and mappings after expanding every al
 
 class _StrictLoader(yaml.SafeLoader):
     """SafeLoader that refuses documents nested deeper than MAX_YAML_DEPTH while it
-    composes them (before Python's recursion limit is reached)."""
+    scans flow collections and composes nodes (before Python's recursion limit)."""
 
     def __init__(self, stream: str) -> None:
         super().__init__(stream)
@@ -905,6 +905,14 @@ class _StrictLoader(yaml.SafeLoader):
             return super().compose_node(parent, index)
         finally:
             self._depth -= 1
+
+    def fetch_flow_collection_start(self, token_class: Any) -> None:
+        # The scanner looks ahead over every open '[' / '{' (a possible simple key),
+        # quadratically: 1000 of them cost 2 s before the composer sees any depth.
+        if self.flow_level >= MAX_YAML_DEPTH:
+            raise yaml.scanner.ScannerError(None, None, f"nested deeper than {MAX_YAML_DEPTH} levels (the limit of "
+                                            "a config)", self.get_mark())
+        super().fetch_flow_collection_start(token_class)
 
 
 def _children(node: yaml.Node) -> list[yaml.Node]:
