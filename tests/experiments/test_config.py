@@ -201,3 +201,105 @@ def test_min_strike_rate_is_a_two_step_key_and_reaches_the_optimizer():
     assert stride_options(cfg).min_strike_rate == 0.5
     # at its default the key is left out of the hash (older configs keep theirs)
     assert from_dict({}).config_hash() == from_dict({"optimizer": {"min_strike_rate_rad_s": 0.1}}).config_hash()
+
+
+# ----------------------------------------------------------------------------- YAML limits, cost limits (issue 12)
+
+
+def test_yaml_limits_keep_ordinary_yaml_working():
+    from experiments.config import MAX_YAML_DEPTH, parse_yaml
+
+    # Anchors, aliases and merge keys (<<) are ordinary YAML and stay allowed; a merged
+    # key overridden in place is not a duplicate.
+    text = "base: &b {hip_mass: 10, leg_length: 1}\nwalker: {<<: *b, hip_mass: 12}\n"
+    assert parse_yaml(text)["walker"] == {"hip_mass": 12, "leg_length": 1}
+    assert parse_yaml("# nothing\n") is None
+    # Exactly at the depth limit it parses; one level deeper is refused with the line.
+    assert parse_yaml("[" * MAX_YAML_DEPTH + "]" * MAX_YAML_DEPTH) is not None
+    with pytest.raises(ConfigError, match=r"line 3, .*nested deeper than"):
+        parse_yaml("a: 1\nb: 2\nc: " + "[" * (MAX_YAML_DEPTH + 1) + "]" * (MAX_YAML_DEPTH + 1))
+    # The same limits hold for --set values.
+    with pytest.raises(ConfigError, match=r"--set slope_deg: the value is not valid YAML .*nested deeper"):
+        from_dict({}, ["slope_deg=" + "[" * 100 + "]" * 100])
+
+
+def test_alias_budget_counts_the_expansion_not_the_text():
+    from experiments.config import MAX_YAML_NODES, parse_yaml
+
+    # 10 aliases of a list of 10 aliases of ... : 10**k scalars from a few lines.
+    def doc(levels):
+        lines = ["l0: &l0 [" + ", ".join(["1"] * 10) + "]"]
+        lines += [f"l{k}: &l{k} [" + ", ".join([f"*l{k - 1}"] * 10) + "]" for k in range(1, levels)]
+        return "\n".join(lines)
+
+    assert MAX_YAML_NODES > 10**4  # four levels: 11,111 list and scalar nodes per top key, accepted
+    assert len(parse_yaml(doc(4))["l3"]) == 10
+    with pytest.raises(ConfigError, match="aliases expand this node to"):
+        parse_yaml(doc(6))  # 1.1e6 nodes in l5
+
+
+def test_duplicate_keys_name_the_path_and_both_lines():
+    assert error_of_text("optimizer:\n  constraints:\n    ankle_torque_limit_nm: 1\n    ankle_torque_limit_nm: 2\n") \
+        == "optimizer.constraints.ankle_torque_limit_nm: duplicate key, on lines 3 and 4"
+    # Inside lists, and twice on one line.
+    assert error_of_text("sweep:\n  axes:\n  - {key: slope_deg, values: [1]}\n  - {key: a, key: b}\n") \
+        == "sweep.axes[1].key: duplicate key, on lines 4 and 4"
+
+
+def error_of_text(text: str) -> str:
+    from experiments.config import parse_yaml
+
+    with pytest.raises(ConfigError) as info:
+        parse_yaml(text)
+    return str(info.value)
+
+
+def test_error_messages_of_huge_values_are_short_and_cheap():
+    import time
+
+    from experiments.config import _describe
+
+    huge = [[list(range(1000))] * 1000] * 1000  # 1e9 items by reference, as an expanded alias would be
+    t0 = time.perf_counter()
+    text = _describe(huge)
+    assert time.perf_counter() - t0 < 0.1  # repr() of it would take minutes and gigabytes
+    assert len(text) <= 60 + len(" (list)")
+
+
+def test_step_period_bounds_match_the_optimizer():
+    from experiments.config import MIN_STEP_PERIOD_SCALE
+    from walker.spacetime import step_period_bounds
+
+    # config.py states the optimizer's default minimum step period without importing it.
+    for scale in (0.3193, 1.0, 319.3):
+        assert step_period_bounds(scale, None, None)[0] == pytest.approx(MIN_STEP_PERIOD_SCALE * scale, rel=1e-15)
+    floor = MIN_STEP_PERIOD_SCALE * math.sqrt(1.0 / 9.81)
+    assert from_dict({"optimizer": {"max_step_period_s": 1.0001 * floor}}).optimizer.max_step_period_s > floor
+    assert "optimizer.max_step_period_s: expected a number > 0.01596" in error_of(
+        {"optimizer": {"max_step_period_s": floor}})
+    # The floor scales with sqrt(L/g) (mean leg length in two-step runs).
+    assert "> 0.1596 [s]" in error_of({"walker": {"leg_length": 100.0}, "optimizer": {"max_step_period_s": 0.1}})
+
+
+def test_cost_limits_are_counted_without_building_the_work():
+    from experiments.config import MAX_INTERVALS, MAX_MUJOCO_RATE, MAX_SWEEP_POINTS
+
+    axes = [{"key": k, "range": {"start": 0.1, "stop": 0.9, "num": n}}
+            for k, n in (("walker.mass_ratio", 1000), ("walker.mass_distribution", 100))]
+    at_limit = from_dict({"optimizer": {"enabled": False}, "sweep": {"grid": True, "axes": axes}})
+    assert at_limit.sweep.n_points == MAX_SWEEP_POINTS == 1000 * 100
+    assert at_limit.sweep.n_points == len(at_limit.sweep.rows())
+    zipped = from_dict({"sweep": {"axes": [{"key": "slope_deg", "values": [1.0, 2.0]}]}})
+    assert zipped.sweep.n_points == 2
+    over = [*axes, {"key": "slope_deg", "values": [1.0, 2.0]}]
+    assert "= 200,000 points, more than the limit of 100,000" in error_of(
+        {"optimizer": {"enabled": False}, "sweep": {"grid": True, "axes": over}})
+    assert from_dict({"optimizer": {"intervals": MAX_INTERVALS}}).optimizer.intervals == MAX_INTERVALS
+    assert "too costly" in error_of({"optimizer": {"intervals": MAX_INTERVALS + 1}})
+    # A disabled optimizer costs nothing, whatever its intervals.
+    assert from_dict({"optimizer": {"enabled": False, "intervals": 2000}}).optimizer.intervals == 2000
+    dt = 1.0 / MAX_MUJOCO_RATE
+    assert from_dict({"mujoco": {"modes": ["tracking"], "timestep_s": dt}}).mujoco.timestep_s == dt
+    assert "MuJoCo steps per simulated second" in error_of({"mujoco": {"modes": ["tracking"], "timestep_s": dt / 2}})
+    # Without replays the MuJoCo timestep costs nothing either.
+    assert from_dict({"mujoco": {"timestep_s": 1e-8}}).mujoco.timestep_s == 1e-8
