@@ -763,6 +763,7 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
 # Options whose cost is absurd are refused before any work, with the estimate. Each
 # limit is far above the configs in configs/ and below where a run stops being one.
 MAX_SWEEP_POINTS = 100_000  # a point is one passive solve at least: 0.1-1 s, so 3-30 h on 1 core
+MAX_SCAN_POINTS = 1000  # period-doubling scan per chain (stability_atlas.yaml: 20)
 MAX_INTERVALS = 400  # optimizer.intervals: 40 solves in 0.1 s; 2000 took 84 s and 3.4 GB (issue 12)
 MAX_MUJOCO_RATE = 100_000  # MuJoCo steps per simulated second (timestep_s >= 1e-5 s)
 # 120-240k MuJoCo steps/s from Python (LIBRARY-NOTES), so 1e8 steps is 7-14 minutes.
@@ -811,6 +812,13 @@ def _check_cost(cfg: ExperimentConfig) -> list[str]:
         sizes = " x ".join(str(a.n_values) for a in sw.axes)
         errors.append(f"sweep.axes: a grid of {sizes} = {sw.n_points:,} points, more than the limit of "
                       f"{MAX_SWEEP_POINTS:,} (each point is at least a passive solve, 0.1-1 s)")
+    if sw.period_doubling_deg is not None:
+        lo, hi = sw.period_doubling_deg
+        scan = math.floor((hi - lo) / sw.period_doubling_step_deg) + 1
+        if scan > MAX_SCAN_POINTS:
+            errors.append(f"sweep.period_doubling_step_deg: {sw.period_doubling_step_deg:g} deg over {lo:g}..{hi:g} "
+                          f"deg is {scan:,} passive solves per chain, more than the limit of {MAX_SCAN_POINTS:,}; "
+                          "the flip is bisected to 1e-6 rad after the scan, so a coarse step loses nothing")
     bad = _intervals_error("optimizer.intervals", cfg.optimizer.intervals) if cfg.optimizer.enabled else None
     errors.extend([bad] if bad else [])
     for i, axis in enumerate(sw.axes):

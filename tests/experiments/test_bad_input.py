@@ -104,6 +104,8 @@ def config(root: Path, text: str | dict, name: str = "cfg.yaml") -> str:
          + "".join(f"  - {{key: {k}, range: {{start: {a}, stop: {b}, num: 1000}}}}\n"
                    for k, a, b in (("slope_deg", 1, 5), ("walker.mass_ratio", 0.1, 1), ("walker.hip_mass", 1, 20))),
          ["sweep.axes: a grid of 1000 x 1000 x 1000 = 1,000,000,000 points", "100,000"]),
+        ("sweep: {axes: [{key: slope_deg, values: [1]}], chain: slope_deg, period_doubling_deg: [0.5, 10.0], "
+         "period_doubling_step_deg: 1.0e-9}\n", ["sweep.period_doubling_step_deg: 1e-09 deg", "passive solves"]),
         ("mujoco: {modes: [tracking], timestep_s: 1.0e-8}\n",
          ["mujoco.timestep_s: 1e-08 s is 1e+08 MuJoCo steps per simulated second", "100,000"]),
         ("optimizer: {intervals: 2000}\n", ["optimizer.intervals: 2000 intervals is too costly", "400"]),
@@ -114,7 +116,8 @@ def config(root: Path, text: str | dict, name: str = "cfg.yaml") -> str:
     ],
     ids=["nested3000", "nested5000", "lists4000", "bomb9", "bomb10", "recursive_alias", "duplicate_nested",
          "duplicate_top", "empty", "comment_only", "empty_mapping", "period_and_bound", "tiny_period_bound",
-         "stable_without_multipliers", "grid_1e9", "mujoco_rate", "intervals", "swept_intervals", "mujoco_total"],
+         "stable_without_multipliers", "grid_1e9", "pd_scan", "mujoco_rate", "intervals", "swept_intervals",
+         "mujoco_total"],
 )
 def test_bad_config_is_refused(capsys, root, text, needles):
     path = config(root, text)
