@@ -95,13 +95,21 @@ def simulation_walk(params: WalkerParams, slope: float, sim) -> Walk:
     return walk(params, slope, sim.t, sim.x, sim.step_index, sim.stance_leg)
 
 
+MAX_STEP_SAMPLES = 400  # samples per step: 200 Hz up to a 2 s step, then fewer
+
+
+def _samples_per_step(T: float, rate_hz: float) -> int:
+    return min(max(int(np.ceil(T * rate_hz)), 8), MAX_STEP_SAMPLES)
+
+
 def periodic_samples(sol, n_steps: int, rate_hz: float = 200.0) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                                           np.ndarray]:
     """(t, x, u, step_index) of a one-step gait (anything with .step_period and
     .sample(t) -> (x, u)) repeated n_steps times, sampled at rate_hz; the last
-    sample of each step is the pre-impact state."""
+    sample of each step is the pre-impact state. A step has 8 to MAX_STEP_SAMPLES
+    samples, so that a walker with a huge time scale (L = 1e6 m) costs no more."""
     T = float(sol.step_period)
-    n = max(int(np.ceil(T * rate_hz)), 8)
+    n = _samples_per_step(T, rate_hz)
     phase = np.linspace(0.0, T, n + 1)
     xs, us = zip(*(sol.sample(tau) for tau in phase))
     xs, us = np.array(xs), np.array(us)
@@ -116,14 +124,14 @@ def stride_samples(sol, n_strides: int, rate_hz: float = 200.0) -> tuple[np.ndar
                                                                         np.ndarray, np.ndarray]:
     """(t, x, u, step_index, stance_leg) of a two-step gait (a
     walker.spacetime_stride.StrideSolution: .step_periods (2,), .stance and
-    .sample(k, t)) repeated n_strides times at rate_hz; stance_leg is 0 for the
+    .sample(k, t)) repeated n_strides times at rate_hz (8 to MAX_STEP_SAMPLES a step); stance_leg is 0 for the
     left leg and 1 for the right one, x is in each step's stance/swing roles."""
     ts, xs, us, steps, legs = [], [], [], [], []
     offset = 0.0
     for j in range(n_strides):
         for k in range(2):
             T = float(sol.step_periods[k])
-            n = max(int(np.ceil(T * rate_hz)), 8)
+            n = _samples_per_step(T, rate_hz)
             phase = np.linspace(0.0, T, n + 1)
             x, u = zip(*(sol.sample(k, tau) for tau in phase))
             ts.append(offset + phase)

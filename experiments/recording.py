@@ -36,8 +36,8 @@ role, so that the left and right steps can be told apart:
 
 Size: whatever the walker's time scale, each animated walker has at most
 ``MAX_FRAMES`` frames (``FRAME_RATE`` of simulated time, decimated evenly beyond
-that) and each analytic step at most ``SAMPLES_PER_STEP[1]`` samples (200 Hz below
-that), so a huge walker (``walker.leg_length: 1e6``) writes as much as a small one.
+that) and each analytic step at most ``kinematics.MAX_STEP_SAMPLES`` samples (200 Hz
+below that), so a huge walker (``walker.leg_length: 1e6``) writes as much as a small one.
 
 Timelines: ``sim_time`` (duration, s), ``step`` (sequence), ``sweep_index`` and
 ``sweep_value_x1000`` (sequence) for sweeps. Only this module calls Rerun.
@@ -67,7 +67,6 @@ FRAME_RATE = 50.0  # [Hz] of the 3D animation
 # Bounds on what one replay writes, whatever the walker's time scale: with L = 1e6 m
 # a step lasts minutes and a fixed rate of physical time wrote for 146 s (issue 12).
 MAX_FRAMES = 2000  # 3D walker frames per source; longer walks are decimated evenly
-SAMPLES_PER_STEP = (8, 400)  # (min, max) samples of one analytic step (200 Hz in between)
 LEG_Y = (0.06, -0.06)  # [m] legs drawn side by side so that they do not overlap
 
 
@@ -124,12 +123,6 @@ def _frame_times(t0: float, t1: float) -> np.ndarray:
     if (t1 - t0) * FRAME_RATE < MAX_FRAMES:
         return np.arange(t0, t1 + 1e-12, 1.0 / FRAME_RATE)
     return np.linspace(t0, t1, MAX_FRAMES)
-
-
-def _sample_rate(step_period: float) -> float:
-    """[Hz] for kinematics.periodic_samples/stride_samples: 200 Hz, bounded so that
-    one step has SAMPLES_PER_STEP[1] samples at most (its minimum of 8 is theirs)."""
-    return min(200.0, SAMPLES_PER_STEP[1] / max(float(step_period), 1e-9))
 
 
 def _send_series(rec: rr.RecordingStream, path: str, t: np.ndarray, values: np.ndarray, color, name: str,
@@ -217,13 +210,12 @@ def _log_phase_legs(rec, source: str, x, stance_leg, time_scale: float) -> None:
 
 
 def _walk_of_stride(params, slope, sol, n_steps: int) -> tuple[Walk, np.ndarray]:
-    rate = _sample_rate(max(float(T) for T in sol.step_periods))
-    t, x, u, step, leg = stride_samples(sol, max((n_steps + 1) // 2, 1), rate_hz=rate)
+    t, x, u, step, leg = stride_samples(sol, max((n_steps + 1) // 2, 1))
     return walk(params, slope, t, x, step, leg), u
 
 
 def _walk_of_gait(params, slope, gait, n_steps: int) -> tuple[Walk, np.ndarray]:
-    t, x, u, step = periodic_samples(gait, n_steps, rate_hz=_sample_rate(gait.step_period))
+    t, x, u, step = periodic_samples(gait, n_steps)
     return walk(params, slope, t, x, step, step % 2), u
 
 
@@ -437,12 +429,12 @@ def write_recording(result, path: Path) -> Path:
     if two_step and opt is not None:
         for source, sol in (("optimized", opt.solution), ("unconstrained", opt.unconstrained)):
             if sol is not None and sol.success:
-                _, x, _, _, leg = stride_samples(sol, 1, rate_hz=_sample_rate(max(sol.step_periods)))
+                _, x, _, _, leg = stride_samples(sol, 1)
                 _log_phase_legs(rec, source, x, leg, params.time_scale)
     elif opt is not None:
         for source, sol in (("optimized", opt.solution), ("unconstrained", opt.unconstrained)):
             if sol is not None and sol.success:
-                _, x, _, step = periodic_samples(sol, 2, rate_hz=_sample_rate(sol.step_period))
+                _, x, _, step = periodic_samples(sol, 2)
                 _log_phase(rec, source, x, step % 2, params.time_scale)
 
     # Multipliers on the complex plane (the transform scales 1 -> 100 px).

@@ -248,7 +248,7 @@ def test_subprocess_exits_2_without_traceback(tmp_path, text, flags, needle):
 
 def test_recording_frames_and_samples_are_bounded_whatever_the_time_scale():
     from experiments import recording as rc
-    from experiments.kinematics import periodic_samples
+    from experiments.kinematics import MAX_STEP_SAMPLES, periodic_samples
 
     # A 1 m walker's 10 steps of 0.73 s: 50 Hz of simulated time, as before.
     short = rc._frame_times(0.0, 7.3)
@@ -263,9 +263,22 @@ def test_recording_frames_and_samples_are_bounded_whatever_the_time_scale():
         def sample(self, t):
             return np.full(4, t), np.zeros(2)
 
-    t, x, _, _ = periodic_samples(Gait(), 10, rate_hz=rc._sample_rate(Gait.step_period))
-    assert len(t) <= 10 * (rc.SAMPLES_PER_STEP[1] + 1)  # + 1: each step has both end points
-    assert len(t) >= 10 * rc.SAMPLES_PER_STEP[1]  # decimated, not truncated: the whole step is still drawn
+    t, x, _, _ = periodic_samples(Gait(), 10)
+    assert len(t) == 10 * (MAX_STEP_SAMPLES + 1)  # + 1: each step has both end points
+    # Decimated, not truncated: the whole step is still drawn.
     assert t[-1] == pytest.approx(10 * 730.0) and x[-1, 0] == pytest.approx(730.0)
-    Gait.step_period = 0.73  # a 1 m walker keeps the 200 Hz it had
-    assert rc._sample_rate(Gait.step_period) == 200.0
+    Gait.step_period = 0.73  # a 1 m walker keeps its 200 Hz: ceil(0.73 * 200) = 146 samples a step
+    assert len(periodic_samples(Gait(), 1)[0]) == 146 + 1
+
+
+def test_a_live_scheduler_passes_the_check():
+    """The probe refuses only what is dead: a scheduler that listens is accepted,
+    with and without the tcp:// prefix."""
+    distributed = pytest.importorskip("dask.distributed")
+    from experiments.scheduler import check_scheduler
+
+    with distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp", dashboard_address=None) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://")
+        check_scheduler(address)
+        check_scheduler(address.removeprefix("tcp://"))
