@@ -891,8 +891,12 @@ def _check_two_step(cfg: ExperimentConfig) -> list[str]:
 # what hurts: the composer recurses once per level (Python's limit of 1000 frames is
 # hit at a few hundred levels), and aliases let 1 KB of text expand to 10^9 nodes,
 # which the schema walk and its error messages would then visit.
+# Pure-Python PyYAML composes only about 4,000 nodes a second on a loaded 2-core
+# machine (measured: 10,000 list items in 2.5-4.9 s), so the node and byte limits
+# keep a refusal within the 5 s of issue 12 (interpreter start included).
 MAX_YAML_DEPTH = 64  # nested mappings and lists
-MAX_YAML_NODES = 100_000  # scalars, lists and mappings after expanding every alias
+MAX_YAML_NODES = 5_000  # scalars, lists and mappings after expanding every alias (configs/: at most 62)
+MAX_CONFIG_BYTES = 100_000  # configs/ holds files of 1-5 kB
 
 
 class _StrictLoader(yaml.SafeLoader):
@@ -902,10 +906,16 @@ class _StrictLoader(yaml.SafeLoader):
     def __init__(self, stream: str) -> None:
         super().__init__(stream)
         self._depth = 0
+        self._nodes = 0
 
     def compose_node(self, parent: Any, index: Any) -> Any:
         self._depth += 1
+        self._nodes += 1  # distinct nodes (an alias counts once): at most the expanded count
         try:
+            if self._nodes > MAX_YAML_NODES:
+                raise yaml.composer.ComposerError(
+                    None, None, f"more than {MAX_YAML_NODES:,} nodes (the limit of a config)",
+                    self.peek_event().start_mark)
             if self._depth > MAX_YAML_DEPTH:
                 raise yaml.composer.ComposerError(
                     None, None, f"nested deeper than {MAX_YAML_DEPTH} levels (the limit of a config)",
@@ -1026,6 +1036,10 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Exper
     if path.is_dir():
         raise ConfigError(f"{path}: is a directory, expected a YAML config file")
     try:
+        size = path.stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ConfigError(f"the file has {size:,} bytes, more than the {MAX_CONFIG_BYTES:,} of a config",
+                              str(path))
         text = path.read_text()
     except UnicodeDecodeError as err:
         raise ConfigError(f"not a text file: {err}", str(path)) from None

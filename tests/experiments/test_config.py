@@ -232,10 +232,15 @@ def test_alias_budget_counts_the_expansion_not_the_text():
         lines += [f"l{k}: &l{k} [" + ", ".join([f"*l{k - 1}"] * 10) + "]" for k in range(1, levels)]
         return "\n".join(lines)
 
-    assert MAX_YAML_NODES > 10**4  # four levels: 11,111 list and scalar nodes per top key, accepted
-    assert len(parse_yaml(doc(4))["l3"]) == 10
-    with pytest.raises(ConfigError, match="aliases expand this node to"):
-        parse_yaml(doc(6))  # 1.1e6 nodes in l5
+    # Level k expands to 1 + 10 + ... + 10**(k+1) nodes: l2 has 1,111 (the document
+    # 1,237, accepted); l3 has 11,111 from 4 lines of text.
+    assert 1_237 < MAX_YAML_NODES < 11_111
+    assert len(parse_yaml(doc(3))["l2"]) == 10
+    with pytest.raises(ConfigError, match=r"line 4, .*aliases expand this node to 1.11e\+04 nodes"):
+        parse_yaml(doc(4))
+    # Distinct nodes count too, before the whole document is composed.
+    with pytest.raises(ConfigError, match=f"more than {MAX_YAML_NODES:,} nodes"):
+        parse_yaml("[" + ", ".join(["1"] * MAX_YAML_NODES) + "]")
 
 
 def test_duplicate_keys_name_the_path_and_both_lines():
@@ -303,3 +308,12 @@ def test_cost_limits_are_counted_without_building_the_work():
     assert "MuJoCo steps per simulated second" in error_of({"mujoco": {"modes": ["tracking"], "timestep_s": dt / 2}})
     # Without replays the MuJoCo timestep costs nothing either.
     assert from_dict({"mujoco": {"timestep_s": 1e-8}}).mujoco.timestep_s == 1e-8
+
+
+def test_oversized_config_file_is_refused_before_reading(tmp_path):
+    from experiments.config import MAX_CONFIG_BYTES
+
+    big = tmp_path / "big.yaml"
+    big.write_text("description: x\n" + "#" * MAX_CONFIG_BYTES + "\n")
+    with pytest.raises(ConfigError, match=r"big.yaml: the file has [\d,]+ bytes, more than the 100,000 of a config"):
+        load(big)
