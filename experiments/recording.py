@@ -106,15 +106,21 @@ def _log_walk(rec: rr.RecordingStream, source: str, w: Walk, radius: float = 0.0
     frames = _frame_times(w.t[0], w.t[-1])
     idx = np.clip(np.searchsorted(w.t, frames), 0, len(w.t) - 1)
     rec.log(f"{base}/walker/hip", rr.Points3D([[0.0, 0.0, 0.0]], colors=[color], radii=0.06), static=True)
-    for tf, k in zip(frames, idx):
-        rec.set_time("sim_time", duration=float(tf))
-        hip = _xyz(w.hip[k])
-        rec.log(f"{base}/walker", rr.Transform3D(translation=hip))
-        strips = [[[0.0, LEG_Y[leg], 0.0], (_xyz(w.feet[k, leg], LEG_Y[leg]) - hip).tolist()] for leg in (0, 1)]
-        shade = [tuple(int(c * 0.6) for c in color), color]  # leg 0 darker
-        rec.log(f"{base}/walker/legs", rr.LineStrips3D(strips, colors=shade, radii=radius))
-        rec.log(f"{base}/walker/feet", rr.Points3D([s[1] for s in strips], colors=shade, radii=0.03))
-    rec.reset_time()
+    # One column per entity (send_columns), not a log per frame: 2000 frames took
+    # 15 s as separate logs on a loaded machine, 0.1 s as columns.
+    n = len(frames)
+    hip = _xyz(w.hip[idx])  # (n, 3)
+    feet = np.stack([_xyz(w.feet[idx, leg], LEG_Y[leg]) - hip for leg in (0, 1)], axis=1)  # (n, 2, 3)
+    at_hip = np.broadcast_to([[0.0, LEG_Y[0], 0.0], [0.0, LEG_Y[1], 0.0]], (n, 2, 3))  # each leg from the hip
+    strips = np.stack([at_hip, feet], axis=2)  # (n, 2 legs, 2 points, 3), hip frame
+    shade = np.tile([tuple(int(c * 0.6) for c in color), color], (n, 1))  # leg 0 darker
+    per_frame = [2] * n
+    times = [rr.TimeColumn("sim_time", duration=frames)]
+    rec.send_columns(f"{base}/walker", indexes=times, columns=rr.Transform3D.columns(translation=hip))
+    rec.send_columns(f"{base}/walker/legs", indexes=times, columns=rr.LineStrips3D.columns(
+        strips=strips.reshape(2 * n, 2, 3), colors=shade, radii=np.full(2 * n, radius)).partition(per_frame))
+    rec.send_columns(f"{base}/walker/feet", indexes=times, columns=rr.Points3D.columns(
+        positions=feet.reshape(2 * n, 3), colors=shade, radii=np.full(2 * n, 0.03)).partition(per_frame))
 
 
 def _frame_times(t0: float, t1: float) -> np.ndarray:
