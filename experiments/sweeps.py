@@ -70,6 +70,7 @@ from experiments.pipeline import (
     validation_metrics,
 )
 from experiments.rundir import provenance
+from experiments.scheduler import check_scheduler
 from walker import NoLimitCycleError, find_limit_cycle
 from walker.limit_cycle import _flip_margin, period_doubling_slope
 
@@ -511,6 +512,8 @@ def run_sweep(cfg: ExperimentConfig, out_dir: str | Path | None = None, *, backe
     t0 = time.perf_counter()
     pl = plan(cfg)
     out = Path(out_dir) if out_dir is not None else default_sweep_dir(cfg)
+    if backend == "dask" and scheduler:
+        check_scheduler(scheduler)  # before the directory exists
     marker = out / "config.yaml"
     if marker.is_file():
         first = marker.read_text().splitlines()[0]
