@@ -34,6 +34,12 @@ from typing import Any, Literal, Union, get_args, get_origin
 
 import yaml
 
+from walker.params import PLAUSIBLE_RANGES
+
+# (lo, hi) of every walker key: the same physically plausible ranges WalkerParams enforces,
+# so that a config outside them is a config error (exit 2) and not a ValueError mid-run.
+_PLAUSIBLE = {name: (lo, hi) for name, (lo, hi, _unit) in PLAUSIBLE_RANGES.items()}
+
 
 class ConfigError(ValueError):
     """Bad experiment input. ``errors`` lists one line per problem, each starting
@@ -68,12 +74,12 @@ class LegSection:
     walker with every per-leg key null is the symmetric walker."""
 
     mass_ratio: float | None = _key(
-        None, "mu of this leg, its mass over the hip mass (null: walker.mass_ratio)", "-", 0.0, None, lo_open=True
+        None, "mu of this leg, its mass over the hip mass (null: walker.mass_ratio)", "-", *_PLAUSIBLE["mass_ratio"]
     )
     mass_distribution: float | None = _key(
         None, "beta of this leg (null: walker.mass_distribution)", "-", 0.0, 1.0, lo_open=True
     )
-    leg_length: float | None = _key(None, "L of this leg (null: walker.leg_length)", "m", 0.0, None, lo_open=True)
+    leg_length: float | None = _key(None, "L of this leg (null: walker.leg_length)", "m", *_PLAUSIBLE["leg_length"])
 
 
 LEG_KEYS = ("mass_ratio", "mass_distribution", "leg_length")
@@ -84,13 +90,13 @@ SIDES = ("left", "right")
 class WalkerSection:
     """The compass-gait walker (DESIGN.md conventions; point masses, point feet)."""
 
-    mass_ratio: float = _key(0.5, "mu = m_L / M_H, leg mass over hip mass", "-", 0.0, None, lo_open=True)
+    mass_ratio: float = _key(0.5, "mu = m_L / M_H, leg mass over hip mass", "-", *_PLAUSIBLE["mass_ratio"])
     mass_distribution: float = _key(
         0.5, "beta = d_CM / L, leg mass distance from the hip over leg length", "-", 0.0, 1.0, lo_open=True
     )
-    leg_length: float = _key(1.0, "L, hip-to-foot length", "m", 0.0, None, lo_open=True)
-    hip_mass: float = _key(10.0, "M_H, hip (head-arms-trunk) mass", "kg", 0.0, None, lo_open=True)
-    gravity: float = _key(9.81, "g, gravitational acceleration", "m/s^2", 0.0, None, lo_open=True)
+    leg_length: float = _key(1.0, "L, hip-to-foot length", "m", *_PLAUSIBLE["leg_length"])
+    hip_mass: float = _key(10.0, "M_H, hip (head-arms-trunk) mass", "kg", *_PLAUSIBLE["hip_mass"])
+    gravity: float = _key(9.81, "g, gravitational acceleration", "m/s^2", *_PLAUSIBLE["gravity"])
     left: LegSection = _key(LegSection, "left leg (asymmetric walkers; null keys inherit the walker.* values)")
     right: LegSection = _key(LegSection, "right leg (asymmetric walkers; null keys inherit the walker.* values)")
 

@@ -113,14 +113,16 @@ def config(root: Path, text: str | dict, name: str = "cfg.yaml") -> str:
         ("optimizer: {intervals: 2000}\n", ["optimizer.intervals: 2000 intervals is too costly", "400"]),
         ("sweep: {axes: [{key: optimizer.intervals, values: [40, 800]}]}\n",
          ["sweep.axes[0] (optimizer.intervals): 800 intervals is too costly"]),
-        ("walker: {leg_length: 1.0e6}\nmujoco: {modes: [tracking], steps: 10}\n",
-         ["mujoco: 1 replays x 10 steps", "MuJoCo steps, more than the limit"]),
+        # A 1 km leg (the plausible maximum) has steps of up to 2 pi sqrt(L/g) = 63 s.
+        ("walker: {leg_length: 1.0e3}\nmujoco: {modes: [tracking], steps: 1000}\n",
+         ["mujoco: 1 replays x 1000 steps", "MuJoCo steps, more than the limit"]),
+        ("walker: {leg_length: 1.0e6}\n", ["walker.leg_length: expected a number in [0.001, 1000] [m]"]),
     ],
     ids=["nested3000", "nested5000", "lists4000", "bomb9", "bomb10", "recursive_alias", "flat_list", "big_file",
          "duplicate_nested",
          "duplicate_top", "empty", "comment_only", "empty_mapping", "period_and_bound", "tiny_period_bound",
          "stable_without_multipliers", "grid_1e9", "pd_scan", "mujoco_rate", "intervals", "swept_intervals",
-         "mujoco_total"],
+         "mujoco_total", "implausible_leg"],
 )
 def test_bad_config_is_refused(capsys, root, text, needles):
     path = config(root, text)
