@@ -120,10 +120,14 @@ class ReferenceWalker:
         _, T = self.step(x, t_max)
         return x, T
 
-    def multipliers(self, x: np.ndarray, period: float, h: float = 1e-5) -> np.ndarray:
+    def jacobian(self, x: np.ndarray, period: float, h: float = 1e-5) -> np.ndarray:
+        """(4, 4) central-difference Jacobian of the step map at x, step h."""
         J = np.zeros((4, 4))
         for j in range(4):
             e = np.zeros(4)
             e[j] = h
             J[:, j] = (self.step(x + e, 1.5 * period)[0] - self.step(x - e, 1.5 * period)[0]) / (2 * h)
-        return np.linalg.eigvals(J)
+        return J
+
+    def multipliers(self, x: np.ndarray, period: float, h: float = 1e-5) -> np.ndarray:
+        return np.linalg.eigvals(self.jacobian(x, period, h))

@@ -9,14 +9,17 @@ import dataclasses
 import numpy as np
 import pytest
 
+from tests.fd_bounds import central_difference_bound, eigenvalue_bounds, integrator_error
 from walker import AsymmetricWalkerParams, LegParams, NoLimitCycleError, WalkerParams, find_limit_cycle, simulate
 from walker.model import numeric
 from walker.params import PARAM_NAMES
+from walker.simulate import SimulationOptions
 from walker.stride import (
     find_stride_cycle,
     finite_difference_stride_jacobian,
     follow_leg_homotopy,
     section_state,
+    stride_map,
     symmetry_index,
 )
 
@@ -167,10 +170,23 @@ def test_symmetric_stride_cycle_is_the_one_step_cycle_twice(params, slope, cycle
 
 def test_exact_and_finite_difference_stride_multipliers_agree(unequal_cycle):
     c = unequal_cycle
-    J = finite_difference_stride_jacobian(UNEQUAL, SLOPE, c.state, step=1e-5)
+    # The FD error is bounded at run time (tests/fd_bounds.py): Richardson from h and
+    # 2h for the truncation, eps / h with eps measured against CVODES at 1e-14.
+    h = 1e-5
+    J = finite_difference_stride_jacobian(UNEQUAL, SLOPE, c.state, step=h)
+    J_2h = finite_difference_stride_jacobian(UNEQUAL, SLOPE, c.state, step=2 * h)
+    tight = SimulationOptions(rtol=1e-14, atol=1e-14)
+    eps = integrator_error(lambda x: stride_map(UNEQUAL, SLOPE, x)[0],
+                           lambda x: simulate(UNEQUAL, SLOPE, x, 2, options=tight).post_impact_states[2], c.state, h,
+                           ratio=100.0)
+    assert eps < 1e-9  # far above CVODES' global error at 1e-12: the tolerances are not in force
+    B = central_difference_bound(J, J_2h, h, eps)
+    assert np.all(np.abs(J - c.jacobian) <= B)
+    ev_exact, bound = eigenvalue_bounds(c.jacobian, B)
     ev = np.linalg.eigvals(J)
-    for lam in c.multipliers:
-        assert np.min(np.abs(ev - lam)) < 1e-5
+    for lam, b in zip(ev_exact, bound):
+        assert np.min(np.abs(ev - lam)) <= b
+    assert np.max(bound) < 1e-3 * np.max(np.abs(c.multipliers))
     # The other starting leg gives the same gait, shifted by one step.
     other = find_stride_cycle(UNEQUAL, SLOPE, first_stance="right")
     np.testing.assert_allclose(other.states, c.states[::-1], atol=1e-8)

@@ -6,9 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.fd_bounds import central_difference_bound, eigenvalue_bounds, integrator_error
 from tests.reference_walker import ReferenceWalker
 from walker import NoLimitCycleError, WalkerParams, continue_slope, find_limit_cycle, simulate
-from walker.limit_cycle import classify_gait, finite_difference_jacobian
+from walker.limit_cycle import classify_gait, finite_difference_jacobian, stride_map
+from walker.simulate import SimulationOptions
 
 
 def test_garcia_simplest_walking_model():
@@ -30,10 +32,28 @@ def test_garcia_simplest_walking_model():
 
 
 def test_exact_and_finite_difference_multipliers_agree(params, slope, cycle):
-    J_fd = finite_difference_jacobian(params, slope, cycle.state, step=1e-5)
-    ev_fd = np.linalg.eigvals(J_fd)
-    for lam in cycle.multipliers:
-        assert np.min(np.abs(ev_fd - lam)) < 1e-6
+    """The paper's perturbation method agrees with the exact multipliers to within
+    the FD error, bounded at run time (tests/fd_bounds.py): truncation by Richardson
+    from steps h and 2h, and the integrator's error eps / h, with eps measured
+    against the map integrated 100x more tightly (CVODES at 1e-14 instead of 1e-12)."""
+    h = 1e-5  # near the optimum h ~ (eps / |C|)^(1/3) for eps ~ 1e-11, |C| ~ 1e3
+    J_h = finite_difference_jacobian(params, slope, cycle.state, step=h)
+    J_2h = finite_difference_jacobian(params, slope, cycle.state, step=2 * h)
+    tight = SimulationOptions(rtol=1e-14, atol=1e-14)
+    eps = integrator_error(lambda x: stride_map(params, slope, x)[0],
+                           lambda x: simulate(params, slope, x, 1, options=tight).post_impact_states[1], cycle.state, h,
+                           ratio=100.0)
+    # A CVODES global error larger than 1e-9 would mean the default 1e-12 tolerances are not in force.
+    assert eps < 1e-9
+    B = central_difference_bound(J_h, J_2h, h, eps)
+    assert np.all(np.abs(J_h - cycle.jacobian) <= B)
+    ev_exact, bound = eigenvalue_bounds(cycle.jacobian, B)
+    ev_fd = np.linalg.eigvals(J_h)
+    np.testing.assert_allclose(np.sort_complex(ev_exact), np.sort_complex(cycle.multipliers), atol=1e-12)
+    for lam, b in zip(ev_exact, bound):
+        assert np.min(np.abs(ev_fd - lam)) <= b
+    # The bound is tight enough to mean something: far below the multipliers' size.
+    assert np.max(bound) < 1e-3 * np.max(np.abs(cycle.multipliers))
 
 
 REFERENCE_CASES = [
@@ -61,9 +81,23 @@ def _compare_with_reference(mu, beta, L, g, slope_deg):
     x, T = ref.fixed_point(lc.state + 1e-4 * np.array([1.0, -1.0, 1.0, 1.0]), lc.step_period)
     assert np.max(np.abs(x - lc.state)) < 1e-7
     assert abs(T - lc.step_period) < 1e-7
-    ev = ref.multipliers(x, T)
-    for lam in lc.multipliers:
-        assert np.min(np.abs(ev - lam)) < 1e-5
+    # FD multipliers of the reference (DOP853 at 1e-13) within a run-time bound of
+    # their error (tests/fd_bounds.py), eps measured against DOP853 at 2.5e-14
+    # (scipy's floor, 100 machine epsilons): ratio 4. Taken at lc.state, so that the
+    # fixed-point difference (< 1e-7) does not enter.
+    h = 1e-5
+    J_h, J_2h = ref.jacobian(lc.state, T, h), ref.jacobian(lc.state, T, 2 * h)
+    tight = ReferenceWalker(mu, beta, L, 10.0, g, slope, rtol=2.5e-14)
+    eps = integrator_error(lambda z: ref.step(z, 1.5 * T)[0], lambda z: tight.step(z, 1.5 * T)[0], lc.state, h,
+                           ratio=1e-13 / 2.5e-14)
+    assert eps < 1e-9  # far above DOP853's global error at 1e-13: the tolerances are not in force
+    B = central_difference_bound(J_h, J_2h, h, eps)
+    assert np.all(np.abs(J_h - lc.jacobian) <= B)
+    ev_exact, bound = eigenvalue_bounds(lc.jacobian, B)
+    ev = np.linalg.eigvals(J_h)
+    for lam, b in zip(ev_exact, bound):
+        assert np.min(np.abs(ev - lam)) <= b
+    assert np.max(bound) < 1e-3 * np.max(np.abs(lc.multipliers))
 
 
 def test_default_search_finds_the_long_gait_for_many_walkers():
