@@ -25,6 +25,7 @@ import pytest
 
 from experiments import baseline as bl
 from experiments.cli import main
+from tests.fd_bounds import central_difference_bound, eigenvalue_bounds, integrator_error
 
 REPO = Path(__file__).resolve().parent.parent.parent
 BASELINES = REPO / "tests" / "baselines"
@@ -106,10 +107,23 @@ def test_paper_verdicts_hold(paper_runs):
 
 # ----------------------------------------------------------------------------- analyses
 
+# The FD figures (experiments.reproduce.fd_vs_exact: central differences, step
+# h = 1e-6, of the stride map integrated by CVODES at rtol = atol = 1e-12) are
+# round-off-level, so bounds: per Jacobian entry |C| h^2 + (7/6) eps / h
+# (tests/fd_bounds.py), with eps <= 1e-10 (100x the tolerance; measured 1.4e-11
+# against CVODES at 1e-14 under every OpenBLAS kernel) and |C| h^2 ~ 2e-9 (from
+# Richardson at h = 1e-5): 1.2e-4. An eigenvalue moves by at most
+# |y|^T B |x| / |y^H x| <= 23 max(B) for this Jacobian (its eigenvectors): 3e-3.
+FD_BOUNDS = {
+    "fd/max_jacobian_diff": {"max": 1.2e-4, "why": "central difference h = 1e-6 of a map integrated to eps <= 1e-10: "
+                             "|C| h^2 + (7/6) eps / h <= 1.2e-4 (tests/experiments/test_reproduction.py FD_BOUNDS)"},
+    "fd/max_eigenvalue_diff": {"max": 3e-3, "why": "first-order eigenvalue perturbation of the Jacobian bound "
+                               "1.2e-4: |y|^T B |x| / |y^H x| <= 23 x 1.2e-4 (tests/experiments/test_reproduction.py "
+                               "FD_BOUNDS)"},
+}
 ANALYSES_TOL = {
     "*/order_*": {"abs": 0.05, "rel": 0.0},
     "*_state_error": {"abs": 1e-8, "rel": 0.05},
-    "fd/*": {"abs": 1e-6, "rel": 0.0},
     "fit/*": {"abs": 1e-3, "rel": 1e-3},
     "*period_doubling_deg": {"abs": 1e-3, "rel": 0.0},
 }
@@ -127,6 +141,9 @@ def write_analyses_baseline() -> None:
 
     base = bl.make(_analyses_numbers(), "python -m experiments reproduce --quick", [])
     for name, entry in base["metrics"].items():
+        if name in FD_BOUNDS:
+            base["metrics"][name] = {"value": entry["value"], **FD_BOUNDS[name]}
+            continue
         for pattern, tol in ANALYSES_TOL.items():
             if fnmatch.fnmatchcase(name, pattern) and "abs" in entry:
                 entry.update(tol)
@@ -144,9 +161,44 @@ def test_analyses_match_their_baseline():
     assert 4.3 < numbers["common/period_doubling_deg"] < 4.5
     assert numbers["common/period2_sim_kind"] == "period-2" and numbers["common/period1_sim_kind"] == "period-1"
     assert numbers["common/theory/eq20_printed_negative_everywhere"]
-    assert numbers["fd/max_eigenvalue_diff"] < 1e-5
+    # The FD figures within their error bound computed here, at run time (tests/fd_bounds.py).
+    B, eig_bound = _fd_error_bounds()
+    assert numbers["fd/max_jacobian_diff"] <= B.max()
+    assert numbers["fd/max_eigenvalue_diff"] <= eig_bound.max()
     assert numbers["fit/eigen_residual"] > 0.05  # no (mu, beta, slope) reproduces the paper's eigenvalues
     assert 1.8 < numbers["order/paper/order_0"] < 2.3 and numbers["order/hermite_simpson/order_0"] > 3.5
+
+
+def _fd_error_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """Run-time bounds of the FD figures of fd_vs_exact (step 1e-6, the default of
+    finite_difference_jacobian): (entrywise Jacobian bound (4, 4), eigenvalue bounds (4,))."""
+    from walker import WalkerParams, find_limit_cycle, simulate
+    from walker.limit_cycle import finite_difference_jacobian, stride_map
+    from walker.simulate import SimulationOptions
+
+    p = WalkerParams(mass_ratio=0.5, mass_distribution=0.5, leg_length=1.0)
+    slope = math.radians(3.0)
+    lc = find_limit_cycle(p, slope)
+    h = 1e-6
+    J_h = finite_difference_jacobian(p, slope, lc.state, step=h)
+    J_2h = finite_difference_jacobian(p, slope, lc.state, step=2 * h)
+    tight = SimulationOptions(rtol=1e-14, atol=1e-14)
+    eps = integrator_error(lambda x: stride_map(p, slope, x)[0],
+                           lambda x: simulate(p, slope, x, 1, options=tight).post_impact_states[1], lc.state, h,
+                           ratio=100.0)
+    B = central_difference_bound(J_h, J_2h, h, eps)
+    return B, eigenvalue_bounds(lc.jacobian, B)[1]
+
+
+def test_fd_figure_bounds_hold_and_are_derived():
+    """The static bounds of paper_analyses.json cover the run-time ones (so a CPU
+    whose error is larger, but still within the estimate, passes)."""
+    base = bl.load(BASELINES / "paper_analyses.json")["metrics"]
+    B, eig_bound = _fd_error_bounds()
+    for name, bound in FD_BOUNDS.items():
+        assert {k: base[name][k] for k in ("max", "why")} == bound
+    assert B.max() <= FD_BOUNDS["fd/max_jacobian_diff"]["max"]
+    assert eig_bound.max() <= FD_BOUNDS["fd/max_eigenvalue_diff"]["max"]
 
 
 def test_fitted_configs_use_the_fitted_walker():
