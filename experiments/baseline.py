@@ -33,6 +33,7 @@ from __future__ import annotations
 import fnmatch
 import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -208,8 +209,16 @@ def load(path: str | Path) -> dict:
 
 
 def write(path: str | Path, baseline: dict) -> None:
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(json.dumps(baseline, indent=1) + "\n")
+    """Write a baseline file whole or not at all (a temporary file, then a rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(validate(baseline, str(path)), indent=1) + "\n"
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def compare(metrics: dict[str, Any], baseline: dict) -> list[Mismatch]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import re
 import sys
 from pathlib import Path
 
@@ -91,9 +92,11 @@ def _parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("baseline", help="write or refresh a baseline from a run directory",
                        description="Write the run's metrics as a baseline, with default tolerances "
-                       "(experiments/baseline.py DEFAULT_RULES); hand-edited tolerances of an existing file are kept.")
+                       "(experiments/baseline.py DEFAULT_RULES). An existing file is rewritten only with --update, and "
+                       "then its hand-edited tolerances are kept.")
     b.add_argument("run_dir", help="a completed run directory")
     b.add_argument("-o", "--output", metavar="FILE", help="default tests/baselines/<config name>.json")
+    b.add_argument("--update", action="store_true", help="overwrite an existing baseline file (refused otherwise)")
     b.add_argument("--reset-tolerances", action="store_true", help="replace kept tolerances by the defaults")
 
     k = sub.add_parser("keys", help="print every config key with its default, unit and meaning")
@@ -201,23 +204,74 @@ def cmd_sweep(args) -> int:
     return EXIT_OK
 
 
+# A config name as it appears in run/config and in tests/baselines/<name>.json: a
+# plain file name (no separator, no "..", no leading dot), so that no path read from
+# a run directory can lead outside the baselines folder.
+_CONFIG_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,127}")
+
+
+def _read_json(path: Path, what: str) -> object:
+    """The JSON content of ``path``; BadInputError naming the file when it cannot be
+    read or parsed (truncated, empty, binary, nested too deep)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise BadInputError(f"{path}: {what} is not UTF-8 text (a binary file?)") from None
+    except OSError as err:
+        raise BadInputError(f"{path}: cannot read {what}: {err.strerror or err}") from None
+    if not text.strip():
+        raise BadInputError(f"{path}: {what} is empty")
+    try:
+        return json.loads(text)
+    except ValueError as err:
+        raise BadInputError(f"{path}: {what} is not valid JSON (truncated or corrupt?): {err}") from None
+    except RecursionError:
+        raise BadInputError(f"{path}: {what} is nested too deeply to be a {what}") from None
+
+
+def _baseline_path(name: str) -> Path:
+    """tests/baselines/<name>.json for a plain config name, resolved inside the folder."""
+    if not _CONFIG_NAME.fullmatch(name) or ".." in name:
+        raise BadInputError(f"run/config {name!r} is not a plain config name (letters, digits, '_', '-', '.'); "
+                            "give the baseline file explicitly")
+    folder = BASELINE_DIR.resolve()
+    path = (folder / f"{name}.json").resolve()
+    if path.parent != folder:  # a symlink that leads out, say
+        raise BadInputError(f"baseline {path} for config {name!r} is outside {folder}")
+    return path
+
+
 def _read_metrics(run_dir: str) -> tuple[dict, str]:
+    """(metrics of RUN_DIR/metrics.json, config name); BadInputError for a missing,
+    unreadable or malformed file."""
     path = Path(run_dir)
     if not path.is_dir():
         raise BadInputError(f"{path}: no such run directory")
     mfile = path / "metrics.json"
     if not mfile.is_file():
         raise BadInputError(f"{path}: no metrics.json, so not a finished run")
-    metrics = json.loads(mfile.read_text())
-    return metrics, str(metrics.get("run/config") or path.parent.name)
+    metrics = _read_json(mfile, "metrics.json")
+    if not isinstance(metrics, dict):
+        raise BadInputError(f"{mfile}: expected a JSON object of metrics, got a {type(metrics).__name__}")
+    name = metrics.get("run/config") or path.resolve().parent.name
+    if not isinstance(name, str):
+        raise BadInputError(f"{mfile}: run/config must be a config name, got {json.dumps(name)[:60]}")
+    return metrics, name
+
+
+def _load_baseline(path: Path) -> dict:
+    try:
+        return bl.load(path)
+    except bl.BaselineError as err:
+        raise BadInputError(str(err)) from None
 
 
 def cmd_check(args) -> int:
     metrics, name = _read_metrics(args.run_dir)
-    bpath = Path(args.baseline) if args.baseline else BASELINE_DIR / f"{name}.json"
+    bpath = Path(args.baseline) if args.baseline else _baseline_path(name)
     if not bpath.is_file():
         raise BadInputError(f"baseline {bpath} not found (write one with `python -m experiments baseline RUN_DIR`)")
-    base = bl.load(bpath)
+    base = _load_baseline(bpath)
     bad = bl.compare(metrics, base)
     n = sum(1 for e in base["metrics"].values() if not e.get("ignore"))
     if not is_complete(args.run_dir):
@@ -234,13 +288,32 @@ def cmd_baseline(args) -> int:
     metrics, name = _read_metrics(args.run_dir)
     if not is_complete(args.run_dir):
         raise BadInputError(f"{args.run_dir}: not a completed run (failed or partial); refusing to baseline it")
-    out = Path(args.output) if args.output else BASELINE_DIR / f"{name}.json"
-    previous = bl.load(out) if out.is_file() else None
-    prov = json.loads((Path(args.run_dir) / "provenance.json").read_text())
-    cmd = prov.get("command", [])
+    pfile = Path(args.run_dir) / "provenance.json"
+    if not pfile.is_file():
+        raise BadInputError(f"{args.run_dir}: no provenance.json, so the config and overrides of the run are unknown")
+    prov = _read_json(pfile, "provenance.json")
+    cmd = prov.get("command", []) if isinstance(prov, dict) else None
+    if not isinstance(cmd, list) or not all(isinstance(c, str) for c in cmd):
+        raise BadInputError(f"{pfile}: 'command' must be a list of strings (the run's command line)")
+    out = Path(args.output) if args.output else _baseline_path(name)
+    if out.is_dir():
+        raise BadInputError(f"-o {out}: is a directory; give a file name")
+    if not out.parent.is_dir():
+        raise BadInputError(f"-o {out}: directory {out.parent} does not exist")
+    previous = None
+    if out.exists():
+        if not args.update:
+            raise BadInputError(f"{out} exists; pass --update to refresh it (hand-edited tolerances are kept) "
+                                "or -o FILE to write elsewhere")
+        previous = _load_baseline(out)
     config = cmd[4] if len(cmd) > 4 else f"configs/{name}.yaml"
     overrides = [cmd[i + 1] for i in range(len(cmd) - 1) if cmd[i] == "--set"]
-    bl.write(out, bl.make(metrics, config, overrides, previous, args.reset_tolerances))
+    try:
+        bl.write(out, bl.make(metrics, config, overrides, previous, args.reset_tolerances))
+    except OSError as err:
+        raise BadInputError(f"-o {out}: cannot write: {err.strerror or err}") from None
+    except bl.BaselineError as err:  # e.g. a NaN metric, which no tolerance could ever match
+        raise BadInputError(f"{args.run_dir}: cannot be a baseline: {err}") from None
     print(f"wrote {out} ({'refreshed' if previous else 'new'}, {len(metrics)} metrics)")
     return EXIT_OK
 

@@ -10,12 +10,14 @@
    * the period-2 gait of a 100-step simulation past the period-doubling slope;
    * exact (variational) against finite-difference multipliers;
    * the convergence order of each transcription of the optimizer.
-3. Writes the figures to ``docs/reproduction/*.png`` and every number quoted in
-   REPRODUCTION.md to ``docs/reproduction/numbers.json`` (flat, slash-separated,
-   units in the names).
+3. Writes the figures (``*.png``) and every number quoted in REPRODUCTION.md
+   (``numbers.json``: flat, slash-separated, units in the names) to ``<out>/docs``,
+   or to ``--docs DIR``. The tracked ``docs/reproduction/`` is rewritten only with
+   ``--update-docs``.
 
-``--quick`` shortens the analyses (no configs; used by the tests); ``--only NAME``
-runs some configs only.
+``--quick`` shortens the analyses (no configs, nothing written; used by the tests);
+``--only NAME`` runs some configs only (an unknown name exits 2 before anything is
+created).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -598,13 +601,18 @@ def _jsonable(v):
     return v
 
 
-def reproduce(out: Path | None = None, docs: Path = DOCS, only: list[str] | None = None, quick: bool = False,
+def reproduce(out: Path | None = None, docs: Path | None = None, only: list[str] | None = None, quick: bool = False,
               log: Callable[[str], None] = print) -> Numbers:
+    """Run the paper configs (unless ``quick``) and the analyses; write the figures
+    and numbers.json to ``docs`` (default ``<out>/docs``; nothing with ``quick``).
+    Returns the flat numbers."""
     t_start = time.perf_counter()
     from experiments.rundir import default_run_dir
 
     out = out or default_run_dir("reproduce", "runs")
-    docs.mkdir(parents=True, exist_ok=True)
+    docs = docs or out / "docs"
+    if not quick:
+        docs.mkdir(parents=True, exist_ok=True)
     numbers: Numbers = {}
     runs = {}
     if not quick:
@@ -642,16 +650,37 @@ def reproduce(out: Path | None = None, docs: Path = DOCS, only: list[str] | None
 
 def add_parser(sub) -> None:
     """The ``reproduce`` subcommand (hooked into experiments.cli)."""
-    r = sub.add_parser("reproduce", help="run configs/paper/* and the analyses of REPRODUCTION.md; write "
-                       "docs/reproduction/ (figures, numbers.json)")
+    r = sub.add_parser("reproduce", help="run configs/paper/* and the analyses of REPRODUCTION.md; write the "
+                       "figures and numbers.json (to <out>/docs, or docs/reproduction/ with --update-docs)")
     r.add_argument("--out", metavar="DIR", help="root of the run directories (default runs/reproduce/<timestamp>)")
-    r.add_argument("--docs", default=str(DOCS), metavar="DIR", help="where figures and numbers.json go")
+    r.add_argument("--docs", metavar="DIR", help="where figures and numbers.json go (default <out>/docs)")
+    r.add_argument("--update-docs", action="store_true",
+                   help=f"rewrite the tracked {DOCS.relative_to(REPO)}/ (figures and numbers.json)")
     r.add_argument("--only", action="append", metavar="NAME", help="run only this paper config (repeatable)")
-    r.add_argument("--quick", action="store_true", help="analyses only, shortened (no configs, no figures)")
+    r.add_argument("--quick", action="store_true", help="analyses only, shortened (no configs, nothing written)")
+
+
+def _bad_input(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
 
 
 def cmd_reproduce(args) -> int:
-    numbers = reproduce(Path(args.out) if args.out else None, Path(args.docs), args.only, args.quick)
+    """Checks every argument before anything is created; exit 2 on bad input."""
+    names = config_names()
+    unknown = [n for n in args.only or [] if n not in names]
+    if unknown:
+        return _bad_input(f"--only {unknown[0]}: no such paper config (known: {', '.join(names)})")
+    if args.docs and args.update_docs:
+        return _bad_input(f"--update-docs writes {DOCS}; do not combine it with --docs")
+    docs = DOCS if args.update_docs else (Path(args.docs) if args.docs else None)
+    if docs is not None and not args.update_docs and docs.resolve() == DOCS.resolve():
+        return _bad_input(f"--docs {args.docs}: the tracked {DOCS}; pass --update-docs to rewrite it")
+    if docs is not None and docs.exists() and not docs.is_dir():
+        return _bad_input(f"--docs {docs}: exists and is not a directory")
+    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
+        return _bad_input(f"--out {args.out}: exists and is not a directory")
+    numbers = reproduce(Path(args.out) if args.out else None, docs, args.only, args.quick)
     failed = [k for k, v in numbers.items() if k.endswith("/run/status") and v != "ok"]
     if failed:
         print("runs not ok: " + ", ".join(failed))
