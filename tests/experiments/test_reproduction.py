@@ -11,7 +11,7 @@
 
 Refresh a config baseline with ``python -m experiments run configs/paper/X.yaml
 --set ... --out DIR`` then ``python -m experiments baseline DIR -o
-tests/baselines/paper_X.json``; the analyses baseline with
+tests/baselines/paper_X.json --update``; the analyses baseline with
 ``python -c "from tests.experiments.test_reproduction import write_analyses_baseline as w; w()"``.
 """
 
