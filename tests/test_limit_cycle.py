@@ -79,6 +79,10 @@ def _compare_with_reference(mu, beta, L, g, slope_deg):
     lc = find_limit_cycle(WalkerParams(mass_ratio=mu, mass_distribution=beta, leg_length=L, gravity=g), slope)
     ref = ReferenceWalker(mu, beta, L, 10.0, g, slope)
     x, T = ref.fixed_point(lc.state + 1e-4 * np.array([1.0, -1.0, 1.0, 1.0]), lc.step_period)
+    # Fixed points of two maps integrated to ~1e-11 (DOP853 at 1e-13, CVODES at 1e-12):
+    # they differ by about that error times |(I - J)^-1| (~ 1 / (1 - max|multiplier|)
+    # ~ 3), plus fsolve's xtol 1e-13: ~1e-10. 1e-7 is generous but far below any
+    # modelling error (a wrong impact or mass term moves the cycle by > 1e-3).
     assert np.max(np.abs(x - lc.state)) < 1e-7
     assert abs(T - lc.step_period) < 1e-7
     # FD multipliers of the reference (DOP853 at 1e-13) within a run-time bound of
@@ -108,6 +112,8 @@ def test_default_search_finds_the_long_gait_for_many_walkers():
         lc = find_limit_cycle(p, np.deg2rad(slope_deg))
         assert lc.gait == "long"
         sim = simulate(p, np.deg2rad(slope_deg), lc.state, 1)
+        # One step integrated to 1e-12 (global error ~2e-11) against the Newton
+        # solution (residual < 1e-11): ~3e-11, and 1e-9 / 1e-8 leave 30x or more.
         assert sim.strike_times[0] == pytest.approx(lc.step_period, abs=1e-8)
         assert sim.pre_impact_states[0, 3] < 0
         np.testing.assert_allclose(sim.post_impact_states[1], lc.state, atol=1e-9)
@@ -121,6 +127,8 @@ def test_cold_search_falls_back_to_slope_continuation():
     lc = find_limit_cycle(p, np.deg2rad(4.0))
     sweep = continue_slope(p, np.deg2rad(np.linspace(1.0, 4.0, 7)), locate_period_doubling=False)
     assert lc.gait == "long"
+    # The same fixed point reached by two Newton paths, each to a residual < 1e-11
+    # with flow tolerance 1e-12: ~1e-10 apart at most.
     assert lc.step_period == pytest.approx(sweep.step_period[-1], abs=1e-9)
     np.testing.assert_allclose(
         lc.state[[0, 2, 3]], [sweep.step_angle[-1], sweep.rate_stance[-1], sweep.rate_swing[-1]], atol=1e-9
@@ -174,4 +182,4 @@ def test_strike_search_round_off_regression():
     lc = find_limit_cycle(p, np.deg2rad(3.5))
     sim = simulate(p, np.deg2rad(3.5), lc.state, 1)
     assert lc.gait == "long" and sim.ok
-    assert sim.strike_times[0] == pytest.approx(lc.step_period, abs=1e-8)
+    assert sim.strike_times[0] == pytest.approx(lc.step_period, abs=1e-8)  # as in the default-search test

@@ -21,6 +21,10 @@ def test_paper_protocol_converges_to_the_limit_cycle(params, slope, cycle):
     # Four decimals (rad and rad/s) reached within a few steps and kept.
     first = next(k for k in range(1, 101) if np.all(np.abs(post[k:] - post[-1]) < 5e-5))
     assert first <= 25
+    # After 100 steps the start has decayed (0.58^100); what is left is each step's
+    # integration error eps ~ 2e-11 (CVODES at 1e-12 against 1e-14, measured; see
+    # tests/fd_bounds.py) summed by the contracting map, eps / (1 - 0.58) ~ 5e-11,
+    # plus the cycle's Newton tolerance 1e-11. 1e-8 is 100x that estimate.
     np.testing.assert_allclose(post[-1], cycle.state, atol=1e-8)
     assert sim.step_periods[-1] == pytest.approx(cycle.step_period, abs=1e-8)
     assert np.all(np.abs(cycle.multipliers) < 1)
@@ -30,6 +34,9 @@ def test_two_engines_agree(params, slope):
     x0 = np.deg2rad([15.0, -15.0, -60.0, 0.0])
     a = simulate(params, slope, x0, 5, options=SimulationOptions(engine="casadi"))
     b = simulate(params, slope, x0, 5, options=SimulationOptions(engine="scipy"))
+    # Both integrate to 1e-12: each step's global error is ~2e-11 (measured), carried
+    # through 5 steps of a map whose Jacobian norm is ~1 off the cycle: ~1e-10. 1e-9
+    # leaves 10x for other CPUs (measured 2e-11 / 3e-11 here).
     np.testing.assert_allclose(a.post_impact_states, b.post_impact_states, atol=1e-9)
     np.testing.assert_allclose(a.strike_times, b.strike_times, atol=1e-9)
 
@@ -41,6 +48,7 @@ def test_scuff_is_ignored_and_the_long_step_is_taken(params, slope, cycle):
     assert len(crossing) == 1  # the legs pass each other once, mid-swing ...
     assert sim.t[crossing[0]] < 0.6 * sim.strike_times[0]  # ... and the step goes on
     x_minus = sim.pre_impact_states[0]
+    # The strike time is located by brentq to xtol 1e-14 s; the guard's rate is ~3 rad/s.
     assert x_minus[1] == pytest.approx(-x_minus[0], abs=1e-12) and x_minus[1] > 0
     assert x_minus[3] < 0  # long step: the swing leg has peaked and swings back
 
@@ -59,6 +67,7 @@ def test_early_strike_of_the_invalid_orbit_is_detected(params, slope):
     assert 0.30 < sim.strike_times[0] < 0.36
     # The scipy engine sees the same.
     sim_b = simulate(params, slope, x0, 1, options=SimulationOptions(engine="scipy"))
+    # Two integrators at 1e-12 over 0.34 s: ~2e-11 each (as in test_two_engines_agree).
     assert sim_b.strike_times[0] == pytest.approx(sim.strike_times[0], abs=1e-9)
 
 
@@ -90,6 +99,7 @@ def test_torque_law_gets_the_time_since_strike(params, slope, cycle):
     assert sim.ok
     assert seen.count(0.0) >= 2  # the clock restarts at each strike
     assert max(seen) < 1.5 * cycle.step_period
+    # Two steps of DOP853 at 1e-12 from the fixed point: ~2 eps ~ 4e-11 (measured 3e-12).
     np.testing.assert_allclose(sim.post_impact_states[-1], cycle.state, atol=1e-9)
     # A real torque changes the gait.
     pushed = simulate(params, slope, cycle.state, 1, torque=lambda t, x: np.array([0.0, 1.0]))
