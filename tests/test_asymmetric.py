@@ -1,6 +1,14 @@
 """Unequal legs: per-leg parameters, the invariants of tests/test_model.py with unequal
 legs, and two-step (stride) limit cycles (symmetric reduction, period-2 gaits,
-leg-length discrepancy)."""
+leg-length discrepancy).
+
+Tolerances on integrated quantities come from one estimate: CVODES at rtol = atol =
+1e-12 leaves a global error of about 2e-11 per step here (measured against 1e-14; see
+tests/fd_bounds.py), and the cycle searches stop at a Newton residual of 1e-11. A
+fixed point then carries about that error times 1 / (1 - max|multiplier|) (a few), so
+states and periods compared to 1e-9 .. 1e-8 keep a margin of 30x or more; the
+finite-difference test derives its bound at run time.
+"""
 
 from __future__ import annotations
 
@@ -113,6 +121,7 @@ def test_energy_is_conserved_in_both_swings_with_unequal_legs(unequal_cycle):
     for k, side in enumerate(("left", "right")):
         p = UNEQUAL.vector(SLOPE, side)
         E = np.array([numeric("energy")(x, p) for x in sim.x[sim.step_index == k]])
+        # rtol 1e-12 per internal step, ~100 steps per swing: drift <~ 1e-10 (measured 7e-13).
         assert np.max(np.abs(E - E[0])) / abs(E[0]) < 1e-9
 
 
