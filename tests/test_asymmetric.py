@@ -1,6 +1,14 @@
 """Unequal legs: per-leg parameters, the invariants of tests/test_model.py with unequal
 legs, and two-step (stride) limit cycles (symmetric reduction, period-2 gaits,
-leg-length discrepancy)."""
+leg-length discrepancy).
+
+Tolerances on integrated quantities come from one estimate: CVODES at rtol = atol =
+1e-12 leaves a global error of about 2e-11 per step here (measured against 1e-14; see
+tests/fd_bounds.py), and the cycle searches stop at a Newton residual of 1e-11. A
+fixed point then carries about that error times 1 / (1 - max|multiplier|) (a few), so
+states and periods compared to 1e-9 .. 1e-8 keep a margin of 30x or more; the
+finite-difference test derives its bound at run time.
+"""
 
 from __future__ import annotations
 
@@ -9,14 +17,17 @@ import dataclasses
 import numpy as np
 import pytest
 
+from tests.fd_bounds import central_difference_bound, eigenvalue_bounds, integrator_error
 from walker import AsymmetricWalkerParams, LegParams, NoLimitCycleError, WalkerParams, find_limit_cycle, simulate
 from walker.model import numeric
 from walker.params import PARAM_NAMES
+from walker.simulate import SimulationOptions
 from walker.stride import (
     find_stride_cycle,
     finite_difference_stride_jacobian,
     follow_leg_homotopy,
     section_state,
+    stride_map,
     symmetry_index,
 )
 
@@ -110,6 +121,7 @@ def test_energy_is_conserved_in_both_swings_with_unequal_legs(unequal_cycle):
     for k, side in enumerate(("left", "right")):
         p = UNEQUAL.vector(SLOPE, side)
         E = np.array([numeric("energy")(x, p) for x in sim.x[sim.step_index == k]])
+        # rtol 1e-12 per internal step, ~100 steps per swing: drift <~ 1e-10 (measured 7e-13).
         assert np.max(np.abs(E - E[0])) / abs(E[0]) < 1e-9
 
 
@@ -167,10 +179,23 @@ def test_symmetric_stride_cycle_is_the_one_step_cycle_twice(params, slope, cycle
 
 def test_exact_and_finite_difference_stride_multipliers_agree(unequal_cycle):
     c = unequal_cycle
-    J = finite_difference_stride_jacobian(UNEQUAL, SLOPE, c.state, step=1e-5)
+    # The FD error is bounded at run time (tests/fd_bounds.py): Richardson from h and
+    # 2h for the truncation, eps / h with eps measured against CVODES at 1e-14.
+    h = 1e-5
+    J = finite_difference_stride_jacobian(UNEQUAL, SLOPE, c.state, step=h)
+    J_2h = finite_difference_stride_jacobian(UNEQUAL, SLOPE, c.state, step=2 * h)
+    tight = SimulationOptions(rtol=1e-14, atol=1e-14)
+    eps = integrator_error(lambda x: stride_map(UNEQUAL, SLOPE, x)[0],
+                           lambda x: simulate(UNEQUAL, SLOPE, x, 2, options=tight).post_impact_states[2], c.state, h,
+                           ratio=100.0)
+    assert eps < 1e-9  # far above CVODES' global error at 1e-12: the tolerances are not in force
+    B = central_difference_bound(J, J_2h, h, eps)
+    assert np.all(np.abs(J - c.jacobian) <= B)
+    ev_exact, bound = eigenvalue_bounds(c.jacobian, B)
     ev = np.linalg.eigvals(J)
-    for lam in c.multipliers:
-        assert np.min(np.abs(ev - lam)) < 1e-5
+    for lam, b in zip(ev_exact, bound):
+        assert np.min(np.abs(ev - lam)) <= b
+    assert np.max(bound) < 1e-3 * np.max(np.abs(c.multipliers))
     # The other starting leg gives the same gait, shifted by one step.
     other = find_stride_cycle(UNEQUAL, SLOPE, first_stance="right")
     np.testing.assert_allclose(other.states, c.states[::-1], atol=1e-8)
