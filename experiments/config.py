@@ -8,7 +8,7 @@ with the full dotted path:
 * an unknown key, with the closest valid name
   (``optimizer.intervls: unknown key; did you mean intervals?``);
 * a wrong type (``walker.hip_mass: expected a number [kg], received 'heavy' (str)``);
-* an out-of-range value (``walker.hip_mass: expected a number > 0 [kg], received -1.0``).
+* an out-of-range value (``walker.hip_mass: expected a number in [1e-06, 1e+06] [kg], received -1.0``).
 
 Degrees appear only here, at the boundary (``slope_deg``, ``*_deg``, ``*_deg_s``);
 the ``*_rad`` properties give the radians that the pipeline passes to ``walker``.

@@ -39,7 +39,7 @@ def write(tmp_path):
         ("slope_deg: [1, 2\n", "invalid YAML (line 2"),
         ("optimizer:\n  intervls: 40\n", "optimizer.intervls: unknown key; did you mean intervals?"),
         ("walker:\n  hip_mass: heavy\n", "walker.hip_mass: expected a number [kg], received 'heavy' (str)"),
-        ("walker:\n  hip_mass: -10.0\n", "walker.hip_mass: expected a number > 0 [kg], received -10.0"),
+        ("walker:\n  hip_mass: -10.0\n", "walker.hip_mass: expected a number in [1e-06, 1e+06] [kg], received -10.0"),
         ("slope_deg: 90\n", "slope_deg: expected a number in (-45, 45) [deg], received 90.0"),
         ("optimizer:\n  intervals: 0\n", "optimizer.intervals: expected an integer in [4, 2000]"),
     ],
