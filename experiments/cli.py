@@ -11,10 +11,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import signal
 import sys
 from pathlib import Path
 
 from experiments import baseline as bl
+from experiments import interrupts
 from experiments import reproduce as rp
 from experiments.config import ConfigError, load, reference
 from experiments.rundir import default_run_dir, is_complete
@@ -95,6 +97,13 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("run_dir", help="a completed run directory")
     b.add_argument("-o", "--output", metavar="FILE", help="default tests/baselines/<config name>.json")
     b.add_argument("--reset-tolerances", action="store_true", help="replace kept tolerances by the defaults")
+
+    cl = sub.add_parser("clean", help="list and remove stale hidden .partial-* run directories",
+                        description="Find hidden .<name>.partial-<pid>-<hex> directories (left by a run or sweep that "
+                        "was killed outright) under DIR and remove those whose writer process is gone; those of a "
+                        "live process are listed and kept.")
+    cl.add_argument("--runs-root", default="runs", metavar="DIR", help="where to look, recursively (runs)")
+    cl.add_argument("--dry-run", action="store_true", help="only list what would be removed")
 
     k = sub.add_parser("keys", help="print every config key with its default, unit and meaning")
     k.add_argument("--markdown", action="store_true", help="as the README's markdown table")
@@ -245,6 +254,32 @@ def cmd_baseline(args) -> int:
     return EXIT_OK
 
 
+def cmd_clean(args) -> int:
+    import shutil
+
+    from experiments.rundir import partial_dirs
+
+    root = Path(args.runs_root)
+    if not root.is_dir():
+        raise BadInputError(f"--runs-root {root}: no such directory")
+    found = partial_dirs(root)
+    removed = 0
+    for path, pid, alive in found:
+        if alive:
+            print(f"kept     {path}  (writer pid {pid} is running)")
+        elif args.dry_run:
+            print(f"stale    {path}  (writer pid {pid} is gone; would remove)")
+        else:
+            shutil.rmtree(path)
+            removed += 1
+            print(f"removed  {path}  (writer pid {pid} is gone)")
+    stale = sum(1 for _, _, alive in found if not alive)
+    verb = "would remove" if args.dry_run else "removed"
+    print(f"{len(found)} partial directories under {root}: {verb} {stale if args.dry_run else removed}, "
+          f"kept {len(found) - stale} of running processes")
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = _parser()
     try:
@@ -257,20 +292,8 @@ def main(argv: list[str] | None = None) -> int:
         for noisy in ("matplotlib", "PIL"):
             logging.getLogger(noisy).setLevel(logging.WARNING)
     try:
-        if args.command == "run":
-            return cmd_run(args)
-        if args.command == "sweep":
-            return cmd_sweep(args)
-        if args.command == "list":
-            return cmd_list()
-        if args.command == "check":
-            return cmd_check(args)
-        if args.command == "baseline":
-            return cmd_baseline(args)
-        if args.command == "keys":
-            return cmd_keys(args.markdown)
-        if args.command == "reproduce":
-            return rp.cmd_reproduce(args)
+        with interrupts.handling():
+            return _dispatch(args)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -278,7 +301,33 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("interrupted" + ("; finished sweep points are kept, rerun to resume" if args.command == "sweep" else ""),
-              file=sys.stderr)
-        return 130
+        return _interrupted(args.command)
+
+
+@interrupts.protected
+def _interrupted(command: str) -> int:
+    signum = interrupts.received()
+    name = signal.Signals(signum).name if signum is not None else "SIGINT"
+    print(f"interrupted ({name})" + ("; finished sweep points are kept, rerun to resume" if command == "sweep"
+                                     else ""), file=sys.stderr)
+    return interrupts.EXIT_INTERRUPTED
+
+
+def _dispatch(args) -> int:
+    if args.command == "run":
+        return cmd_run(args)
+    if args.command == "sweep":
+        return cmd_sweep(args)
+    if args.command == "list":
+        return cmd_list()
+    if args.command == "check":
+        return cmd_check(args)
+    if args.command == "baseline":
+        return cmd_baseline(args)
+    if args.command == "keys":
+        return cmd_keys(args.markdown)
+    if args.command == "reproduce":
+        return rp.cmd_reproduce(args)
+    if args.command == "clean":
+        return cmd_clean(args)
     return EXIT_BAD_INPUT  # pragma: no cover

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from experiments import interrupts
 from experiments.config import LIMIT_KEYS, ExperimentConfig, dump_yaml, with_value
 from experiments.rundir import AtomicRunDir, provenance
 from walker import LimitCycle, NoLimitCycleError, SimulationResult, WalkerParams, continue_slope, find_limit_cycle
@@ -440,17 +441,21 @@ def _run_sweep(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResul
 def _guarded(name: str, fn: Callable[[], Any], stages: dict[str, Stage]) -> Any:
     """Run a stage; a missing optional module or an exception becomes a failed stage."""
     t0 = time.perf_counter()
+    interrupts.checkpoint(name)
     try:
         out = fn()
     except ModuleNotFoundError as err:
+        interrupts.check()
         if err.name in ("walker.spacetime", "walker.replay", "mujoco"):
             stages[name] = Stage("skipped", f"{err.name} not available")
             return None
         raise
     except Exception as err:  # a stage failure is data; the run goes on
+        interrupts.check()  # ... unless it is an interrupt that CasADi turned into an error
         log.exception("stage %s raised", name)
         stages[name] = Stage("failed", f"exception in stage {name}: {type(err).__name__}: {err}")
         return None
+    interrupts.check()  # an interrupt that a library swallowed: the stage's result does not count
     log.info("stage %s: %.2f s", name, time.perf_counter() - t0)
     return out
 
@@ -624,15 +629,20 @@ def write_run(result: RunResult, out: Path, argv: list[str] | None = None) -> No
     (out / "config.yaml").write_text(dump_yaml(cfg))
     (out / "provenance.json").write_text(json.dumps(provenance(cfg.config_hash(), argv), indent=2) + "\n")
     if cfg.outputs.trajectories:
+        interrupts.checkpoint("write/trajectories")
         _save_trajectories(result, out)
     if cfg.outputs.figures:
         from experiments import figures
 
+        interrupts.checkpoint("write/figures")
         figures.write_all(result, out / "figures")
     if cfg.outputs.recording:
         from experiments import recording
 
+        interrupts.checkpoint("write/recording")
         recording.write_recording(result, out / "recording.rrd")
+    interrupts.check()
+    interrupts.checkpoint("write/metrics")
     # Last: metrics.json marks the directory as holding a finished run.
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=1, sort_keys=True) + "\n")
 
@@ -642,11 +652,12 @@ def run(config: ExperimentConfig, out_dir: str | Path, progress: bool = False,
     """Compute the experiment and write its run directory atomically.
 
     The run ends at ``out_dir`` if it succeeded, at ``out_dir.failed`` if it
-    failed (see experiments.rundir); returns the metrics, with
+    failed, at ``out_dir.interrupted`` on SIGINT or SIGTERM, which then raises
+    ``interrupts.Interrupted`` (see experiments.rundir); returns the metrics, with
     ``run/dir`` the directory it ended in.
     """
     atomic = AtomicRunDir(out_dir)
-    with atomic as tmp:
+    with interrupts.handling(), atomic as tmp:
         result = compute(config, progress=progress)
         write_run(result, tmp, argv)
         if not result.ok:

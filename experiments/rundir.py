@@ -5,12 +5,14 @@ renamed when it ends:
 
 * success: ``<name>/`` (the only form that counts as a complete run);
 * failed run (exit code 1) or crash: ``<name>.failed/``, with ``error.txt``;
-* Ctrl-C: ``<name>.interrupted/``.
+* Ctrl-C or SIGTERM (experiments.interrupts), whenever it arrives before the
+  final rename: ``<name>.interrupted/``, with ``interrupted.txt``.
 
 The rename never replaces an existing directory (``os.rename`` onto a non-empty
 directory fails on POSIX; a suffix ``-2``, ``-3``, ... is added instead), so a run
 never overwrites another one. A process killed outright leaves only the hidden
-``.partial`` directory, which no tool reads as a run.
+``.partial`` directory, which no tool reads as a run; ``stale_partials`` finds
+those whose writer is gone (``python -m experiments clean``).
 """
 
 from __future__ import annotations
@@ -19,11 +21,14 @@ import datetime as _dt
 import importlib.metadata
 import os
 import platform
+import re
 import secrets
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+from experiments import interrupts
 
 COMPLETE_MARKER = "metrics.json"
 
@@ -77,6 +82,7 @@ class AtomicRunDir:
         self.failed_reason: str | None = None
 
     def __enter__(self) -> Path:
+        interrupts.begin()
         self.final.parent.mkdir(parents=True, exist_ok=True)
         tag = f"{os.getpid()}-{secrets.token_hex(3)}"
         self.tmp = self.final.parent / f".{self.final.name}.partial-{tag}"
@@ -86,10 +92,18 @@ class AtomicRunDir:
     def mark_failed(self, reason: str) -> None:
         self.failed_reason = reason
 
+    @interrupts.protected
     def __exit__(self, exc_type, exc, tb) -> bool:
         assert self.tmp is not None
-        if exc_type is KeyboardInterrupt:
+        interrupts.stop_repeating()
+        interrupts.checkpoint("rename")
+        # A signal that arrived at any moment before the rename (even one a library
+        # swallowed, or one raised inside this protected method) marks the run.
+        signum = interrupts.received()
+        if (exc_type is not None and issubclass(exc_type, KeyboardInterrupt)) or signum is not None:
             suffix = ".interrupted"
+            name = signal_name(signum) if signum is not None else "KeyboardInterrupt"
+            (self.tmp / "interrupted.txt").write_text(f"{name}\n")
         elif exc_type is not None or self.failed_reason is not None:
             suffix = ".failed"
             reason = self.failed_reason if exc_type is None else f"{exc_type.__name__}: {exc}"
@@ -106,7 +120,45 @@ class AtomicRunDir:
             break
         else:  # pragma: no cover - pathological
             shutil.rmtree(self.tmp, ignore_errors=True)
+        if suffix == "":
+            interrupts.commit()  # the run is finished and named: a later signal does not undo it
+        elif suffix == ".interrupted" and exc_type is None:
+            raise interrupts.Interrupted(signum or 2)  # swallowed below us: the caller must see it
         return False
+
+
+def signal_name(signum: int) -> str:
+    import signal
+
+    return signal.Signals(signum).name
+
+
+PARTIAL = re.compile(r"^\.(?P<name>.+)\.partial-(?P<pid>\d+)-(?P<tag>[0-9a-f]+)$")
+
+
+def pid_alive(pid: int) -> bool:
+    """A process with this pid exists (on this machine)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it exists, owned by someone else
+        return True
+    return True
+
+
+def partial_dirs(root: str | Path) -> list[tuple[Path, int, bool]]:
+    """Every hidden ``.<name>.partial-<pid>-<hex>`` directory under ``root``
+    (recursively), with its writer's pid and whether that process is alive."""
+    out = []
+    for path in sorted(Path(root).rglob(".*.partial-*")):
+        m = PARTIAL.match(path.name)
+        if m and path.is_dir() and not path.is_symlink():
+            pid = int(m["pid"])
+            out.append((path, pid, pid_alive(pid)))
+    return out
 
 
 def _git(args: list[str], cwd: Path) -> str | None:
