@@ -27,8 +27,14 @@ directory, this module treats every point as an independent job:
   exact JSON floats), so a chain cut short resumes from its last finished point
   and gives bit-for-bit the records of an uninterrupted run. Running the same
   command again computes only the missing points and those with status
-  ``failed`` or ``error``. (The optimizer's warm start is kept in memory only: a
-  resumed chain restarts it cold.)
+  ``failed`` or ``error``. The optimizer's warm start (primal point and IPOPT
+  multipliers, ``opt_warm``) is in the record too, so the optimizer's chain
+  resumes exactly as well.
+* **Interrupts** (experiments.interrupts). Ctrl-C or SIGTERM stops the driver
+  within a fraction of a second: queued chains are cancelled and the pool's
+  processes terminated (``_terminate``); the workers ignore SIGINT and die with
+  the driver (``interrupts.worker_init``). A point is stored only when it
+  finished without an interrupt, so points in flight are recomputed on resume.
 
 The sweep directory (default ``runs/<name>/sweep-<config hash[:12]>``, so that the
 same command finds it again) holds ``config.yaml``, ``provenance.json``,
@@ -50,6 +56,7 @@ import math
 import multiprocessing
 import os
 import random
+import signal
 import time
 import traceback
 from collections.abc import Callable, Iterable
@@ -60,6 +67,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from experiments import interrupts
 from experiments.config import ExperimentConfig, SweepSection, dump_yaml
 from experiments.pipeline import (
     _clean,
@@ -108,6 +116,8 @@ class ChainJob:
     ``period_doubling``: (lo, hi, step) [rad] of the period-doubling search, or None.
     ``store``: the sweep directory, where records are written as points finish
     (None: the driver writes them when the job returns, e.g. remote Dask workers).
+    ``driver_pid``: the sweep driver's pid; a worker process running the job sets
+    itself up to ignore SIGINT and die with it (None: no set-up).
     """
 
     index: int
@@ -118,6 +128,7 @@ class ChainJob:
     done: tuple[Record, ...]
     period_doubling: tuple[float, float, float] | None
     store: str | None
+    driver_pid: int | None = None
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -193,9 +204,12 @@ def compute_point(point: Point, stages: tuple[str, ...], warm: dict | None = Non
                 if not val.ok and status == "ok":
                     status, reason = "failed", f"validation: {val.reason}"
     except Exception as err:  # a point that raises is data; the sweep goes on
+        interrupts.check()  # ... but an interrupt that CasADi turned into an error is not
         status = "error"
         reason = f"{type(err).__name__}: {err}"
         metrics["error/traceback"] = traceback.format_exc(limit=6)
+    interrupts.check()  # an interrupted point is never stored, even if a library swallowed the signal
+    opt_out = sol if sol is not None and sol.success else opt_warm
     record = {
         "kind": "point", "name": point.name, "index": point.index, "chain": point.chain,
         "values": list(point.values), "status": status, "reason": reason,
@@ -203,7 +217,38 @@ def compute_point(point: Point, stages: tuple[str, ...], warm: dict | None = Non
         "wall_time_s": time.perf_counter() - t0, "seed": point.seed, "config_hash": point.config_hash,
         "warm": warm_out,
     }
-    return record, (sol if sol is not None and sol.success else opt_warm)
+    if "optimizer" in stages:
+        record["opt_warm"] = _opt_warm_record(opt_out)
+    return record, opt_out
+
+
+@dataclass(frozen=True)
+class StoredWarmStart:
+    """The part of a GaitSolution that ``optimize_gait(initial=...)`` reads, rebuilt
+    from a record: ``intervals``, ``options.transcription`` and ``warm`` (``x``,
+    ``lam_x``, ``lam_g``: 1-D arrays of the NLP's variables and constraints)."""
+
+    intervals: int
+    options: Any  # walker.spacetime.GaitOptions (only .transcription is read)
+    warm: dict[str, np.ndarray]
+
+
+def _opt_warm_record(sol) -> dict | None:
+    """The optimizer warm start handed to the next point, as exact JSON floats."""
+    if sol is None:
+        return None
+    return {"intervals": int(sol.intervals), "transcription": str(sol.options.transcription),
+            "warm": {k: [float(v) for v in np.asarray(a).ravel()] for k, a in sol.warm.items()}}
+
+
+def _opt_warm_of(rec: Record, point: Point, current):
+    """The optimizer warm start after a stored point (the chain's ``current`` one
+    if the record holds none)."""
+    stored = rec.get("opt_warm")
+    if stored is None:
+        return current
+    opts = dataclasses.replace(gait_options(point.config), transcription=stored["transcription"])
+    return StoredWarmStart(stored["intervals"], opts, {k: np.array(v, dtype=float) for k, v in stored["warm"].items()})
 
 
 def _flip_margin_of(metrics: dict) -> float:
@@ -268,6 +313,8 @@ def run_chain(job: ChainJob, on_record: Callable[[Record], None] | None = None) 
     where OpenBLAS's threads only spin (measured: 60% more CPU time, no speed-up),
     and with one process per core they steal the other workers' core.
     """
+    if job.driver_pid is not None and os.getpid() != job.driver_pid:
+        interrupts.worker_init(job.driver_pid)  # Dask workers (the local pool does it in its initializer)
     with threadpool_limits(limits=1):
         return _run_chain(job, on_record)
 
@@ -285,6 +332,8 @@ def _run_chain(job: ChainJob, on_record: Callable[[Record], None] | None) -> lis
             out.append(rec)
             if on_record is not None:
                 on_record(rec)
+        else:
+            opt_warm = _opt_warm_of(rec, point, opt_warm)
         warm = rec["warm"] or warm  # a failed point keeps the previous warm start
     if job.period_doubling is not None and (job.key not in done or done[job.key]["status"] != "ok"):
         t0 = time.perf_counter()
@@ -298,7 +347,9 @@ def _run_chain(job: ChainJob, on_record: Callable[[Record], None] | None) -> lis
                 metrics["passive/period_doubling_reason"] = why
             status, reason = "ok", ""
         except Exception as err:
+            interrupts.check()
             metrics, status, reason = {}, "error", f"{type(err).__name__}: {err}"
+        interrupts.check()
         rec = {"kind": "chain", "name": job.key, "chain": job.index, "status": status, "reason": reason,
                "metrics": metrics, "wall_time_s": time.perf_counter() - t0}
         if job.store is not None:
@@ -460,17 +511,38 @@ def _run_futures(futures: dict, wait_any, progress, store, wanted, collect, erro
 def _run_local(jobs, workers, progress, store, wanted, collect, errors) -> None:
     # fork: workers inherit the imported modules and CasADi functions (spawn costs ~2 s each).
     ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else None)
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        try:
-            futures = {pool.submit(run_chain, job): job.index for job in jobs}
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=interrupts.worker_init,
+                                  initargs=(os.getpid(),))
+    try:
+        futures = {pool.submit(run_chain, job): job.index for job in jobs}
 
-            def wait_any(pending):
-                return cf.wait(pending, timeout=0.5, return_when=cf.FIRST_COMPLETED)
+        def wait_any(pending):
+            return cf.wait(pending, timeout=0.5, return_when=cf.FIRST_COMPLETED)
 
-            _run_futures(futures, wait_any, progress, store, wanted, collect, errors)
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+        _run_futures(futures, wait_any, progress, store, wanted, collect, errors)
+    except BaseException:  # Ctrl-C, SIGTERM or a driver error: stop now, not after the running chains
+        interrupts.stop_repeating()
+        _terminate(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+@interrupts.protected
+def _terminate(pool: cf.ProcessPoolExecutor, grace_s: float = 1.0) -> None:
+    """Cancel the queued chains and end the pool's processes: SIGTERM, then SIGKILL
+    after ``grace_s`` [s]. (``ProcessPoolExecutor.terminate_workers`` is Python
+    3.14+; ``_processes`` is the pid -> Process map it uses.)"""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    deadline = time.monotonic() + grace_s
+    for proc in procs:
+        proc.join(max(0.0, deadline - time.monotonic()))
+        if proc.is_alive():
+            proc.kill()
+            proc.join(1.0)
 
 
 def _run_dask(jobs, workers, scheduler, progress, store, wanted, collect, errors) -> None:
@@ -479,6 +551,7 @@ def _run_dask(jobs, workers, scheduler, progress, store, wanted, collect, errors
     except ImportError as err:  # pragma: no cover - depends on the install
         raise RuntimeError("the dask backend needs dask.distributed: pip install -e .[distributed]") from err
     with contextlib.ExitStack() as stack:
+        cluster = None
         if scheduler:
             client = stack.enter_context(Client(scheduler))
         else:
@@ -487,6 +560,7 @@ def _run_dask(jobs, workers, scheduler, progress, store, wanted, collect, errors
             client = stack.enter_context(Client(cluster))
         futures = {client.submit(run_chain, job, key=f"{job.key}-{os.getpid()}-{time.time_ns()}", pure=False):
                    job.index for job in jobs}
+        stack.callback(_cancel_dask, client, list(futures))  # runs first on the way out, also on Ctrl-C
 
         def wait_any(pending):
             try:
@@ -495,7 +569,33 @@ def _run_dask(jobs, workers, scheduler, progress, store, wanted, collect, errors
                 return set(), pending
             return set(res.done), set(res.not_done)
 
-        _run_futures(futures, wait_any, progress, store, wanted, collect, errors)
+        try:
+            _run_futures(futures, wait_any, progress, store, wanted, collect, errors)
+        except BaseException:
+            interrupts.stop_repeating()  # the cluster's close below must not be interrupted
+            if cluster is not None:  # else the nanny waits 4 s for a busy worker before it kills it
+                _kill_local_workers(cluster)
+            raise
+
+
+@interrupts.protected
+def _kill_local_workers(cluster) -> None:
+    """SIGKILL the worker processes of our own LocalCluster (they hold nothing
+    unsaved: records are written atomically)."""
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        with contextlib.suppress(Exception):
+            nanny.close_gracefully(reason="sweep interrupted")  # Nanny's "do not restart the worker"
+        pid = getattr(nanny, "pid", None)
+        if pid:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+
+
+@interrupts.protected
+def _cancel_dask(client, futures: list) -> None:
+    """Cancel the chains still queued or running (a no-op for finished ones)."""
+    with contextlib.suppress(Exception):
+        client.cancel(futures, force=True)
 
 
 # ----------------------------------------------------------------------------- driver
@@ -533,7 +633,7 @@ def run_sweep(cfg: ExperimentConfig, out_dir: str | Path | None = None, *, backe
         done += (records[key],) if key in records and not pd_todo else ()
         remote = backend == "dask" and scheduler
         jobs.append(ChainJob(c, key, pl.keys, cfg.sweep.stages, chain, done, pl.period_doubling,
-                             None if remote else str(out)))
+                             None if remote else str(out), driver_pid=os.getpid()))
     reused = len(pl.points) - len(wanted)
     errors: list[str] = []
     bar = _Progress(len(wanted), progress)
@@ -547,13 +647,16 @@ def run_sweep(cfg: ExperimentConfig, out_dir: str | Path | None = None, *, backe
             bar.record(rec)
 
     try:
-        if backend == "serial":
-            _run_serial(jobs, bar, collect)
-        elif backend == "local":
-            _run_local(jobs, workers or os.cpu_count() or 1, bar, out, wanted, collect, errors)
-        else:
-            _run_dask(jobs, workers or os.cpu_count() or 1, scheduler, bar, out, wanted, collect, errors)
+        with interrupts.handling():
+            if backend == "serial":
+                _run_serial(jobs, bar, collect)
+            elif backend == "local":
+                _run_local(jobs, workers or os.cpu_count() or 1, bar, out, wanted, collect, errors)
+            else:
+                _run_dask(jobs, workers or os.cpu_count() or 1, scheduler, bar, out, wanted, collect, errors)
+            interrupts.check()
     finally:
+        interrupts.stop_repeating()
         bar.close()
     records = load_records(out)  # what is on disk is the truth (workers wrote as they went)
     table = build_table(pl, records)
