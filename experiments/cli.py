@@ -302,6 +302,10 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return _interrupted(args.command)
+    except Exception:
+        if interrupts.received() is not None:  # an interrupt that a library turned into an error
+            return _interrupted(args.command)
+        raise
 
 
 @interrupts.protected

@@ -24,6 +24,7 @@ import platform
 import re
 import secrets
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -122,14 +123,14 @@ class AtomicRunDir:
             shutil.rmtree(self.tmp, ignore_errors=True)
         if suffix == "":
             interrupts.commit()  # the run is finished and named: a later signal does not undo it
-        elif suffix == ".interrupted" and exc_type is None:
-            raise interrupts.Interrupted(signum or 2)  # swallowed below us: the caller must see it
+        elif suffix == ".interrupted" and not (exc_type is not None and issubclass(exc_type, KeyboardInterrupt)):
+            # Swallowed below us, or turned into an error (CasADi's CV_RHSFUNC_FAIL):
+            # the caller must see the interrupt, not a result or a crash.
+            raise interrupts.Interrupted(signum or signal.SIGINT) from exc
         return False
 
 
 def signal_name(signum: int) -> str:
-    import signal
-
     return signal.Signals(signum).name
 
 

@@ -62,15 +62,19 @@ def _run_with_signal(tmp_path: Path, config: str, at: str, extra: list[str]) -> 
 # inside the library call: the passive Newton search (CVODES), IPOPT (after its
 # problem is built), the validation's integration, a MuJoCo replay, figure and
 # recording writing, metrics.json, and the final rename.
+PASSIVE_ONLY = ["--set", "passive.simulate_steps=0", "--set", "optimizer.enabled=false", "--set", "mujoco.modes=[]"]
+NO_MUJOCO = ["--set", "mujoco.modes=[]"]
 POINTS = [
-    ("passive_downhill.yaml", "passive@0.3", NO_OUTPUTS),
-    ("uphill.yaml", "optimizer@0.4:SIGTERM", NO_OUTPUTS),
-    ("passive_downhill.yaml", "validation@0.05", NO_OUTPUTS),
-    ("passive_downhill.yaml", "mujoco/passive@0.1:SIGTERM", NO_OUTPUTS),
-    ("uphill.yaml", "write/figures@0.2", ["--set", "outputs.recording=false"]),
-    ("uphill.yaml", "write/recording@0.1", ["--set", "outputs.figures=false"]),
-    ("uphill.yaml", "write/metrics", NO_OUTPUTS),
-    ("uphill.yaml", "rename:SIGTERM", NO_OUTPUTS),
+    ("passive_downhill.yaml", "passive@0.3", [*NO_OUTPUTS, *PASSIVE_ONLY]),
+    ("uphill.yaml", "optimizer@0.4:SIGTERM", [*NO_OUTPUTS, *NO_MUJOCO]),
+    ("uphill.yaml", "validation@0.05", [*NO_OUTPUTS, *NO_MUJOCO]),
+    ("passive_downhill.yaml", "mujoco/passive@0.1:SIGTERM",
+     [*NO_OUTPUTS, "--set", "passive.simulate_steps=0", "--set", "optimizer.enabled=false",
+      "--set", "mujoco.modes=[passive]", "--set", "mujoco.steps=20"]),
+    ("passive_downhill.yaml", "write/figures@0.2", ["--set", "outputs.recording=false", *PASSIVE_ONLY]),
+    ("passive_downhill.yaml", "write/recording@0.1", ["--set", "outputs.figures=false", *PASSIVE_ONLY]),
+    ("passive_downhill.yaml", "write/metrics", [*NO_OUTPUTS, *PASSIVE_ONLY]),
+    ("passive_downhill.yaml", "rename:SIGTERM", [*NO_OUTPUTS, *PASSIVE_ONLY]),
 ]
 
 
@@ -218,9 +222,16 @@ def _start_sweep(tmp_path: Path, spec: dict, backend: str,
     return proc, out, _descendants(proc.pid)
 
 
+@pytest.fixture(scope="module")
+def chain_reference(tmp_path_factory) -> list[dict]:
+    """The table of the uninterrupted chain sweep."""
+    return sweeps.run_sweep(from_dict(SWEEP), tmp_path_factory.mktemp("ref") / "s", backend="serial",
+                            write_outputs=False).table
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(("backend", "sig"), [("local", signal.SIGINT), ("serial", signal.SIGTERM)])
-def test_interrupted_sweep_stops_and_resumes_bit_for_bit(tmp_path, backend, sig):
+def test_interrupted_sweep_stops_and_resumes_bit_for_bit(tmp_path, chain_reference, backend, sig):
     proc, out, workers = _start_sweep(tmp_path, SWEEP, backend, min_records=2)
     t0 = time.monotonic()
     os.killpg(proc.pid, sig)  # the whole group, as a terminal's Ctrl-C
@@ -236,9 +247,8 @@ def test_interrupted_sweep_stops_and_resumes_bit_for_bit(tmp_path, backend, sig)
     cfg = load(tmp_path / "chain6.yaml")
     resumed = sweeps.run_sweep(cfg, out, backend="serial", write_outputs=False)
     assert resumed.complete and resumed.computed == 6 - kept
-    reference = sweeps.run_sweep(cfg, tmp_path / "reference", backend="serial", write_outputs=False)
     # Bit for bit, warm starts and iteration counts included (only timings differ).
-    assert sweeps.equal_ignoring_timings(reference.table, resumed.table) == []
+    assert sweeps.equal_ignoring_timings(chain_reference, resumed.table) == []
     assert all(r["status"] == "ok" for r in resumed.table)
     assert sum(bool(r.get("passive/warm_started")) for r in resumed.table) == 5
 
