@@ -11,7 +11,7 @@ renamed when it ends:
 The rename never replaces an existing directory (``os.rename`` onto a non-empty
 directory fails on POSIX; a suffix ``-2``, ``-3``, ... is added instead), so a run
 never overwrites another one. A process killed outright leaves only the hidden
-``.partial`` directory, which no tool reads as a run; ``stale_partials`` finds
+``.partial`` directory, which no tool reads as a run; ``partial_dirs`` finds
 those whose writer is gone (``python -m experiments clean``).
 """
 
