@@ -142,7 +142,8 @@ def commit() -> None:
 @protected  # its set-up and its restoring finally block run uninterrupted
 def handling() -> Iterator[None]:
     """Install the SIGINT / SIGTERM handlers for the block (main thread only;
-    re-entrant; elsewhere a no-op). The previous handlers and state are restored."""
+    re-entrant; elsewhere a no-op). The previous handlers and state are restored.
+    A SIGINT that the process inherited as ignored stays ignored."""
     global _depth, _received, _committed
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -150,6 +151,8 @@ def handling() -> Iterator[None]:
     if _depth == 0:
         _received, _committed = None, False
         for sig in (*HANDLED, signal.SIGALRM):
+            if sig == signal.SIGINT and signal.getsignal(sig) == signal.SIG_IGN:
+                continue  # ignored by the parent (a background job, `cmd &`): keep ignoring it, as Python does
             _previous[sig] = signal.signal(sig, _on_signal)
     _depth += 1
     try:

@@ -42,6 +42,12 @@ TINY = ["--set", "optimizer.intervals=10", "--set", "mujoco.steps=2"]
 NO_OUTPUTS = ["--set", "outputs.figures=false", "--set", "outputs.recording=false"]
 
 
+def _default_sigint() -> None:
+    """In the child: SIGINT as in a terminal's foreground job, even when pytest runs
+    in the background (which ignores SIGINT, and the child would inherit that)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _run_with_signal(tmp_path: Path, config: str, at: str, extra: list[str]) -> tuple[int, float, list[str], str]:
     """`python -m experiments run` that signals itself at ``at`` (checkpoint spec);
     returns the exit code, the seconds from the signal to the exit, the entries
@@ -50,7 +56,8 @@ def _run_with_signal(tmp_path: Path, config: str, at: str, extra: list[str]) -> 
     env = dict(os.environ, **{interrupts.TEST_HOOK_ENV: at})
     cmd = [sys.executable, "-m", "experiments", "run", str(REPO / "configs" / config), "--out", str(root / "r"),
            "-q", *TINY, *extra]
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
     _, err = proc.communicate(timeout=300)
     t_exit = time.time()
     sent = re.search(r"test-signal \S+ ([0-9.]+)", err)
@@ -99,10 +106,11 @@ def test_signal_inside_a_run_directory_is_never_lost(tmp_path):
 
     @interrupts.protected
     def swallowing_library():
-        os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), signal.SIGTERM)
         time.sleep(0.01)  # the handler runs here, in protected code: no raise
         return "a result that must not count"
 
+    before = signal.getsignal(signal.SIGTERM)
     with interrupts.handling():
         with pytest.raises(interrupts.Interrupted), AtomicRunDir(tmp_path / "a"):
             os.kill(os.getpid(), signal.SIGTERM)
@@ -112,7 +120,7 @@ def test_signal_inside_a_run_directory_is_never_lost(tmp_path):
         assert swallowing_library() == "a result that must not count"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.interrupted", "b.interrupted"]
     assert (tmp_path / "a.interrupted" / "interrupted.txt").read_text() == "SIGTERM\n"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+    assert signal.getsignal(signal.SIGTERM) is before  # handlers restored
 
 
 def test_ipopt_and_cvodes_stop_at_the_signal():
@@ -149,7 +157,7 @@ def test_ipopt_and_cvodes_stop_at_the_signal():
         def fire(sent=sent):
             time.sleep(0.3)
             sent.append(time.perf_counter())
-            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGTERM)  # SIGINT may be inherited as ignored (pytest in background)
 
         with interrupts.handling():
             threading.Thread(target=fire, daemon=True).start()
@@ -212,7 +220,7 @@ def _start_sweep(tmp_path: Path, spec: dict, backend: str,
     out = tmp_path / f"sweep-{backend}"
     proc = subprocess.Popen([sys.executable, "-m", "experiments", "sweep", str(cfg_path), "--backend", backend,
                              "--workers", "2", "--out", str(out), "-q"], cwd=REPO, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
         if (out / "points").is_dir() and len(list((out / "points").glob("*.json"))) >= min_records:
@@ -291,7 +299,7 @@ def test_interrupted_point_is_not_stored(tmp_path, monkeypatch):
     def swallowing(*args, **kwargs):
         if not hasattr(swallowing, "sent"):
             swallowing.sent = True
-            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGTERM)
             time.sleep(0.01)
         return real(*args, **kwargs)
 
