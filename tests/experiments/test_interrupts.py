@@ -72,8 +72,11 @@ def _run_with_signal(tmp_path: Path, config: str, at: str, extra: list[str]) -> 
 PASSIVE_ONLY = ["--set", "passive.simulate_steps=0", "--set", "optimizer.enabled=false", "--set", "mujoco.modes=[]"]
 NO_MUJOCO = ["--set", "mujoco.modes=[]"]
 POINTS = [
-    ("passive_downhill.yaml", "passive@0.3", [*NO_OUTPUTS, *PASSIVE_ONLY]),
-    ("uphill.yaml", "optimizer@0.4:SIGTERM", [*NO_OUTPUTS, *NO_MUJOCO]),
+    # The Newton search comes first; the 100-step simulation after it keeps the stage
+    # going (about 2.5 s) should the search end before the signal on a fast machine.
+    ("passive_downhill.yaml", "passive@0.05",
+     [*NO_OUTPUTS, "--set", "optimizer.enabled=false", "--set", "mujoco.modes=[]"]),
+    ("uphill.yaml", "optimizer@0.2:SIGTERM", [*NO_OUTPUTS, *NO_MUJOCO]),
     ("uphill.yaml", "validation@0.05", [*NO_OUTPUTS, *NO_MUJOCO]),
     ("passive_downhill.yaml", "mujoco/passive@0.1:SIGTERM",
      [*NO_OUTPUTS, "--set", "passive.simulate_steps=0", "--set", "optimizer.enabled=false",
