@@ -40,7 +40,8 @@ def test_wrong_type_gives_key_expected_and_received():
 @pytest.mark.parametrize(
     ("data", "expected"),
     [
-        ({"walker": {"hip_mass": -1.0}}, "walker.hip_mass: expected a number in [1e-06, 1e+06] [kg], received -1.0 (float)"),
+        ({"walker": {"hip_mass": -1.0}},
+         "walker.hip_mass: expected a number in [1e-06, 1e+06] [kg], received -1.0 (float)"),
         ({"slope_deg": 90}, "slope_deg: expected a number in (-45, 45) [deg], received 90.0 (float)"),
         ({"optimizer": {"intervals": 0}}, "optimizer.intervals: expected an integer in [4, 2000] [intervals]"),
         ({"walker": {"mass_distribution": 1.5}}, "walker.mass_distribution: expected a number in (0, 1]"),

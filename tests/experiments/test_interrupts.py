@@ -152,7 +152,7 @@ def test_ipopt_and_cvodes_stop_at_the_signal():
     calls = {
         "ipopt": lambda: solver(x0=[-1.2] * n),
         "cvodes": lambda: oscillator(x0=[1.0, 0.0]),
-        "walker simulate": lambda: simulate_walker(params, slope, fixed_point, 100000),
+        "walker simulate": lambda: simulate_walker(params, slope, fixed_point, 10000),  # the maximum n_steps: ~15 s
     }
     for name, call in calls.items():
         sent: list[float] = []
