@@ -19,6 +19,14 @@ handled in three layers:
    interrupted stage is never recorded as failed, and an interrupted point never
    stored.
 
+4. **A watchdog.** A few C calls check no signals at all (CasADi building an IPOPT
+   solver: up to 1.5 s at 40 intervals under load), so the Python handler cannot
+   run until they return. The C-level handler still writes the signal number to
+   the wakeup fd (``signal.set_wakeup_fd``); a watchdog thread reads it and, if the
+   run has not ended ``DEADLINE_S`` later, renames the run's partial directory to
+   ``.interrupted`` itself (``on_deadline``) and exits with 130. (CasADi releases the
+   GIL while it builds, so the thread runs; measured here.)
+
 Code that must finish once the interrupt is being handled (renaming the run
 directory to ``.interrupted``) is marked ``@protected``: no signal raises inside
 it. A second signal exits at once (exit code 130), leaving the hidden
@@ -50,6 +58,9 @@ EXIT_INTERRUPTED = 130
 # signals at least once per iteration / right-hand side evaluation (each well under
 # a millisecond here), so 50 ms bounds the extra latency a swallowed raise adds.
 REPEAT_S = 0.05
+# [s] after a signal, the watchdog ends the run itself if the main thread has not:
+# with the exit's own ~0.1 s this keeps every interrupt under the promised 2 s.
+DEADLINE_S = 1.5
 TEST_HOOK_ENV = "SPACETIME_GAIT_TEST_SIGNAL_AT"
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 
@@ -69,6 +80,58 @@ _committed = False  # the run's result is final: later signals no longer interru
 _depth = 0  # nesting of handling()
 _previous: dict[int, object] = {}
 _protected: set[types.CodeType] = set()
+
+
+_deadline_actions: list[Callable[[int], None]] = []  # run by the watchdog before its forced exit
+_watchdog_lock = threading.Lock()  # held by a rename, so that the watchdog never races one
+_wakeup: tuple[int, int] | None = None  # (read, write) ends of the wakeup pipe, once made
+
+
+def on_deadline(action: Callable[[int], None]) -> Callable[[], None]:
+    """Register ``action(signum)`` for the watchdog's forced exit (rename a partial
+    run directory); returns the function that unregisters it."""
+    _deadline_actions.append(action)
+    return lambda: _deadline_actions.remove(action) if action in _deadline_actions else None
+
+
+def renaming() -> threading.Lock:
+    """The lock a rename of a run directory holds (the watchdog waits for it)."""
+    return _watchdog_lock
+
+
+def _watchdog(read_fd: int) -> None:
+    while True:
+        try:
+            data = os.read(read_fd, 64)
+        except OSError:
+            return
+        if not any(b in (int(signal.SIGINT), int(signal.SIGTERM)) for b in data):
+            continue  # SIGALRM of the repeated raise
+        signum = next(b for b in data if b in (int(signal.SIGINT), int(signal.SIGTERM)))
+        end = time.monotonic() + DEADLINE_S
+        while time.monotonic() < end:
+            time.sleep(0.02)
+            if _depth == 0 or _committed:
+                break  # the run ended (or finished before the signal): nothing to force
+        else:
+            with _watchdog_lock:
+                if _committed:
+                    continue
+                for action in list(_deadline_actions):
+                    with contextlib.suppress(Exception):
+                        action(signum)
+                os.write(2, b"interrupted: a library call did not return in time; exiting\n")
+                os._exit(EXIT_INTERRUPTED)
+
+
+def _start_watchdog() -> None:
+    global _wakeup
+    if _wakeup is None:
+        r, w = os.pipe()
+        os.set_blocking(w, False)
+        _wakeup = (r, w)
+        threading.Thread(target=_watchdog, args=(r,), name="interrupt-watchdog", daemon=True).start()
+    signal.set_wakeup_fd(_wakeup[1], warn_on_full_buffer=False)
 
 
 def protected(fn: F) -> F:
@@ -154,6 +217,7 @@ def handling() -> Iterator[None]:
             if sig == signal.SIGINT and signal.getsignal(sig) == signal.SIG_IGN:
                 continue  # ignored by the parent (a background job, `cmd &`): keep ignoring it, as Python does
             _previous[sig] = signal.signal(sig, _on_signal)
+        _start_watchdog()
     _depth += 1
     try:
         yield
@@ -161,6 +225,7 @@ def handling() -> Iterator[None]:
         _depth -= 1
         if _depth == 0:
             stop_repeating()
+            signal.set_wakeup_fd(-1)
             for sig, old in _previous.items():
                 signal.signal(sig, old)  # type: ignore[arg-type]
             _previous.clear()

@@ -135,7 +135,15 @@ class AtomicRunDir:
         tag = f"{os.getpid()}-{secrets.token_hex(3)}"
         self.tmp = self.final.parent / f".{self.final.name}.partial-{tag}"
         self.tmp.mkdir()
+        self._forget = interrupts.on_deadline(self._force_interrupted)
         return self.tmp
+
+    def _force_interrupted(self, signum: int) -> None:
+        """The watchdog's forced exit (experiments.interrupts): name the run
+        ``.interrupted`` before the process ends."""
+        if self.tmp is not None and self.tmp.is_dir():
+            (self.tmp / "interrupted.txt").write_text(f"{signal_name(signum)}\n")
+            os.rename(self.tmp, _free_name(self.final.with_name(self.final.name + ".interrupted")))
 
     def mark_failed(self, reason: str) -> None:
         self.failed_reason = reason
@@ -158,19 +166,21 @@ class AtomicRunDir:
             (self.tmp / "error.txt").write_text(str(reason) + "\n")
         else:
             suffix = ""
-        for _ in range(100):
-            target = _free_name(self.final.with_name(self.final.name + suffix))
-            try:
-                os.rename(self.tmp, target)
-            except OSError:
-                continue  # another process took the name between the check and the rename
-            self.path = target
-            break
-        else:  # pragma: no cover - pathological
-            shutil.rmtree(self.tmp, ignore_errors=True)
-        if suffix == "":
-            interrupts.commit()  # the run is finished and named: a later signal does not undo it
-        elif suffix == ".interrupted" and not (exc_type is not None and issubclass(exc_type, KeyboardInterrupt)):
+        with interrupts.renaming():  # the interrupt watchdog never renames at the same time
+            self._forget()
+            for _ in range(100):
+                target = _free_name(self.final.with_name(self.final.name + suffix))
+                try:
+                    os.rename(self.tmp, target)
+                except OSError:
+                    continue  # another process took the name between the check and the rename
+                self.path = target
+                break
+            else:  # pragma: no cover - pathological
+                shutil.rmtree(self.tmp, ignore_errors=True)
+            if suffix == "":
+                interrupts.commit()  # the run is finished and named: a later signal does not undo it
+        if suffix == ".interrupted" and not (exc_type is not None and issubclass(exc_type, KeyboardInterrupt)):
             # Swallowed below us, or turned into an error (CasADi's CV_RHSFUNC_FAIL):
             # the caller must see the interrupt, not a result or a crash.
             raise interrupts.Interrupted(signum or signal.SIGINT) from exc

@@ -359,3 +359,46 @@ def test_metrics_of_an_interrupted_run_are_not_written_as_ok(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["r.interrupted"]
     metrics = tmp_path / "r.interrupted" / "metrics.json"
     assert not metrics.exists() or json.loads(metrics.read_text()).get("run/status") != "ok"
+
+
+_BUILD_CHILD = """
+import os, signal, sys, threading, time
+import casadi as ca
+from experiments import interrupts
+from experiments.rundir import AtomicRunDir
+
+signal.signal(signal.SIGINT, signal.SIG_DFL)
+n = 10000  # an NLP whose solver build alone takes about 4 s (2.7 s at 6000, quiet machine), with no signal check inside it
+x = ca.SX.sym("x", n)
+f = ca.sum1(100 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2)
+g = ca.vertcat(*[ca.sin(x[i]) * x[i + 1] * x[(i * 7) % n] for i in range(n - 1)])
+
+def fire():
+    time.sleep(0.3)
+    sys.stderr.write(f"test-signal build {time.time():.6f}\\n"); sys.stderr.flush()
+    os.kill(os.getpid(), signal.SIGINT)
+
+with interrupts.handling(), AtomicRunDir(sys.argv[1]) as tmp:
+    threading.Thread(target=fire, daemon=True).start()
+    t0 = time.perf_counter()
+    ca.nlpsol("S", "ipopt", {"x": x, "f": f, "g": g}, {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"})
+    sys.stderr.write(f"build finished after {time.perf_counter() - t0:.2f} s\\n")
+"""
+
+
+@pytest.mark.slow
+def test_a_signal_inside_a_c_call_that_checks_none_still_ends_the_run_in_time(tmp_path):
+    """CasADi's solver build checks no signals; the watchdog (interrupts.DEADLINE_S)
+    renames the run .interrupted and exits 130 within the bound anyway."""
+    out = tmp_path / "r"
+    proc = subprocess.Popen([sys.executable, "-c", _BUILD_CHILD, str(out)], cwd=REPO, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    _, err = proc.communicate(timeout=120)
+    t_exit = time.time()
+    sent = re.search(r"test-signal build (\d+\.\d+)", err)
+    assert sent, err
+    assert "build finished" not in err, "the build was quicker than the signal: make the NLP larger"
+    assert proc.returncode == interrupts.EXIT_INTERRUPTED, err
+    assert t_exit - float(sent.group(1)) < BOUND_S
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.interrupted"]
+    assert (tmp_path / "r.interrupted" / "interrupted.txt").read_text().strip() == "SIGINT"
