@@ -368,7 +368,7 @@ from experiments import interrupts
 from experiments.rundir import AtomicRunDir
 
 signal.signal(signal.SIGINT, signal.SIG_DFL)
-n = 10000  # an NLP whose solver build alone takes about 4 s (2.7 s at 6000, quiet machine), with no signal check inside it
+n = 10000  # the solver build alone takes about 4 s (2.7 s at 6000, quiet), with no signal check in it
 x = ca.SX.sym("x", n)
 f = ca.sum1(100 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2)
 g = ca.vertcat(*[ca.sin(x[i]) * x[i + 1] * x[(i * 7) % n] for i in range(n - 1)])
