@@ -18,5 +18,4 @@ validation:
   multipliers: true
 mujoco:
   modes: [tracking]
-  steps: 10
-  require_walking: [tracking]
+  steps: 50

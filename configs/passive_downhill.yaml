@@ -19,5 +19,4 @@ validation:
   multipliers: true
 mujoco:
   modes: [passive, tracking]
-  steps: 10
-  require_walking: [passive, tracking]
+  steps: 50

@@ -14,4 +14,4 @@ validation:
   multipliers: true
 mujoco:
   modes: [tracking]
-  steps: 10
+  steps: 50

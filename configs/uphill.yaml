@@ -14,5 +14,4 @@ validation:
   multipliers: true
 mujoco:
   modes: [open_loop, tracking]
-  steps: 10
-  require_walking: [tracking]
+  steps: 50

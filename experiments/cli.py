@@ -1,7 +1,8 @@
 """Command line: ``python -m experiments run|list|check|baseline|keys``.
 
-Exit codes: 0 ok; 1 a run that failed (solver failure, rejected validation, a fall
-where walking was required) or a check with metrics out of tolerance; 2 bad input
+Exit codes: 0 ok; 1 a run that failed (an enabled stage failed and the config's
+``expect`` did not declare it, or a declared failure did not happen) or a check with
+metrics out of tolerance; 2 bad input
 (missing or invalid config, unknown key, wrong type, out-of-range value, bad
 --set, missing run directory or baseline).
 """
@@ -11,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -27,14 +29,16 @@ BASELINE_DIR = REPO / "tests" / "baselines"
 EPILOG = """\
 exit codes:
   0  ok
-  1  the run failed (optimizer failure, rejected validation, a fall in a mode of
-     mujoco.require_walking), or `check` found metrics out of tolerance
+  1  the run failed: an enabled stage failed (optimizer, validation, a MuJoCo replay
+     that fell before mujoco.steps, ...) and the config's `expect` does not declare
+     it, or a declared failure did not happen; or `check` found metrics out of tolerance
   2  bad input: missing or invalid config, unknown key, wrong type, out-of-range
      value, bad --set, missing run directory or baseline
 
 examples:
   python -m experiments run configs/uphill.yaml
   python -m experiments run configs/passive_downhill.yaml --set slope_deg=4.0 --out runs/p4
+  python -m experiments run configs/uphill.yaml -q        # prints only the run directory
   python -m experiments list
   python -m experiments check runs/uphill/20261215-143012
   python -m experiments baseline runs/uphill/20261215-143012      # writes tests/baselines/uphill.json
@@ -46,6 +50,17 @@ class BadInputError(Exception):
     """Bad command-line input (exit code 2)."""
 
 
+class _SubParser(argparse.ArgumentParser):
+    """A subcommand's parser: it takes -v/--verbose after the command too, counted in
+    ``verbose_after`` (a subparser's namespace overwrites the parent's values), which
+    main adds to the count before the command."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.add_argument("-v", "--verbose", dest="verbose_after", action="count", default=0,
+                          help="more logging (-v info, -vv debug), before or after the command")
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="python -m experiments",
@@ -55,7 +70,7 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ap.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-v info, -vv debug)")
-    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_SubParser)
 
     r = sub.add_parser("run", help="run an experiment config", formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Run CONFIG and write runs/<config name>/<timestamp>/ (or --out DIR). The run "
@@ -67,7 +82,8 @@ def _parser() -> argparse.ArgumentParser:
                    "e.g. --set optimizer.intervals=20 --set mujoco.modes=[tracking]")
     r.add_argument("--out", metavar="DIR", help="run directory (must not exist); default runs/<name>/<timestamp>")
     r.add_argument("--runs-root", default="runs", metavar="DIR", help="root of default run directories (runs)")
-    r.add_argument("-q", "--quiet", action="store_true", help="no progress bars and no summary")
+    r.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress bars and no summary: print only the run directory (for scripts)")
 
     s = sub.add_parser("sweep", help="run a config's sweep as resumable parallel jobs (experiments/sweeps.py)",
                        description="Compute every point of CONFIG's sweep section as an independent job and write "
@@ -111,14 +127,16 @@ def _describe(path: Path) -> tuple[str, str]:
 
 
 def cmd_list() -> int:
-    paths = sorted(CONFIG_DIR.glob("*.yaml"))
+    """Every config under configs/ (configs/paper/ included), by path below configs/."""
+    paths = sorted(CONFIG_DIR.rglob("*.yaml"), key=lambda p: (len(p.relative_to(CONFIG_DIR).parts), p))
     if not paths:
         print(f"no configs in {CONFIG_DIR}")
         return EXIT_OK
-    width = max(len(p.name) for p in paths)
-    for p in paths:
+    names = [p.relative_to(CONFIG_DIR).as_posix() for p in paths]
+    width = max(len(n) for n in names)
+    for name, p in zip(names, paths):
         _, desc = _describe(p)
-        print(f"{p.name.ljust(width)}  {desc}")
+        print(f"{name.ljust(width)}  {desc}")
     return EXIT_OK
 
 
@@ -161,19 +179,50 @@ def cmd_run(args) -> int:
         argv += ["--set", o]
     metrics = pipeline.run(cfg, out, progress=not args.quiet and sys.stderr.isatty(), argv=argv)
     status = metrics.get("run/status")
-    if not args.quiet:
-        print(f"{cfg.name}: {status} in {metrics.get('run/wall_time_s', 0.0):.1f} s -> {metrics['run/dir']}")
-        for key in ("passive/step_period_s", "passive/max_multiplier", "passive/stride/exists",
-                    "passive/stride/lost_discrepancy_lo", "opt/status", "opt/step_period_s", "opt/step_length_m",
-                    "opt/stride/step_length_symmetry_index", "opt/stride/step_period_symmetry_index", "validate/ok",
-                    "mujoco/tracking/steps_completed", "mujoco/tracking/rms_error_deg"):
-            if key in metrics:
-                v = metrics[key]
-                print(f"  {key} = {v:.6g}" if isinstance(v, float) else f"  {key} = {v}")
+    if args.quiet:
+        print(metrics["run/dir"])  # the one line a script needs
+    else:
+        print(f"{cfg.name}: {pipeline.verdict(metrics)} in {metrics.get('run/wall_time_s', 0.0):.1f} s "
+              f"-> {metrics['run/dir']}")
+        for line in summary_lines(metrics):
+            print(f"  {line}")
     if status != "ok":
         print(f"run failed: {metrics.get('run/reason', '')}", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK
+
+
+SUMMARY_KEYS = ("passive/step_period_s", "passive/max_multiplier", "passive/stride/exists",
+                "passive/stride/lost_discrepancy_lo", "passive/sim/status", "opt/status", "opt/step_period_s",
+                "opt/step_length_m", "opt/stride/step_length_symmetry_index", "opt/stride/step_period_symmetry_index",
+                "validate/ok")
+MODES = ("passive", "open_loop", "tracking")
+
+
+def summary_lines(metrics: dict) -> list[str]:
+    """``key = value`` lines of the run summary: the main results, the validation
+    verdict whenever validation ran (stable or not and max |multiplier|, or why it
+    is unknown), and each MuJoCo replay's steps."""
+
+    def fmt(key: str) -> str:
+        v = metrics[key]
+        return f"{key} = {v:.6g}" if isinstance(v, float) else f"{key} = {v}"
+
+    lines = [fmt(k) for k in SUMMARY_KEYS if k in metrics]
+    if "run/stage/validation" in metrics:
+        prefix = "validate/stride" if "validate/stride/impact_link" in metrics else "validate"
+        if f"{prefix}/stable" in metrics:
+            lines += [fmt(f"{prefix}/stable"), fmt(f"{prefix}/max_multiplier")]
+        else:
+            skipped = metrics["run/stage/validation"] == "skipped"
+            why = metrics.get("validate/stride/multipliers_reason") or (
+                "validation skipped" if skipped else "validation.multipliers: false")
+            lines.append(f"{prefix}/stable = unknown ({why})")
+    for mode in MODES:
+        for key in (f"mujoco/{mode}/steps_completed", f"mujoco/{mode}/rms_error_deg"):
+            if key in metrics:
+                lines.append(fmt(key))
+    return lines
 
 
 def cmd_sweep(args) -> int:
@@ -251,11 +300,15 @@ def main(argv: list[str] | None = None) -> int:
         args = ap.parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
         return int(exc.code or 0)
-    level = logging.WARNING - 10 * min(args.verbose, 2)
+    verbose = args.verbose + getattr(args, "verbose_after", 0)
+    level = logging.WARNING - 10 * min(verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
-    if args.verbose < 2:
-        for noisy in ("matplotlib", "PIL"):
-            logging.getLogger(noisy).setLevel(logging.WARNING)
+    # -vv is this project's debug output: matplotlib's font search and PIL stay quiet.
+    for noisy in ("matplotlib", "PIL"):
+        logging.getLogger(noisy).setLevel(logging.WARNING)
+    # dask.distributed sets its loggers from this config when it is imported (here and
+    # in its workers, which inherit the environment): INFO only with -v.
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "info" if verbose else "warning")
     try:
         if args.command == "run":
             return cmd_run(args)

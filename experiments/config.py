@@ -124,9 +124,6 @@ class PassiveSection:
         "deg, deg, deg/s, deg/s",
     )
     require_stable: bool = _key(False, "an unstable passive cycle (max |multiplier| >= 1) fails the stage")
-    required: bool = _key(
-        True, "no passive gait on a downhill slope (or an unstable one, with require_stable) fails the run"
-    )
 
 
 @dataclass(frozen=True)
@@ -226,7 +223,6 @@ class OptimizerSection:
     compare_unconstrained: bool = _key(
         True, "with constraints, also solve without them, for the overlay figures (paper Figs. 3-4)"
     )
-    required: bool = _key(True, "a solver failure fails the run (exit code 1)")
 
 
 @dataclass(frozen=True)
@@ -234,7 +230,6 @@ class ValidationSection:
     """Analytic validation: forward-integrate the optimized initial state and torques."""
 
     enabled: bool = _key(True, "validate the optimized gait in the analytic model")
-    required: bool = _key(True, "a rejected gait (early strike, mismatch) fails the run")
     multipliers: bool = _key(True, "also compute the stride-map multipliers (8 more integrations, about 10 s)")
     require_stable: bool = _key(False, "an unstable optimized cycle fails the run (needs multipliers)")
 
@@ -255,9 +250,6 @@ class MujocoSection:
     kd: Range | None = _key(None, "tracking PD damping (ankle, hip); null: replay default", "N m s/rad", 0.0, None)
     contact: Literal["contact", "pinned"] = _key(
         "contact", "feet on the floor with stiff contact, or the stance foot pinned by an equality constraint"
-    )
-    require_walking: tuple[MujocoMode, ...] = _key(
-        ["tracking"], "modes that must complete every step; a fall in one of them fails the run"
     )
 
 
@@ -336,6 +328,75 @@ class SweepSection:
         return len(self.rows())
 
 
+# Outcome tokens a stage reports when it fails (Stage.outcome in experiments.pipeline);
+# "failed" in an expect entry matches any of them except an exception.
+OptimizerOutcome = Literal[
+    "failed", "unconstrained_failed", "Invalid_Step", "Infeasible_Problem_Detected",
+    "Search_Direction_Becomes_Too_Small", "Diverging_Iterates", "User_Requested_Stop", "Feasible_Point_Found",
+    "Maximum_Iterations_Exceeded", "Restoration_Failed", "Error_In_Step_Computation", "Maximum_CpuTime_Exceeded",
+    "Maximum_WallTime_Exceeded", "Not_Enough_Degrees_Of_Freedom", "Invalid_Problem_Definition", "Invalid_Option",
+    "Invalid_Number_Detected", "Solve_Succeeded", "Solved_To_Acceptable_Level",
+]
+ReplayOutcome = Literal["failed", "fell", "slipped", "error"]
+
+
+@dataclass(frozen=True)
+class ExpectMujocoSection:
+    """Expected failure of a MuJoCo replay (null: it must walk every mujoco.steps step)."""
+
+    passive: ReplayOutcome | None = _key(None, "expected outcome of the passive replay")
+    open_loop: ReplayOutcome | None = _key(None, "expected outcome of the open-loop replay")
+    tracking: ReplayOutcome | None = _key(None, "expected outcome of the tracking replay")
+
+
+@dataclass(frozen=True)
+class ExpectSection:
+    """Failures that are the result of the experiment (a negative-result config). Every
+    enabled stage must succeed unless its failure is declared here; then the run is ok
+    ("ok (expected: optimizer Invalid_Step)"), and if the declared failure does not
+    happen the run fails. "failed" matches any failure of the stage except an
+    exception. Null: the stage must succeed."""
+
+    passive: Literal["failed", "no_cycle", "unstable"] | None = _key(
+        None, "expected failure of the passive analysis: no_cycle (no limit cycle at this slope), unstable "
+        "(with passive.require_stable)"
+    )
+    simulation: Literal["failed", "fell", "stopped"] | None = _key(
+        None, "expected outcome of the forward simulation from passive.initial_state (passive.simulate_steps)"
+    )
+    optimizer: OptimizerOutcome | None = _key(
+        None, "expected failure of the optimizer: its status (e.g. Invalid_Step, Infeasible_Problem_Detected), "
+        "unconstrained_failed (the comparison without constraints), or failed"
+    )
+    validation: Literal["failed", "rejected", "unstable", "no_multipliers"] | None = _key(
+        None, "expected failure of the validation: rejected (early strike, mismatch), unstable (with "
+        "validation.require_stable), no_multipliers (two-step, require_stable, multipliers not computed)"
+    )
+    mujoco: ExpectMujocoSection = _key(ExpectMujocoSection, "expected failures of the MuJoCo replays")
+    sweep: Literal["failed", "points_failed"] | None = _key(
+        None, "expected failure of the sweep: points_failed (some sweep points failed)"
+    )
+
+    def entries(self) -> dict[str, str]:
+        """{stage name (passive, optimizer, mujoco/open_loop, ...): expected outcome} of the set keys."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "mujoco"}
+        out.update({f"mujoco/{f.name}": getattr(self.mujoco, f.name) for f in dataclasses.fields(self.mujoco)})
+        return {k: v for k, v in out.items() if v is not None}
+
+
+# Keys removed in issue 12 (every enabled stage is required now), with what to write instead.
+REMOVED_KEYS = {
+    "passive.required": "every enabled stage is required now; declare a failure that is the result in "
+    "expect.passive (e.g. expect: {passive: no_cycle}), or set passive.enabled: false",
+    "optimizer.required": "every enabled stage is required now; declare a failure that is the result in "
+    "expect.optimizer (e.g. expect: {optimizer: Invalid_Step})",
+    "validation.required": "every enabled stage is required now; declare a failure that is the result in "
+    "expect.validation (e.g. expect: {validation: rejected})",
+    "mujoco.require_walking": "every replay in mujoco.modes must walk mujoco.steps steps now; declare a fall "
+    "that is the result in expect.mujoco (e.g. expect: {mujoco: {open_loop: fell}})",
+}
+
+
 @dataclass(frozen=True)
 class ExperimentConfig:
     """One experiment. Unknown keys, wrong types and out-of-range values are errors."""
@@ -352,6 +413,7 @@ class ExperimentConfig:
     mujoco: MujocoSection = _key(MujocoSection, "MuJoCo replays")
     outputs: OutputsSection = _key(OutputsSection, "outputs")
     sweep: SweepSection = _key(SweepSection, "parameter sweep")
+    expect: ExpectSection = _key(ExpectSection, "failures that are the result (null: every enabled stage must succeed)")
 
     @property
     def slope_rad(self) -> float:
@@ -402,6 +464,8 @@ _HASH_OMIT_AT_DEFAULT: dict[str, Any] = {
     "optimizer.stride": "auto",
     "optimizer.stride_period_s": None,
     "optimizer.min_strike_rate_rad_s": 0.1,
+    "expect": {"passive": None, "simulation": None, "optimizer": None, "validation": None,
+               "mujoco": {"passive": None, "open_loop": None, "tracking": None}, "sweep": None},
 }
 
 
@@ -488,6 +552,9 @@ class _Loader:
         for key in data:
             if key not in names:
                 where = f"{path}.{key}" if path else str(key)
+                if where in REMOVED_KEYS:  # issue 12
+                    self.errors.append(f"{where}: removed; {REMOVED_KEYS[where]}")
+                    continue
                 close = difflib.get_close_matches(str(key), names, n=1, cutoff=0.6)
                 hint = f"; did you mean {close[0]}?" if close else f"; valid keys: {', '.join(names)}"
                 self.errors.append(f"{where}: unknown key{hint}")

@@ -11,11 +11,12 @@ Stages, each as the config asks (DESIGN.md, "What the system is"):
 4. mujoco     replays in MuJoCo (walker.replay): passive, open_loop, tracking;
 5. sweep      the stages above at every sweep point.
 
-A failing stage records its status and reason in the metrics and the run goes on
-where that makes sense (no replay of a gait that was never found). The run fails
-(``run/status`` = "failed", exit code 1) when a stage marked required fails: a
-solver failure, a rejected validation, or a fall in a mode of
-``mujoco.require_walking``.
+A failing stage records its status, outcome and reason in the metrics and the run
+goes on where that makes sense (no replay of a gait that was never found). The run
+is ok (``run/status`` = "ok") only when every enabled stage succeeded, or failed
+exactly as the config's ``expect`` section declares (a negative result); otherwise
+``run/status`` is "failed" (exit code 1) and ``run/failed_stages`` names each stage
+that failed, or that did not fail as expected (``outcome``).
 
 ``compute(config)`` does the work and returns a ``RunResult`` (no I/O);
 ``write_run(result, dir)`` writes every output; ``run`` does both, atomically.
@@ -57,10 +58,24 @@ def is_timing(name: str) -> bool:
 
 @dataclass(frozen=True)
 class Stage:
-    """Outcome of one stage: status "ok" | "failed" | "skipped", and why."""
+    """Outcome of one stage: status "ok" | "failed" | "skipped", and why.
+
+    ``outcome`` is the token of a failure that a config's ``expect`` section can
+    name (an IPOPT status, "fell", "unstable", ...; experiments.config.ExpectSection);
+    "exception" (a stage that raised) can never be expected.
+    """
 
     status: str
     reason: str = ""
+    outcome: str = ""
+
+    @property
+    def failed(self) -> bool:
+        return self.status == "failed"
+
+
+def failed_stage(outcome: str, reason: str) -> Stage:
+    return Stage("failed", reason, outcome)
 
 
 @dataclass(frozen=True)
@@ -162,6 +177,18 @@ def passive_metrics(cycle: LimitCycle) -> Metrics:
     return m
 
 
+def simulation_stage(cfg: ExperimentConfig, sim: SimulationResult | None) -> Stage | None:
+    """The "simulation" stage of the forward simulation from passive.initial_state:
+    failed (outcome "fell" or "stopped") unless it completed every step; None when
+    it did not run."""
+    if sim is None:
+        return None
+    if sim.status == "completed":
+        return Stage("ok")
+    return failed_stage(sim.status, f"{sim.status} after {sim.steps_completed} of {cfg.passive.simulate_steps} "
+                                    f"steps: {sim.reason}")
+
+
 def _run_passive(cfg: ExperimentConfig, params: WalkerParams, metrics: Metrics) -> tuple[Stage, PassiveResult | None]:
     slope = cfg.slope_rad
     if slope <= 0.0:
@@ -169,7 +196,7 @@ def _run_passive(cfg: ExperimentConfig, params: WalkerParams, metrics: Metrics) 
     try:
         cycle = find_limit_cycle(params, slope, gait=cfg.passive.gait)
     except NoLimitCycleError as err:
-        return Stage("failed", str(err)), None
+        return failed_stage("no_cycle", str(err)), None
     metrics.update(passive_metrics(cycle))
     two_steps = simulate_walker(params, slope, cycle.state, 2)
     sim = None
@@ -192,7 +219,7 @@ def _run_passive(cfg: ExperimentConfig, params: WalkerParams, metrics: Metrics) 
             metrics["passive/sim/final_rate_n_deg_s"] = _deg(last[3])
     stage = Stage("ok")
     if cfg.passive.require_stable and not cycle.stable:
-        stage = Stage("failed", f"passive cycle is unstable: max |multiplier| = {cycle.max_multiplier:.3f}")
+        stage = failed_stage("unstable", f"passive cycle is unstable: max |multiplier| = {cycle.max_multiplier:.3f}")
     return stage, PassiveResult(cycle=cycle, cycle_trajectory=two_steps, simulation=sim)
 
 
@@ -277,9 +304,18 @@ def _run_optimizer(cfg: ExperimentConfig, params: WalkerParams, metrics: Metrics
     if has_constraints(cfg) and cfg.optimizer.compare_unconstrained:
         unconstrained = st.optimize_gait(params, cfg.slope_rad, gait_options(cfg, constrained=False))
         metrics.update(solution_metrics(unconstrained, "opt_unconstrained"))
+    return optimizer_stage(sol, unconstrained), OptimizationResult(sol, unconstrained)
+
+
+def optimizer_stage(sol, unconstrained) -> Stage:
+    """Failed with the solver's status as outcome, or "unconstrained_failed" when only
+    the comparison without constraints failed (GaitSolution or StrideSolution)."""
     if not sol.success:
-        return Stage("failed", f"optimizer: {sol.status}: {sol.reason}"), OptimizationResult(sol, unconstrained)
-    return Stage("ok"), OptimizationResult(sol, unconstrained)
+        return failed_stage(sol.status, f"{sol.status}: {sol.reason}")
+    if unconstrained is not None and not unconstrained.success:
+        return failed_stage("unconstrained_failed", f"the comparison without constraints failed: "
+                                                    f"{unconstrained.status}: {unconstrained.reason}")
+    return Stage("ok")
 
 
 def validation_metrics(val, prefix: str = "validate") -> Metrics:
@@ -296,9 +332,10 @@ def _run_validation(cfg: ExperimentConfig, sol, metrics: Metrics):
     val = _spacetime().validate(sol, multipliers=cfg.validation.multipliers)
     metrics.update(validation_metrics(val))
     if not val.ok:
-        return Stage("failed", f"validation: {val.reason}"), val
+        return failed_stage("rejected", val.reason), val
     if cfg.validation.require_stable and not val.stable:
-        return Stage("failed", f"optimized cycle is unstable: max |multiplier| = {val.max_multiplier:.3f}"), val
+        why = f"optimized cycle is unstable: max |multiplier| = {val.max_multiplier:.3f}"
+        return failed_stage("unstable", why), val
     return Stage("ok"), val
 
 
@@ -340,11 +377,18 @@ def _run_replay(cfg: ExperimentConfig, params: WalkerParams, mode: str, passive:
     if not m.get(f"mujoco/{mode}/reason"):
         m.pop(f"mujoco/{mode}/reason", None)
     metrics.update(m)
-    walked = res.steps_completed >= cfg.mujoco.steps
-    if not walked:
-        why = f"MuJoCo {mode}: {res.steps_completed}/{cfg.mujoco.steps} steps ({res.status}: {res.reason})"
-        return Stage("failed", why), res, reference
-    return Stage("ok"), res, reference
+    return replay_stage(cfg, res), res, reference
+
+
+def replay_stage(cfg: ExperimentConfig, res) -> Stage:
+    """Ok when the replay walked every mujoco.steps step, else failed with its status
+    ("fell", "slipped", "error") as outcome."""
+    if res.steps_completed >= cfg.mujoco.steps and res.status == "completed":
+        return Stage("ok")
+    outcome = res.status if res.status != "completed" else "failed"
+    why = f"{res.status} after {res.steps_completed} of {cfg.mujoco.steps} steps" + (f": {res.reason}" if res.reason
+                                                                                       else "")
+    return failed_stage(outcome, why)
 
 
 # ----------------------------------------------------------------------------- sweep
@@ -430,8 +474,67 @@ def _run_sweep(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResul
     failed = sum(1 for m in point_metrics if m.get("passive/status") == "failed" or m.get("opt/success") is False)
     summary = {"points": len(values), "failed_points": failed, **extra}
     result = SweepResult(keys=keys, values=values, metrics=tuple(point_metrics), summary=summary)
-    stage = Stage("ok", "" if failed == 0 else f"{failed} of {len(values)} sweep points failed")
+    why = f"{failed} of {len(values)} sweep points failed"
+    stage = failed_stage("points_failed", why) if failed else Stage("ok")
     return stage, result
+
+
+# ----------------------------------------------------------------------------- outcome
+
+
+def outcome_metrics(stages: dict[str, Stage], expected: dict[str, str]) -> Metrics:
+    """The run's verdict from its stages and the config's expected failures.
+
+    Args:
+        stages: stage name (passive, simulation, optimizer, validation, mujoco/<mode>,
+            sweep) -> Stage, of the stages that ran or were skipped.
+        expected: stage name -> expected outcome token (ExpectSection.entries()).
+
+    Returns:
+        ``run/status`` ("ok" or "failed"); ``run/failed_stages``, the comma-separated
+        names of the stages that failed unexpectedly or did not fail as expected
+        ("" when none); ``run/expected``, the expected failures that happened
+        ("optimizer Invalid_Step", comma-separated, "" when none); ``run/reason``,
+        the line printed after the status ("optimizer (Invalid_Step: ...), ...").
+    """
+    failures: list[tuple[str, str]] = []
+    met: list[str] = []
+    for name, stage in stages.items():
+        want = expected.get(name)
+        if stage.failed:
+            if want is not None and stage.outcome != "exception" and want in ("failed", stage.outcome):
+                met.append(f"{name} {stage.outcome}")
+            else:
+                why = f"{stage.outcome}: {stage.reason}" if stage.outcome and stage.outcome != "exception" \
+                    else stage.reason
+                if want is not None:
+                    why += f"; expected {want}"
+                failures.append((name, why))
+        elif want is not None:
+            how = "succeeded" if stage.status == "ok" else f"was skipped: {stage.reason}"
+            failures.append((name, f"expected {want}, but the stage {how}"))
+    for name, want in expected.items():
+        if name not in stages:
+            failures.append((name, f"expected {want}, but the stage is not enabled"))
+    m: Metrics = {
+        "run/status": "failed" if failures else "ok",
+        "run/failed_stages": ",".join(name for name, _ in failures),
+        "run/expected": ", ".join(met),
+    }
+    if failures:
+        m["run/reason"] = ", ".join(f"{name} ({why})" for name, why in failures)
+    return m
+
+
+def verdict(metrics: Metrics) -> str:
+    """The first word(s) of a run's summary line: "ok", "ok (expected: optimizer
+    Invalid_Step)", or "failed: optimizer (Invalid_Step: ...), mujoco/open_loop (...)"."""
+    status = str(metrics.get("run/status"))
+    if status == "ok":
+        expected = metrics.get("run/expected")
+        return f"ok (expected: {expected})" if expected else "ok"
+    reason = metrics.get("run/reason")
+    return f"{status}: {reason}" if reason else status
 
 
 # ----------------------------------------------------------------------------- compute
@@ -449,7 +552,7 @@ def _guarded(name: str, fn: Callable[[], Any], stages: dict[str, Stage]) -> Any:
         raise
     except Exception as err:  # a stage failure is data; the run goes on
         log.exception("stage %s raised", name)
-        stages[name] = Stage("failed", f"exception in stage {name}: {type(err).__name__}: {err}")
+        stages[name] = failed_stage("exception", f"exception in stage {name}: {type(err).__name__}: {err}")
         return None
     log.info("stage %s: %.2f s", name, time.perf_counter() - t0)
     return out
@@ -495,6 +598,9 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
             out = _guarded(name, lambda: run_passive(cfg, params, metrics), stages)
             if out:
                 stages[name], passive = out
+                sim_stage = simulation_stage(cfg, passive.simulation if passive is not None else None)
+                if sim_stage is not None:
+                    stages["simulation"] = sim_stage
         elif name == "optimizer":
             out = _guarded(name, lambda: run_optimizer(cfg, params, metrics), stages)
             if out:
@@ -508,10 +614,10 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
                 stages[name], val = out
         elif name.startswith("mujoco/"):
             mode = name.split("/", 1)[1]
-            def replay_stage(mode=mode, pa=passive, op=opt):
+            def run_mode(mode=mode, pa=passive, op=opt):
                 return run_replay(cfg, params, mode, pa, op, metrics, progress)
 
-            out = _guarded(name, replay_stage, stages)
+            out = _guarded(name, run_mode, stages)
             if out:
                 stages[name], res, ref = out
                 if res is not None:
@@ -526,19 +632,13 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
                     for key, v in pm.items():
                         metrics[f"sweep/{k:02d}/{key}"] = v
 
-    required = {"passive": cfg.passive.required, "optimizer": cfg.optimizer.required,
-                "validation": cfg.validation.required, "sweep": False}
-    required.update({f"mujoco/{mode}": mode in cfg.mujoco.require_walking for mode in cfg.mujoco.modes})
-    failures = []
     for name, stage in stages.items():
         metrics[f"run/stage/{name}"] = stage.status
         if stage.reason:
             metrics[f"run/stage/{name}_reason"] = stage.reason
-        if stage.status == "failed" and (required.get(name, True) or stage.reason.startswith("exception")):
-            failures.append(stage.reason or name)
-    metrics["run/status"] = "failed" if failures else "ok"
-    if failures:
-        metrics["run/reason"] = "; ".join(failures)
+        if stage.outcome:
+            metrics[f"run/stage/{name}_outcome"] = stage.outcome
+    metrics.update(outcome_metrics(stages, cfg.expect.entries()))
     metrics["run/wall_time_s"] = time.perf_counter() - t_start
     metrics = {k: _clean(v) for k, v in metrics.items()}
     return RunResult(config=cfg, params=params, metrics=metrics, stages=stages, passive=passive,

@@ -30,7 +30,17 @@ import numpy as np
 from tqdm import tqdm
 
 from experiments.config import SIDES, ExperimentConfig
-from experiments.pipeline import Metrics, OptimizationResult, PassiveResult, Stage, _deg, limits_si
+from experiments.pipeline import (
+    Metrics,
+    OptimizationResult,
+    PassiveResult,
+    Stage,
+    _deg,
+    failed_stage,
+    limits_si,
+    optimizer_stage,
+    replay_stage,
+)
 from walker import NoLimitCycleError
 from walker import simulate as simulate_walker
 from walker.params import AsymmetricWalkerParams, as_asymmetric
@@ -126,7 +136,7 @@ def run_passive(cfg: ExperimentConfig, params, metrics: Metrics) -> tuple[Stage,
             cycle = homotopy.cycle if homotopy.complete else None
     except NoLimitCycleError as err:
         metrics["passive/stride/exists"] = False
-        return Stage("failed", f"no passive stride cycle: {err}"), PassiveResult(None, None, None)
+        return failed_stage("no_cycle", f"no passive stride cycle: {err}"), PassiveResult(None, None, None)
     metrics["passive/stride/exists"] = cycle is not None
     if homotopy is not None:
         metrics["passive/stride/homotopy_points"] = len(homotopy.fractions)
@@ -147,7 +157,7 @@ def run_passive(cfg: ExperimentConfig, params, metrics: Metrics) -> tuple[Stage,
             last = homotopy.cycle
             metrics.update(stride_cycle_metrics(last, "passive/stride/last"))
             metrics["passive/stride/last/leg_length_discrepancy"] = homotopy.discrepancy_at(lo)
-            stage = Stage("failed", f"no passive stride cycle at leg-length discrepancy "
+            stage = failed_stage("no_cycle", f"no passive stride cycle at leg-length discrepancy "
                                     f"{_pct(walker.leg_length_discrepancy)}: the leg homotopy from the mean walker "
                                     f"loses it between {_pct(d_lo)} and {_pct(d_hi)} (fraction {lo:.4g}-{hi:.4g})")
     two_steps = None
@@ -155,7 +165,8 @@ def run_passive(cfg: ExperimentConfig, params, metrics: Metrics) -> tuple[Stage,
         metrics.update(stride_cycle_metrics(cycle, "passive/stride"))
         two_steps = simulate_walker(params, slope, cycle.state, 2, first_stance=cycle.stance[0])
         if cfg.passive.require_stable and not cycle.stable:
-            stage = Stage("failed", f"passive stride cycle is unstable: max |multiplier| = {cycle.max_multiplier:.3f}")
+            stage = failed_stage("unstable",
+                                 f"passive stride cycle is unstable: max |multiplier| = {cycle.max_multiplier:.3f}")
     sim = None
     if cfg.passive.simulate_steps > 0:
         x0 = np.deg2rad(np.asarray(cfg.passive.initial_state, dtype=float))
@@ -241,10 +252,7 @@ def run_optimizer(cfg: ExperimentConfig, params, metrics: Metrics) -> tuple[Stag
     if has_limits(cfg) and cfg.optimizer.compare_unconstrained:
         unconstrained = optimize_stride(params, cfg.slope_rad, stride_options(cfg, constrained=False))
         metrics.update(stride_solution_metrics(unconstrained, "opt_unconstrained"))
-    result = OptimizationResult(sol, unconstrained)
-    if not sol.success:
-        return Stage("failed", f"optimizer: {sol.status}: {sol.reason}"), result
-    return Stage("ok"), result
+    return optimizer_stage(sol, unconstrained), OptimizationResult(sol, unconstrained)
 
 
 # ----------------------------------------------------------------------------- validation
@@ -337,10 +345,13 @@ def run_validation(cfg: ExperimentConfig, sol, metrics: Metrics) -> tuple[Stage,
     val = StrideValidation(ok=ok, reason=reason, errors=errors, multipliers=mults)
     metrics.update(validation_metrics(val, sol))
     if not ok:
-        return Stage("failed", f"validation: {reason}"), val
+        return failed_stage("rejected", reason), val
     if cfg.validation.require_stable and not (np.all(np.isfinite(mults)) and val.stable):
-        why = note or f"max |multiplier| = {val.max_multiplier:.3f}"
-        return Stage("failed", f"optimized stride is not shown stable: {why}"), val
+        if not np.all(np.isfinite(mults)):
+            why = f"optimized stride is not shown stable: {note or 'multipliers not computed'}"
+            return failed_stage("no_multipliers", why), val
+        why = f"optimized stride is unstable: max |multiplier| = {val.max_multiplier:.3f}"
+        return failed_stage("unstable", why), val
     return Stage("ok", note), val
 
 
@@ -379,7 +390,4 @@ def run_replay(cfg: ExperimentConfig, params, mode: str, passive: PassiveResult 
     if not m.get(f"mujoco/{mode}/reason"):
         m.pop(f"mujoco/{mode}/reason", None)
     metrics.update(m)
-    if res.steps_completed < cfg.mujoco.steps:
-        why = f"MuJoCo {mode}: {res.steps_completed}/{cfg.mujoco.steps} steps ({res.status}: {res.reason})"
-        return Stage("failed", why), res, reference
-    return Stage("ok"), res, reference
+    return replay_stage(cfg, res), res, reference

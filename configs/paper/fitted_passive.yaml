@@ -16,5 +16,4 @@ optimizer:
 validation: {multipliers: true}
 mujoco:
   modes: [passive, tracking]
-  steps: 10
-  require_walking: [passive, tracking]
+  steps: 50

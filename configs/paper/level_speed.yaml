@@ -10,5 +10,4 @@ optimizer:
 validation: {multipliers: true}
 mujoco:
   modes: [open_loop, tracking]
-  steps: 10
-  require_walking: [tracking]
+  steps: 50

@@ -11,5 +11,4 @@ optimizer:
 validation: {multipliers: true}
 mujoco:
   modes: [tracking]
-  steps: 10
-  require_walking: [tracking]
+  steps: 50
