@@ -44,6 +44,7 @@ import contextlib
 import csv
 import dataclasses
 import hashlib
+import itertools
 import json
 import logging
 import math
@@ -62,6 +63,7 @@ from threadpoolctl import threadpool_limits
 
 from experiments.config import ExperimentConfig, SweepSection, dump_yaml
 from experiments.pipeline import (
+    SweepResult,
     _clean,
     gait_options,
     params_of,
@@ -646,14 +648,55 @@ def write_outputs_of(pl: Plan, outcome: SweepOutcome) -> None:
         os.replace(tmp, out / "recording.rrd")
     if cfg.outputs.figures and len(pl.keys) >= 2:
         write_maps(pl, table, out / "maps")
+    extra = {}
+    if _is_slope_continuation(cfg, pl.keys):
+        extra["sweep/period_doubling_slope_deg"] = _clean(math.degrees(slope_sweep_period_doubling(pl, table)))
+    if cfg.outputs.figures and len(pl.keys) == 1:
+        write_sweep_figure(pl, table, extra, out / "figures" / "sweep.png")
     summary = {
         "sweep/points": outcome.points, "sweep/computed": outcome.computed, "sweep/reused": outcome.reused,
         "sweep/failed_points": outcome.failed, "sweep/missing_points": outcome.missing,
         "sweep/chains": len(pl.chains), "sweep/wall_time_s": outcome.wall_time_s,
         "sweep/point_wall_time_s": sum(r["wall_time_s"] or 0.0 for r in table),
         "sweep/errors": outcome.errors,
+        **extra,
     }
     _atomic_write(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+
+
+def _is_slope_continuation(cfg: ExperimentConfig, keys: tuple[str, ...]) -> bool:
+    """The sweep for which `run` locates the period-doubling slope between its points
+    (experiments.pipeline._run_sweep): slope_deg alone, passive stage, long gait."""
+    return keys == ("slope_deg",) and "passive" in cfg.sweep.stages and cfg.passive.gait == "long"
+
+
+def slope_sweep_period_doubling(pl: Plan, table: list[dict]) -> float:
+    """Slope [rad] where the long gait period-doubles between two consecutive points of
+    a slope sweep (the first pair whose flip margin changes sign), bisected to the
+    tolerance that `run` uses (walker.continue_slope); NaN when no pair brackets it."""
+    params = params_of(pl.config)
+    for a, b in itertools.pairwise(table):
+        if a.get("passive/status") != "ok" or b.get("passive/status") != "ok":
+            continue
+        if _flip_margin_of(a) > 0 >= _flip_margin_of(b):
+            lo, hi = math.radians(a["slope_deg"]), math.radians(b["slope_deg"])
+            return period_doubling_slope(params, lo, hi)
+    return math.nan
+
+
+def write_sweep_figure(pl: Plan, table: list[dict], summary: dict, path: Path) -> Path | None:
+    """figures/sweep.png of a one-axis sweep: the figure `run` writes for the same
+    config (experiments.figures.sweep), from the table's points."""
+    from types import SimpleNamespace
+
+    from experiments import figures
+
+    key = pl.keys[0]
+    values = np.array([[float(r[key])] for r in table])  # (n, 1) swept values in config units
+    metrics = tuple({k: v for k, v in r.items() if k not in ("point", "chain", "status", "reason")} for r in table)
+    sweep = SweepResult(keys=pl.keys, values=values, metrics=metrics, summary=summary)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return figures.sweep(SimpleNamespace(sweep=sweep, metrics=summary), path)
 
 
 def _numeric(table: list[dict], name: str) -> np.ndarray:
