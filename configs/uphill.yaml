@@ -2,6 +2,9 @@
 # eq. 14 objective (effort per step length) finds the gait and its ankle and hip
 # torques together; the gait is checked by forward integration (state error,
 # multipliers) and replayed in MuJoCo open loop and with tracking feedback.
+# Measured: with its feedforward torques alone the optimized cycle is unstable (max
+# |multiplier| 1.65, validate/max_multiplier), so the open-loop replay falls before 50
+# steps (after 21 here): a true finding, declared in `expect`. Tracking walks all 50.
 description: "2 deg uphill, eq. 14 (paper Fig. 3): optimize, validate, MuJoCo open-loop and tracking replay"
 slope_deg: -2.0
 passive: {enabled: false}
@@ -15,3 +18,6 @@ validation:
 mujoco:
   modes: [open_loop, tracking]
   steps: 50
+expect:
+  mujoco:
+    open_loop: fell                # unstable feedforward-only cycle (|multiplier| 1.65)

@@ -505,8 +505,9 @@ def outcome_metrics(stages: dict[str, Stage], expected: dict[str, str]) -> Metri
             if want is not None and stage.outcome != "exception" and want in ("failed", stage.outcome):
                 met.append(f"{name} {stage.outcome}")
             else:
-                why = f"{stage.outcome}: {stage.reason}" if stage.outcome and stage.outcome != "exception" \
-                    else stage.reason
+                why = stage.reason
+                if stage.outcome not in ("", "exception") and not why.startswith(stage.outcome):
+                    why = f"{stage.outcome}: {why}"  # the token an expect entry would name
                 if want is not None:
                     why += f"; expected {want}"
                 failures.append((name, why))
