@@ -92,13 +92,13 @@ def test_infeasible_optimization_exits_1_and_leaves_only_a_failed_dir(capsys, tm
         "--set", "optimizer.compare_unconstrained=false", "-q",
     )
     assert code == 1
-    assert "run failed: optimizer: Infeasible_Problem_Detected" in err
+    assert "run failed: optimizer (Infeasible_Problem_Detected: " in err
     assert complete_runs(tmp_path / "runs") == []
     failed = list((tmp_path / "runs" / "passive_downhill").glob("*.failed"))
     assert len(failed) == 1
     metrics = json.loads((failed[0] / "metrics.json").read_text())
     assert metrics["run/status"] == "failed" and metrics["opt/success"] is False
-    assert (failed[0] / "error.txt").read_text().startswith("optimizer: Infeasible_Problem_Detected")
+    assert (failed[0] / "error.txt").read_text().startswith("optimizer (Infeasible_Problem_Detected: ")
 
 
 def test_interrupted_and_crashed_runs_never_look_complete(tmp_path):

@@ -38,7 +38,8 @@ def test_run_directory_is_complete(runs):
     assert prov["packages"]["casadi"] and prov["packages"]["rerun-sdk"].startswith("0.41")
     metrics = json.loads((run / "metrics.json").read_text())
     assert metrics["run/status"] == "ok"
-    assert metrics["mujoco/tracking/steps_completed"] == 10
+    assert metrics["mujoco/tracking/steps_completed"] == 50  # configs/uphill.yaml mujoco.steps (issue 12, item 8)
+    assert metrics["run/expected"] == "mujoco/open_loop fell" and metrics["mujoco/open_loop/steps_completed"] < 50
     assert len(prov["config_hash"]) == 64
     sweep = json.loads((runs["slope_sweep"] / "metrics.json").read_text())
     assert sweep["sweep/points"] == 32 and sweep["sweep/failed_points"] == 0

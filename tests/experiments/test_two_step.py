@@ -30,10 +30,10 @@ def _run(tmp_path: Path, data: dict, name: str = "two_step") -> tuple[int, dict,
 
 @pytest.mark.slow
 def test_lld_downhill_run_reports_where_the_passive_stride_is_lost(tmp_path):
-    """3% shorter right leg at 3 deg: no passive stride (a finding, passive.required
-    false), an optimized stride, validated, replayed, drawn and recorded per side."""
+    """3% shorter right leg at 3 deg: no passive stride (a finding, declared in
+    expect), an optimized stride, validated, replayed, drawn and recorded per side."""
     data = {"slope_deg": 3.0, "walker": {"right": {"leg_length": 0.97}},
-            "passive": {"simulate_steps": 5, "required": False},
+            "passive": {"simulate_steps": 5}, "expect": {"passive": "no_cycle", "simulation": "fell"},
             "optimizer": {"intervals": 12}, "mujoco": {"modes": ["tracking"], "steps": 2}}
     code, m, run = _run(tmp_path, data)
     assert code == 0 and m["run/status"] == "ok" and m["run/two_step"] is True
@@ -101,7 +101,7 @@ def test_invalid_stride_fails_the_run_with_exit_1(tmp_path):
     code, m, run = _run(tmp_path, data)
     assert code == 1 and run.name.endswith(".failed")
     assert m["opt/success"] is False and m["opt/status"] == "Invalid_Step"
-    assert m["run/status"] == "failed" and m["run/reason"].startswith("optimizer: Invalid_Step")
+    assert m["run/status"] == "failed" and m["run/reason"].startswith("optimizer (Invalid_Step: ")
     assert m["run/stage/validation"] == "skipped"
 
 
