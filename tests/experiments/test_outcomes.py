@@ -263,3 +263,24 @@ def test_sweep_subcommand_writes_what_run_writes(capsys, tmp_path):
     assert 3.0 < ran < 6.0 and math.isclose(swept, ran, rel_tol=0.0, abs_tol=math.degrees(1e-7))
     for d in ("run", "sweep"):
         assert (tmp_path / d / "figures" / "sweep.png").is_file(), d
+
+
+@pytest.mark.slow
+def test_dask_info_logs_only_with_verbose(tmp_path):
+    """A two-point passive sweep on a one-worker LocalCluster, in fresh processes
+    (dask reads its logging config once, at import)."""
+    pytest.importorskip("distributed")
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text("passive: {simulate_steps: 0}\noptimizer: {enabled: false}\nvalidation: {enabled: false}\n"
+                   "outputs: {recording: false, figures: false}\n"
+                   "sweep: {axes: [{key: slope_deg, values: [2.0, 3.0]}], stages: [passive]}\n")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DASK_")}
+    errs = {}
+    for flag in ("", "-v"):
+        argv = [sys.executable, "-m", "experiments", "sweep", str(cfg), "--backend", "dask", "--workers", "1",
+                "--out", str(tmp_path / f"sweep{flag}"), *([flag] if flag else [])]
+        res = subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stderr
+        errs[flag] = res.stderr
+    assert "INFO" not in errs[""]
+    assert "INFO distributed.scheduler" in errs["-v"]
