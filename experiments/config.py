@@ -444,6 +444,9 @@ class ExperimentConfig:
         data = self.to_dict()
         data.pop("name", None)
         data.pop("description", None)
+        for path, default in _HASH_REMOVED_KEYS.items():  # as before their removal: old configs keep their hash
+            section, key = path.split(".")
+            data[section][key] = default
         for path, default in _HASH_OMIT_AT_DEFAULT.items():  # old configs keep their hash
             *parents, last = path.split(".")
             node = data
@@ -452,6 +455,12 @@ class ExperimentConfig:
             if node.get(last) == default:
                 node.pop(last)
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+# Keys removed in issue 12 (REMOVED_KEYS) at their old defaults, hashed as before so that
+# sweep directories keep their names (no sweep point depended on them).
+_HASH_REMOVED_KEYS: dict[str, Any] = {"passive.required": True, "optimizer.required": True,
+                                      "validation.required": True, "mujoco.require_walking": ["tracking"]}
 
 
 # Keys added after configs and sweep directories were hashed: left out of the hash

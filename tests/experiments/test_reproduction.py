@@ -36,7 +36,8 @@ SHORT: dict[str, list[str]] = {
     "slope_trends": ["sweep.axes=[{key: slope_deg, range: {start: 0.25, stop: 8.0, num: 6}}]"],
     "period_doubling": ["sweep.axes=[{key: slope_deg, range: {start: 3.0, stop: 6.0, num: 7}}]",
                         "passive.simulate_steps=60"],
-    "uphill_2deg": ["mujoco.steps=3"],
+    # 3 steps end before the open-loop fall (after 21), which the full config declares
+    "uphill_2deg": ["mujoco.steps=3", "expect.mujoco.open_loop=null"],
     "uphill_0p5deg": [],
     "level_eq14": [],
     "level_speed": ["mujoco.steps=3", "mujoco.modes=[tracking]", "validation.multipliers=false"],
