@@ -44,7 +44,7 @@ SHORT: dict[str, list[str]] = {
     "spasticity_3deg": ["mujoco.steps=3", "mujoco.modes=[tracking]", "validation.multipliers=false"],
     "spasticity_uphill": ["mujoco.steps=3", "validation.multipliers=false"],
     "fitted_passive": ["mujoco.steps=3", "mujoco.modes=[passive]", "passive.simulate_steps=30"],
-    "fitted_uphill_2deg": ["mujoco.steps=3", "mujoco.modes=[tracking]"],
+    "fitted_uphill_2deg": ["mujoco.steps=3", "mujoco.modes=[tracking]", "expect.mujoco.open_loop=null"],
 }
 
 
