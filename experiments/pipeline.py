@@ -75,6 +75,7 @@ class Stage:
 
 
 def failed_stage(outcome: str, reason: str) -> Stage:
+    """A failed stage; ``outcome`` is the token ``expect`` names, ``reason`` the text."""
     return Stage("failed", reason, outcome)
 
 
