@@ -85,6 +85,9 @@ ROUND_OFF: tuple[tuple[str, str, bool], ...] = (
     ("*symmetry_index", "a symmetric gait: the index is round-off of the two steps' equal quantities", False),
 )
 ROUND_OFF_FRACTION = 1e-3
+# Torques a replay mode never applies: exactly zero by construction, so the bound is 0.
+_NOT_APPLIED_WHY = "this replay mode applies no such torque: exactly zero by construction"
+EXACT_ZERO = ("mujoco/passive/feed*_torque_*", "mujoco/open_loop/feedback_*")
 _KEYS = {"value", "abs", "rel", "max", "why", "ignore"}
 
 
@@ -108,6 +111,8 @@ def round_off_bound(name: str, value: Any, tol: dict[str, Any]) -> dict[str, Any
     """The bound entry {"max", "why"} for a round-off-level metric, or None."""
     if "abs" not in tol or not isinstance(value, (int, float)) or isinstance(value, bool):
         return None
+    if value == 0 and any(fnmatch.fnmatchcase(name, pattern) for pattern in EXACT_ZERO):
+        return {"max": 0.0, "why": _NOT_APPLIED_WHY}
     allowed = float(tol.get("abs", 0.0)) + float(tol.get("rel", 0.0)) * abs(float(value))
     for pattern, why, always in ROUND_OFF:
         if fnmatch.fnmatchcase(name, pattern) and (always or abs(float(value)) <= ROUND_OFF_FRACTION * allowed):
