@@ -2,11 +2,30 @@
 
 Pure math (numpy, casadi, scipy). MuJoCo lives in ``walker.replay`` only, and
 nothing here touches files, YAML or Rerun.
+
+The names below are imported on first use (PEP 562), so that ``walker.params``
+(needed to check a config) loads without CasADi: a bad config is refused in a
+fraction of the time.
 """
 
-from walker.limit_cycle import LimitCycle, NoLimitCycleError, SlopeSweep, continue_slope, find_limit_cycle
-from walker.params import AsymmetricWalkerParams, LegParams, WalkerParams
-from walker.simulate import SimulationOptions, SimulationResult, simulate
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+_EXPORTS = {
+    "AsymmetricWalkerParams": "walker.params",
+    "LegParams": "walker.params",
+    "WalkerParams": "walker.params",
+    "LimitCycle": "walker.limit_cycle",
+    "NoLimitCycleError": "walker.limit_cycle",
+    "SlopeSweep": "walker.limit_cycle",
+    "continue_slope": "walker.limit_cycle",
+    "find_limit_cycle": "walker.limit_cycle",
+    "SimulationOptions": "walker.simulate",
+    "SimulationResult": "walker.simulate",
+    "simulate": "walker.simulate",
+}
 
 __all__ = [
     "AsymmetricWalkerParams",
@@ -21,3 +40,20 @@ __all__ = [
     "find_limit_cycle",
     "simulate",
 ]
+
+if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
+    from walker.limit_cycle import LimitCycle, NoLimitCycleError, SlopeSweep, continue_slope, find_limit_cycle
+    from walker.params import AsymmetricWalkerParams, LegParams, WalkerParams
+    from walker.simulate import SimulationOptions, SimulationResult, simulate
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value  # once
+        return value
+    raise AttributeError(f"module 'walker' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
