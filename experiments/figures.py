@@ -163,7 +163,7 @@ def convergence(result, path: Path) -> Path | None:
 
 def step_profiles(result, path: Path) -> Path | None:
     opt = result.optimization
-    if opt is None or not opt.solution.success:
+    if opt is None or not np.all(np.isfinite(opt.solution.x)):
         return None
     fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.6), sharex=False)
     cfg = result.config
@@ -171,6 +171,8 @@ def step_profiles(result, path: Path) -> Path | None:
     if opt.unconstrained is not None and opt.unconstrained.success:
         items.append((opt.unconstrained, C_FREE, "unconstrained", "--"))
     label = "optimized" if opt.unconstrained is None else "with constraints"
+    if not opt.solution.success:  # drawn, so that a rejected gait can be seen, and labelled as such
+        label = f"REJECTED ({opt.solution.status})"
     items.append((opt.solution, C_OPT, label, "-"))
     for sol, color, name, ls in items:
         t, x, u, _ = periodic_samples(sol, 1)
@@ -196,7 +198,8 @@ def step_profiles(result, path: Path) -> Path | None:
     axes[2].set_ylabel(r"torque / $M_H L^2$ [rad/s$^2$]")
     axes[2].set_xlabel("percent of the step (paper: stride) period")
     sol = opt.solution
-    axes[0].set_title(f"One optimized step, {cfg.slope_deg:g} deg slope, objective {cfg.optimizer.objective}: "
+    head = "One optimized step" if sol.success else f"NOT A VALID GAIT ({sol.status}): the optimizer's last step"
+    axes[0].set_title(f"{head}, {cfg.slope_deg:g} deg slope, objective {cfg.optimizer.objective}: "
                       f"T = {sol.step_period:.3f} s, length {sol.step_length:.3f} m", fontsize=10)
     for a in axes:
         a.grid(alpha=0.3)

@@ -52,6 +52,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from experiments.kinematics import Walk, leg_angles, periodic_samples, simulation_walk, slope_line, stride_samples, walk
+from experiments.pipeline import verdict
 
 COLORS = {
     "analytic": (31, 119, 180),
@@ -249,7 +250,7 @@ def _slope_word(deg: float) -> str:
 def _summary(result) -> str:
     cfg, m = result.config, result.metrics
     lines = [f"# Run `{cfg.name}`", "", f"{cfg.description}", "",
-             f"**Status: {m.get('run/status')}**" + (f" — {m['run/reason']}" if m.get("run/reason") else ""), "",
+             f"**Status: {verdict(m)}**", "",
              f"Slope {cfg.slope_deg:g} deg ({_slope_word(cfg.slope_deg)}),"
              f" walker mu = {cfg.walker.mass_ratio:g}, beta = {cfg.walker.mass_distribution:g}, "
              f"L = {cfg.walker.leg_length:g} m, M_H = {cfg.walker.hip_mass:g} kg.", "",
@@ -273,7 +274,7 @@ def _asymmetry_table(result) -> list[str]:
     cfg, m = result.config, result.metrics
     left, right = cfg.walker.leg("left"), cfg.walker.leg("right")
     lines = [f"# Left and right steps, `{cfg.name}`", "",
-             f"**Status: {m.get('run/status')}**" + (f" — {m['run/reason']}" if m.get("run/reason") else ""), "",
+             f"**Status: {verdict(m)}**", "",
              "Left step: the left leg swings and strikes, the right one is the stance leg.",
              f"Left leg mu = {left['mass_ratio']:g}, beta = {left['mass_distribution']:g}, "
              f"L = {left['leg_length']:g} m; right leg mu = {right['mass_ratio']:g}, "
