@@ -64,8 +64,9 @@ def test_check_prints_a_table_and_exits_1_when_out_of_tolerance(runs, tmp_path, 
 def test_same_config_twice_gives_identical_metrics(runs, tmp_path):
     """A second run, in a fresh process (the optimizer caches solutions in-process)."""
     out = tmp_path / "again"
+    overrides = json.loads((REPO / "tests" / "baselines" / "level.json").read_text())["overrides"]  # as `runs`
     subprocess.run([sys.executable, "-m", "experiments", "run", str(REPO / "configs" / "level.yaml"), "--out", str(out),
-                    "-q"], check=True, cwd=REPO)
+                    "-q", *(x for o in overrides for x in ("--set", o))], check=True, cwd=REPO)
     first = json.loads((runs["level"] / "metrics.json").read_text())
     second = json.loads((out / "metrics.json").read_text())
     strip = lambda m: {k: v for k, v in m.items() if not is_timing(k)}  # noqa: E731
