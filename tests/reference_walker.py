@@ -127,3 +127,52 @@ class ReferenceWalker:
             e[j] = h
             J[:, j] = (self.step(x + e, 1.5 * period)[0] - self.step(x - e, 1.5 * period)[0]) / (2 * h)
         return np.linalg.eigvals(J)
+
+    # ------------------------------------------------------------------ n steps
+    # Added for the n-step gaits (tests/test_gait.py); the one-step functions above
+    # are unchanged. Still plain numpy/scipy: the n-step map is n calls of ``step``.
+
+    def n_step(self, x0: np.ndarray, steps: int, t_max: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+        """The n-step map: (post-impact state (4,) after ``steps`` strikes, step times (n,) [s])."""
+        x, periods = np.asarray(x0, dtype=float), []
+        for _ in range(steps):
+            x, T = self.step(x, t_max)
+            periods.append(T)
+        return x, np.array(periods)
+
+    def n_step_fixed_point(
+        self, guess: np.ndarray, period_guess: float, steps: int, xtol: float = 1e-11, max_iter: int = 30
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Fixed point of the n-step map on the section theta_N = -theta_S by a chord
+        Newton in z = (theta_S, rate_S, rate_N): the Jacobian by central differences
+        (h = 1e-7) once, at the guess (each evaluation is n DOP853 steps at 1e-13, so
+        it is not rebuilt; convergence is then linear, at the rate of its error). It
+        stops when a Newton step is below xtol, above the DOP853 round-off floor.
+        Returns (post-impact state (4,), step times (n,) [s])."""
+        t_max = 1.5 * period_guess
+
+        def residual(z: np.ndarray) -> np.ndarray:
+            x0 = np.array([z[0], -z[0], z[1], z[2]])
+            return self.n_step(x0, steps, t_max)[0][[0, 2, 3]] - z
+
+        z, h = np.asarray(guess, dtype=float)[[0, 2, 3]], 1e-7
+        J = np.column_stack([(residual(z + h * e) - residual(z - h * e)) / (2 * h) for e in np.eye(3)])
+        for _ in range(max_iter):
+            dz = np.linalg.solve(J, -residual(z))
+            z = z + dz
+            if np.max(np.abs(dz)) < xtol:
+                break
+        else:
+            raise RuntimeError(f"n-step Newton did not converge: last step {np.max(np.abs(dz)):.2e}")
+        x = np.array([z[0], -z[0], z[1], z[2]])
+        return x, self.n_step(x, steps, t_max)[1]
+
+    def n_step_multipliers(self, x: np.ndarray, period: float, steps: int, h: float = 1e-5) -> np.ndarray:
+        """Eigenvalues (4,) of the n-step map's central-difference Jacobian at x."""
+        J = np.zeros((4, 4))
+        for j in range(4):
+            e = np.zeros(4)
+            e[j] = h
+            plus, minus = self.n_step(x + e, steps, 1.5 * period)[0], self.n_step(x - e, steps, 1.5 * period)[0]
+            J[:, j] = (plus - minus) / (2 * h)
+        return np.linalg.eigvals(J)

@@ -615,12 +615,24 @@ def _period_doubled(walker: Walker, slope: float, gait: Gait, first_stance: str,
         )
     v = vecs[:, flips[0]].real
     v = v / np.max(np.abs(v[_FREE]))
+    # The 2n-step orbit is born on the n-step one, so small displacements reach it. Each
+    # displacement is tried with the n-step periods repeated, then with the step times
+    # of the displaced state's simulated 2n steps (consistent with the flow, which the
+    # more nonlinear 2n-step map needs past n = 1). Which step of the new gait comes
+    # first depends on the sign.
     for amp in (0.02, -0.02, 0.05, -0.05, 0.01, -0.01, 0.1, -0.1):
         # Half a period-2n oscillation: the first n steps displaced one way, the next n the other.
-        z0 = np.r_[gait.state[_FREE] + amp * v[_FREE], gait.step_periods, gait.step_periods]
-        found = _solve(walker, slope, z0, first_stance, t_max)
-        if found is not None and np.max(np.abs(found.step_periods[:n] - found.step_periods[n:])) > 1e-6:
-            return found
+        z_repeat = np.r_[gait.state[_FREE] + amp * v[_FREE], gait.step_periods, gait.step_periods]
+        for z0 in (z_repeat, None):
+            if z0 is None:
+                x0, _ = section_state(*z_repeat[:3], _step_vectors(walker, slope, (first_stance,))[0])
+                try:
+                    z0 = _guess_z(x0, walker, slope, 2 * n, first_stance)
+                except NoLimitCycleError:  # the displaced walker falls
+                    continue
+            found = _solve(walker, slope, z0, first_stance, t_max)
+            if found is not None and np.max(np.abs(found.step_periods[:n] - found.step_periods[n:])) > 1e-6:
+                return found
     raise NoLimitCycleError(f"no period-{2 * n} gait found at {math.degrees(slope):.4g} deg")
 
 
