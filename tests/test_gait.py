@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from tests.reference_walker import ReferenceWalker
-from walker import AsymmetricWalkerParams, LegParams, simulate
+from walker import AsymmetricWalkerParams, LegParams, NoLimitCycleError, simulate
 from walker.gait import (
     Gait,
     find_gait,
@@ -111,7 +111,7 @@ def test_errors_name_what_to_change(params, slope, cycle):
     with pytest.raises(ValueError, match="steps must be an integer >= 1"):
         find_gait(params, slope, 0)
     # Below the first flip there is no period-2 gait to branch to.
-    with pytest.raises(RuntimeError, match="no multiplier below -1"):
+    with pytest.raises(NoLimitCycleError, match="no multiplier below -1"):
         find_gait(params, slope, 2, least_period=True)
 
 
@@ -147,25 +147,32 @@ def test_period_doubling_slopes_of_the_cascade(params):
     s24 = period_doubling_slope(params, math.radians(4.8), math.radians(5.0), tol=1e-9, steps=2)
     assert math.degrees(s24) == pytest.approx(FLIP_2_4, abs=1e-6)
     # Reference: its period-2 gait at 1e-4 deg either side of the flip, the real
-    # multiplier near -1 of its FD 2-step map (h = 1e-5), and the zero of
-    # (lambda + 1) interpolated linearly between them.
-    margins, slopes = [], [s24 - math.radians(1e-4), s24 + math.radians(1e-4)]
+    # multiplier near -1 of its FD 2-step map, and the zero of (lambda + 1)
+    # interpolated linearly between them (curvature error ~ (1e-4 deg)^2, negligible).
+    # The FD multiplier is Richardson-extrapolated from h and 2h: lambda_R =
+    # (4 lambda_h - lambda_2h) / 3 cancels the h^2 |P'''| term, so its error is below
+    # that of lambda_h, |lambda_R - lambda_h|, plus the noise 5/3 eps / h (eps = 2e-12:
+    # two DOP853 steps at 1e-13, with room).
+    h, eps = 1e-5, 2e-12
+    margins, errors, slopes = [], [], [s24 - math.radians(1e-4), s24 + math.radians(1e-4)]
     g = find_gait(params, slopes[0], 2, least_period=True)
     for s in slopes:
         g = find_gait(params, s, 2, guess=g)
         ref = ReferenceWalker(0.5, 0.5, 1.0, 10.0, 9.81, s)
         x, T = ref.n_step_fixed_point(g.state + 1e-6 * np.array([1.0, -1.0, 1.0, 1.0]), g.step_periods.max(), 2)
         np.testing.assert_allclose(x, g.state, atol=1e-8)
-        ev = ref.n_step_multipliers(x, T.max(), 2)
-        real = ev[np.abs(ev.imag) < 1e-9].real
-        margins.append(real[np.argmin(np.abs(real + 1.0))] + 1.0)
+        lam = []
+        for step in (h, 2 * h):
+            ev = ref.n_step_multipliers(x, T.max(), 2, h=step)
+            lam.append(ev.real[np.argmin(np.abs(ev + 1.0))])
+        lam_r = (4.0 * lam[0] - lam[1]) / 3.0
+        margins.append(lam_r + 1.0)
+        errors.append(abs(lam_r - lam[0]) + 5.0 / 3.0 * eps / h)
     assert margins[0] > 0 > margins[1]
     s_ref = slopes[0] + (slopes[1] - slopes[0]) * margins[0] / (margins[0] - margins[1])
-    # Error budget of s_ref: the FD multiplier error (the same map, so the bound of the
-    # walker's own FD Jacobian at h = 1e-5 applies) over d lambda / d gamma. The
-    # budget must itself be below the 1e-6 deg claimed.
-    _, _, lam_err = _fd_error_bound(params, slopes[1], g)
-    slope_err = lam_err / abs((margins[1] - margins[0]) / (slopes[1] - slopes[0]))
+    # Error budget of s_ref: the multiplier error over d lambda / d gamma; the budget
+    # must itself be below the 1e-6 deg claimed for the 2 -> 4 slope.
+    slope_err = max(errors) / abs((margins[1] - margins[0]) / (slopes[1] - slopes[0]))
     assert math.degrees(slope_err) < 1e-6
     assert abs(s_ref - s24) < slope_err
 
