@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from tests.reference_walker import ReferenceWalker
 from walker import AsymmetricWalkerParams, LegParams, NoLimitCycleError, simulate
@@ -121,21 +122,24 @@ def period_four(params) -> Gait:
 
 
 def _fd_error_bound(params, slope: float, gait: Gait, h: float = 1e-5, eps: float = 1e-10):
-    """(J_h, entry bound, eigenvalue bound) for the FD Jacobian J_h of the n-step map.
+    """(J_h, entry bound, (4,) eigenvalue bounds) for the FD Jacobian J_h of the n-step map.
 
     A central difference with step h of a map integrated to tolerance eps errs by
     E = h^2 |P'''| / 6 + eps / h per entry. The truncation part is estimated from the
     map itself: J_2h - J_h = 3 h^2 P''' / 6 to leading order, so it is
     |J_2h - J_h| / 3. eps: the simulated map carries one CVODES run at 1e-12 and one
     located strike per step; 1e-10 covers their global error over 4 steps with room.
-    Bauer-Fike bounds each eigenvalue's error by cond(V) ||E||_2 (V the eigenvectors
-    of the exact Jacobian); the factor 3 covers the O(h^4) terms of the estimate.
+    A simple eigenvalue lambda_i then moves by at most kappa_i ||E||_2 to first order,
+    kappa_i = 1 / |y_i^H x_i| with unit left and right eigenvectors of the exact
+    Jacobian (its condition number); the factor 3 covers the O(h^4) terms.
     """
     J_h = finite_difference_gait_jacobian(params, slope, gait.state, gait.steps, h)
     J_2h = finite_difference_gait_jacobian(params, slope, gait.state, gait.steps, 2 * h)
     bound = 3.0 * float(np.linalg.norm(np.abs(J_2h - J_h) / 3.0 + eps / h, 2))
-    _, V = np.linalg.eig(gait.jacobian)
-    return J_h, bound, float(np.linalg.cond(V)) * bound
+    lam, left, right = scipy.linalg.eig(gait.jacobian, left=True, right=True)
+    kappa = 1.0 / np.abs(np.sum(left.conj() * right, axis=0))
+    order = [int(np.argmin(np.abs(lam - m))) for m in gait.multipliers]  # in gait.multipliers' order
+    return J_h, bound, kappa[order] * bound
 
 
 @pytest.mark.slow
@@ -211,6 +215,8 @@ def test_exact_and_finite_difference_multipliers_of_the_four_step_map(params, pe
     """Exact (variational flow and saltation) against FD multipliers of the 4-step
     map, within the bound from the FD error estimate (``_fd_error_bound``), never one
     set from the value seen on one machine."""
-    J_h, entry_bound, eig_bound = _fd_error_bound(params, PERIOD_4_SLOPE, period_four)
+    J_h, entry_bound, eig_bounds = _fd_error_bound(params, PERIOD_4_SLOPE, period_four)
     assert np.max(np.abs(J_h - period_four.jacobian)) < entry_bound
-    _close_multipliers(np.linalg.eigvals(J_h), period_four.multipliers, eig_bound)
+    fd = np.linalg.eigvals(J_h)
+    for lam, bound in zip(period_four.multipliers, eig_bounds):
+        assert np.min(np.abs(fd - lam)) < bound, (lam, fd, bound)
