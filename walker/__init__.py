@@ -1,4 +1,4 @@
-"""Compass-gait walking: analytic model, passive limit cycles, space-time optimization.
+"""Compass-gait walking: analytic model, passive n-step gaits, space-time optimization.
 
 Pure math (numpy, casadi, scipy). MuJoCo lives in ``walker.replay`` only, and
 nothing here touches files, YAML or Rerun.
@@ -16,6 +16,9 @@ import types
 from typing import TYPE_CHECKING, Any
 
 _EXPORTS = {
+    "Gait": "walker.gait",
+    "find_gait": "walker.gait",
+    "period_doubling_slope": "walker.gait",
     "AsymmetricWalkerParams": "walker.params",
     "LegParams": "walker.params",
     "WalkerParams": "walker.params",
@@ -31,6 +34,7 @@ _EXPORTS = {
 
 __all__ = [
     "AsymmetricWalkerParams",
+    "Gait",
     "LegParams",
     "LimitCycle",
     "NoLimitCycleError",
@@ -39,11 +43,14 @@ __all__ = [
     "SlopeSweep",
     "WalkerParams",
     "continue_slope",
+    "find_gait",
     "find_limit_cycle",
+    "period_doubling_slope",
     "simulate",
 ]
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
+    from walker.gait import Gait, find_gait, period_doubling_slope
     from walker.limit_cycle import LimitCycle, NoLimitCycleError, SlopeSweep, continue_slope, find_limit_cycle
     from walker.params import AsymmetricWalkerParams, LegParams, WalkerParams
     from walker.simulate import SimulationOptions, SimulationResult, simulate
