@@ -145,14 +145,22 @@ class ReferenceWalker:
         return x, np.array(periods)
 
     def n_step_fixed_point(
-        self, guess: np.ndarray, period_guess: float, steps: int, xtol: float = 1e-11, max_iter: int = 30
+        self,
+        guess: np.ndarray,
+        period_guess: float,
+        steps: int,
+        xtol: float = 1e-11,
+        max_iter: int = 30,
+        chord: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Fixed point of the n-step map on the section theta_N = -theta_S by a chord
-        Newton in z = (theta_S, rate_S, rate_N): the Jacobian by central differences
-        (h = 1e-7) once, at the guess (each evaluation is n DOP853 steps at 1e-13, so
-        it is not rebuilt; convergence is then linear, at the rate of its error). It
-        stops when a Newton step is below xtol, above the DOP853 round-off floor.
-        Returns (post-impact state (4,), step times (n,) [s])."""
+        Newton in z = (theta_S, rate_S, rate_N). The chord matrix is ``chord`` (3, 3),
+        an approximation of the residual's Jacobian d(P_n(x(z))[0, 2, 3] - z)/dz, or
+        else the central differences (h = 1e-7) at the guess (each evaluation is n
+        DOP853 steps at 1e-13, so it is not rebuilt). The chord only sets the rate of
+        the (linear) convergence, not the point found: that is this map's own fixed
+        point. It stops when a Newton step is below xtol, above the DOP853 round-off
+        floor. Returns (post-impact state (4,), step times (n,) [s])."""
         t_max = 1.5 * period_guess
 
         def residual(z: np.ndarray) -> np.ndarray:
@@ -160,7 +168,10 @@ class ReferenceWalker:
             return self.n_step(x0, steps, t_max)[0][[0, 2, 3]] - z
 
         z, h = np.asarray(guess, dtype=float)[[0, 2, 3]], 1e-7
-        J = np.column_stack([(residual(z + h * e) - residual(z - h * e)) / (2 * h) for e in np.eye(3)])
+        if chord is not None:
+            J = np.asarray(chord, dtype=float)
+        else:
+            J = np.column_stack([(residual(z + h * e) - residual(z - h * e)) / (2 * h) for e in np.eye(3)])
         for _ in range(max_iter):
             dz = np.linalg.solve(J, -residual(z))
             z = z + dz

@@ -9,8 +9,8 @@ import math
 
 import numpy as np
 import pytest
-import scipy.linalg
 
+from tests.fd_bounds import central_difference_bound, eigenvalue_bounds, integrator_error
 from tests.reference_walker import ReferenceWalker
 from walker import AsymmetricWalkerParams, LegParams, NoLimitCycleError, simulate
 from walker.gait import (
@@ -19,9 +19,11 @@ from walker.gait import (
     finite_difference_gait_jacobian,
     flip_margin,
     gait_jacobian,
+    gait_map,
     period_doubling_slope,
 )
 from walker.limit_cycle import classify_gait
+from walker.simulate import SimulationOptions
 from walker.stride import find_stride_cycle
 
 UNEQUAL = AsymmetricWalkerParams(left=LegParams(0.5, 0.5, 1.0), right=LegParams(0.45, 0.55, 0.99))
@@ -55,9 +57,31 @@ OLD_PERIOD_TWO_4_6DEG = (
 )
 
 
+OFFSET = 1e-6 * np.array([1.0, -1.0, 1.0, 1.0])  # start of the reference's Newton, off the gait
+
+
 def _close_multipliers(found: np.ndarray, expected, atol: float) -> None:
     for lam in expected:
         assert np.min(np.abs(found - lam)) < atol, (lam, found)
+
+
+@pytest.fixture(scope="module")
+def period_two(params) -> Gait:
+    """The period-2 gait at 4.6 deg (past the first flip), up the cascade from n = 1."""
+    return find_gait(params, math.radians(4.6), 2, least_period=True)
+
+
+@pytest.fixture(scope="module")
+def period_four(params) -> Gait:
+    return find_gait(params, PERIOD_4_SLOPE, 4, least_period=True)
+
+
+def _chord(gait: Gait) -> np.ndarray:
+    """(3, 3) d(P_n(x(z))[0, 2, 3] - z)/dz on the section theta_N = -theta_S, from the
+    gait's exact Jacobian: the chord matrix of the reference walker's Newton (it sets
+    only that Newton's rate, not the fixed point it finds)."""
+    S = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    return gait.jacobian[[0, 2, 3]] @ S - np.eye(3)
 
 
 def test_one_step_gait_is_the_former_limit_cycle(params, slope, cycle):
@@ -74,20 +98,19 @@ def test_one_step_gait_is_the_former_limit_cycle(params, slope, cycle):
     assert cycle.step_length == pytest.approx(g.step_lengths[0], abs=1e-14)  # 2 L sin(theta_S+), eq. 15
 
 
-def test_two_step_gaits_are_the_former_stride_cycles(params):
-    g = find_gait(UNEQUAL, math.radians(3.0), 2)
+def test_two_step_gaits_are_the_former_stride_cycles(period_two):
+    # find_stride_cycle is find_gait with two steps (a thin wrapper).
+    g = find_stride_cycle(UNEQUAL, math.radians(3.0))
     states, periods, multipliers = OLD_UNEQUAL_STRIDE_3DEG
-    assert g.stance == ("left", "right")
+    assert isinstance(g, Gait) and g.steps == 2 and g.stance == ("left", "right")
     np.testing.assert_allclose(g.states, states, atol=1e-10)
     np.testing.assert_allclose(g.step_periods, periods, atol=1e-10)
     _close_multipliers(g.multipliers, multipliers, 1e-8)
-    np.testing.assert_array_equal(find_stride_cycle(UNEQUAL, math.radians(3.0)).states, g.states)
     # The period-2 gait of equal legs past the first flip: the cascade's first level.
-    p2 = find_gait(params, math.radians(4.6), 2, least_period=True)
     states, periods = OLD_PERIOD_TWO_4_6DEG
-    np.testing.assert_allclose(p2.states, states, atol=1e-10)
-    np.testing.assert_allclose(p2.step_periods, periods, atol=1e-10)
-    assert p2.least_period() == 2 and p2.stable
+    np.testing.assert_allclose(period_two.states, states, atol=1e-10)
+    np.testing.assert_allclose(period_two.step_periods, periods, atol=1e-10)
+    assert period_two.least_period() == 2 and period_two.stable
 
 
 def test_n_steps_of_the_one_step_gait(params, slope, cycle):
@@ -108,7 +131,7 @@ def test_errors_name_what_to_change(params, slope, cycle):
     with pytest.raises(ValueError, match="steps must be 2\\^k"):
         find_gait(params, slope, 3, least_period=True)
     with pytest.raises(ValueError, match="does not repeat into 3 steps"):
-        find_gait(params, slope, 3, guess=find_gait(params, slope, 2))
+        find_gait(params, slope, 3, guess=find_gait(params, slope, 2, guess=cycle))
     with pytest.raises(ValueError, match="steps must be an integer >= 1"):
         find_gait(params, slope, 0)
     # Below the first flip there is no period-2 gait to branch to.
@@ -116,92 +139,69 @@ def test_errors_name_what_to_change(params, slope, cycle):
         find_gait(params, slope, 2, least_period=True)
 
 
-@pytest.fixture(scope="module")
-def period_four(params) -> Gait:
-    return find_gait(params, PERIOD_4_SLOPE, 4, least_period=True)
-
-
-def _fd_error_bound(params, slope: float, gait: Gait, h: float = 1e-5, eps: float = 1e-10):
-    """(J_h, entry bound, (4,) eigenvalue bounds) for the FD Jacobian J_h of the n-step map.
-
-    A central difference with step h of a map integrated to tolerance eps errs by
-    E = h^2 |P'''| / 6 + eps / h per entry. The truncation part is estimated from the
-    map itself: J_2h - J_h = 3 h^2 P''' / 6 to leading order, so it is
-    |J_2h - J_h| / 3. eps: the simulated map carries one CVODES run at 1e-12 and one
-    located strike per step; 1e-10 covers their global error over 4 steps with room.
-    A simple eigenvalue lambda_i then moves by at most kappa_i ||E||_2 to first order,
-    kappa_i = 1 / |y_i^H x_i| with unit left and right eigenvectors of the exact
-    Jacobian (its condition number); the factor 3 covers the O(h^4) terms.
-    """
-    J_h = finite_difference_gait_jacobian(params, slope, gait.state, gait.steps, h)
-    J_2h = finite_difference_gait_jacobian(params, slope, gait.state, gait.steps, 2 * h)
-    bound = 3.0 * float(np.linalg.norm(np.abs(J_2h - J_h) / 3.0 + eps / h, 2))
-    lam, left, right = scipy.linalg.eig(gait.jacobian, left=True, right=True)
-    kappa = 1.0 / np.abs(np.sum(left.conj() * right, axis=0))
-    order = [int(np.argmin(np.abs(lam - m))) for m in gait.multipliers]  # in gait.multipliers' order
-    return J_h, bound, kappa[order] * bound
-
-
 @pytest.mark.slow
-def test_period_doubling_slopes_of_the_cascade(params):
-    """1 -> 2 and 2 -> 4 by bisection on the n-step multipliers; the 2 -> 4 slope
-    against the reference walker's own period-2 gaits and FD multipliers."""
-    s12 = period_doubling_slope(params, math.radians(4.3), math.radians(4.5), tol=1e-9)
-    assert math.degrees(s12) == pytest.approx(FLIP_1_2, abs=1e-6)
-    s24 = period_doubling_slope(params, math.radians(4.8), math.radians(5.0), tol=1e-9, steps=2)
+def test_period_doubling_slopes_of_the_cascade(params, period_two):
+    """1 -> 2 and 2 -> 4 by bisection on the n-step multipliers, in brackets of
+    5e-5 deg around the located flips (a bisection that found no sign change would
+    end at the bracket's end, 3e-5 deg off); the 2 -> 4 slope against the
+    reference walker's own period-2 gait and FD multipliers."""
+    deg = math.radians
+    s12 = period_doubling_slope(params, deg(FLIP_1_2 - 2e-5), deg(FLIP_1_2 + 3e-5), tol=1e-8)
+    assert math.degrees(s12) == pytest.approx(FLIP_1_2, abs=1e-6)  # tol / 2 = 2.9e-7 deg
+    lo = deg(FLIP_2_4 - 2e-5)
+    g_lo = find_gait(params, lo, 2, guess=period_two)  # continued from 4.6 deg
+    assert g_lo.least_period() == 2 and flip_margin(g_lo) > 0
+    s24 = period_doubling_slope(params, lo, deg(FLIP_2_4 + 3e-5), start=g_lo, tol=1e-8)
     assert math.degrees(s24) == pytest.approx(FLIP_2_4, abs=1e-6)
-    # Reference: its period-2 gait at 1e-4 deg either side of the flip, the real
-    # multiplier near -1 of its FD 2-step map, and the zero of (lambda + 1)
-    # interpolated linearly between them (curvature error ~ (1e-4 deg)^2, negligible).
+    # Reference at s24: its period-2 gait, the real multiplier near -1 of its FD
+    # 2-step map, and from it the reference's own flip slope to first order,
+    # s_ref = s24 - (lambda + 1) / (d lambda / d gamma), the rate from the exact
+    # multipliers at lo and s24 (only a scale: 1e-5 relative is ample).
     # The FD multiplier is Richardson-extrapolated from h and 2h: lambda_R =
     # (4 lambda_h - lambda_2h) / 3 cancels the h^2 |P'''| term, so its error is below
     # that of lambda_h, |lambda_R - lambda_h|, plus the noise 5/3 eps / h (eps = 2e-12:
     # two DOP853 steps at 1e-13, with room).
+    g = find_gait(params, s24, 2, guess=g_lo)
+    ref = ReferenceWalker(0.5, 0.5, 1.0, 10.0, 9.81, s24)
+    x, T = ref.n_step_fixed_point(g.state + OFFSET, g.step_periods.max(), 2, chord=_chord(g))
+    np.testing.assert_allclose(x, g.state, atol=1e-8)
     h, eps = 1e-5, 2e-12
-    margins, errors, slopes = [], [], [s24 - math.radians(1e-4), s24 + math.radians(1e-4)]
-    g = find_gait(params, slopes[0], 2, least_period=True)
-    for s in slopes:
-        g = find_gait(params, s, 2, guess=g)
-        ref = ReferenceWalker(0.5, 0.5, 1.0, 10.0, 9.81, s)
-        x, T = ref.n_step_fixed_point(g.state + 1e-6 * np.array([1.0, -1.0, 1.0, 1.0]), g.step_periods.max(), 2)
-        np.testing.assert_allclose(x, g.state, atol=1e-8)
-        lam = []
-        for step in (h, 2 * h):
-            ev = ref.n_step_multipliers(x, T.max(), 2, h=step)
-            lam.append(ev.real[np.argmin(np.abs(ev + 1.0))])
-        lam_r = (4.0 * lam[0] - lam[1]) / 3.0
-        margins.append(lam_r + 1.0)
-        errors.append(abs(lam_r - lam[0]) + 5.0 / 3.0 * eps / h)
-    assert margins[0] > 0 > margins[1]
-    s_ref = slopes[0] + (slopes[1] - slopes[0]) * margins[0] / (margins[0] - margins[1])
-    # Error budget of s_ref: the multiplier error over d lambda / d gamma; the budget
-    # must itself be below the 1e-6 deg claimed for the 2 -> 4 slope.
-    slope_err = max(errors) / abs((margins[1] - margins[0]) / (slopes[1] - slopes[0]))
+    lam = []
+    for step in (h, 2 * h):
+        ev = ref.n_step_multipliers(x, T.max(), 2, h=step)
+        lam.append(ev.real[np.argmin(np.abs(ev + 1.0))])
+    lam_r = (4.0 * lam[0] - lam[1]) / 3.0
+    error = abs(lam_r - lam[0]) + 5.0 / 3.0 * eps / h
+    rate = (flip_margin(g) - flip_margin(g_lo)) / (s24 - lo)  # d(lambda + 1)/d gamma [1/rad]
+    assert rate < 0
+    # Error budget of s_ref: the multiplier error over the rate; the budget must
+    # itself be below the 1e-6 deg claimed for the 2 -> 4 slope.
+    slope_err = error / abs(rate)
     assert math.degrees(slope_err) < 1e-6
-    assert abs(s_ref - s24) < slope_err
+    assert abs((lam_r + 1.0) / rate) < slope_err  # |s_ref - s24|
 
 
-@pytest.mark.slow
 def test_period_four_gait_against_the_reference_walker(period_four):
     """The period-4 gait at 4.95 deg: four distinct steps in dynamical order, and an
-    independent Newton on the reference walker's 4-step map finds the same states and
-    step periods to 1e-8 (the multipliers are checked against FD ones below)."""
+    independent Newton on the reference walker's 4-step map, started 1e-6 off, finds
+    the same states and step periods to 1e-8 (the multipliers are checked against FD
+    ones below)."""
     g = period_four
     assert g.steps == 4 and g.least_period() == 4 and g.stable and flip_margin(g) > 0
     assert np.min(np.abs(np.diff(g.step_periods))) > 1e-2  # four unequal steps
     ref = ReferenceWalker(0.5, 0.5, 1.0, 10.0, 9.81, PERIOD_4_SLOPE)
-    x, T = ref.n_step_fixed_point(g.state + 1e-6 * np.array([1.0, -1.0, 1.0, 1.0]), g.step_periods.max(), 4)
+    x, T = ref.n_step_fixed_point(g.state + OFFSET, g.step_periods.max(), 4, chord=_chord(g))
     np.testing.assert_allclose(x, g.state, atol=1e-8)
     np.testing.assert_allclose(T, g.step_periods, atol=1e-8)
 
 
-@pytest.mark.slow
 def test_period_four_gait_attracts(params, period_four):
-    """From 1e-4 off the (flip-unstable) one-step gait, 120 simulated steps settle on
+    """From 1e-4 off the (flip-unstable) one-step gait, 80 simulated steps settle on
     the period-4 gait: the last 4 post-impact states and step periods are its own, in
-    some phase, to 1e-8."""
+    some phase, to 1e-8 (the distance falls by its largest multiplier, 0.29, every 4
+    steps: 1e-8 after about 60 steps, 1e-10 after 80)."""
     lc = find_gait(params, PERIOD_4_SLOPE)
-    sim = simulate(params, PERIOD_4_SLOPE, lc.state + 1e-4, 120)
+    sim = simulate(params, PERIOD_4_SLOPE, lc.state + 1e-4, 80)
     assert sim.ok
     x, T = sim.post_impact_states[-5:-1], sim.step_periods[-4:]
     assert classify_gait(sim.post_impact_states, tol=1e-8) == "period-4"
@@ -210,13 +210,27 @@ def test_period_four_gait_attracts(params, period_four):
     np.testing.assert_allclose(T, np.roll(period_four.step_periods, -k), atol=1e-8)
 
 
-@pytest.mark.slow
 def test_exact_and_finite_difference_multipliers_of_the_four_step_map(params, period_four):
-    """Exact (variational flow and saltation) against FD multipliers of the 4-step
-    map, within the bound from the FD error estimate (``_fd_error_bound``), never one
-    set from the value seen on one machine."""
-    J_h, entry_bound, eig_bounds = _fd_error_bound(params, PERIOD_4_SLOPE, period_four)
-    assert np.max(np.abs(J_h - period_four.jacobian)) < entry_bound
-    fd = np.linalg.eigvals(J_h)
-    for lam, bound in zip(period_four.multipliers, eig_bounds):
-        assert np.min(np.abs(fd - lam)) < bound, (lam, fd, bound)
+    """Exact (variational flow and saltation) against FD Jacobian and multipliers of
+    the 4-step map, within the bounds of tests/fd_bounds.py: truncation from h and 2h,
+    and the integrator's error measured against CVODES at 1e-14 (never a value seen
+    on one machine)."""
+    g, h = period_four, 1e-5
+    J = finite_difference_gait_jacobian(params, PERIOD_4_SLOPE, g.state, 4, h)
+    J_2h = finite_difference_gait_jacobian(params, PERIOD_4_SLOPE, g.state, 4, 2 * h)
+    tight = SimulationOptions(rtol=1e-14, atol=1e-14)
+    eps = integrator_error(
+        lambda x: gait_map(params, PERIOD_4_SLOPE, x, 4)[0],
+        lambda x: simulate(params, PERIOD_4_SLOPE, x, 4, options=tight).post_impact_states[4],
+        g.state,
+        h,
+        ratio=100.0,
+    )
+    assert eps < 1e-9  # far above CVODES' global error at 1e-12: the tolerances are not in force
+    B = central_difference_bound(J, J_2h, h, eps)
+    assert np.all(np.abs(J - g.jacobian) <= B)
+    ev_exact, bound = eigenvalue_bounds(g.jacobian, B)
+    ev = np.linalg.eigvals(J)
+    for lam, b in zip(ev_exact, bound):
+        assert np.min(np.abs(ev - lam)) <= b, (lam, ev, b)
+    assert np.max(bound) < 1e-3 * np.max(np.abs(g.multipliers))
