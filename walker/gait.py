@@ -663,7 +663,8 @@ def find_gait(
             with unequal legs needs n even.
         guess: optional Gait whose step count divides n (continuation; repeated to n
             steps), z (n+3,) = (theta_S, rate_S, rate_N, T_0 .. T_{n-1}) [rad, rad/s,
-            rad/s, s ...], or a post-impact state (4,) (step times simulated).
+            rad/s, s ...], or a post-impact state (4,) (step times simulated; with
+            n = 1 a (4,) array is read as z: find_limit_cycle converts a state).
             Any valid kind of gait is accepted from a guess.
         first_stance: stance leg of step 0, "left" or "right".
         gait: without a guess, "long" (default; the stable gait at small slopes that
