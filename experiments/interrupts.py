@@ -117,10 +117,13 @@ def _watchdog(read_fd: int) -> None:
             with _watchdog_lock:
                 if _committed:
                     continue
+                os.write(2, b"interrupted: a library call did not return in time; exiting\n")
+                # The main thread may run while the directory is renamed under it: what it
+                # would print about that (a missing file) is not the run's outcome.
+                os.dup2(os.open(os.devnull, os.O_WRONLY), 2)
                 for action in list(_deadline_actions):
                     with contextlib.suppress(Exception):
                         action(signum)
-                os.write(2, b"interrupted: a library call did not return in time; exiting\n")
                 os._exit(EXIT_INTERRUPTED)
 
 
@@ -143,7 +146,9 @@ def protected(fn: F) -> F:
 
 def _in_protected(frame: types.FrameType | None) -> bool:
     while frame is not None:
-        if frame.f_code in _protected:
+        # A finalizer (__del__, e.g. rerun's RecordingStream) cannot pass an exception on:
+        # Python prints it as "Exception ignored in ..." and goes on. The next repeat raises.
+        if frame.f_code in _protected or frame.f_code.co_name == "__del__":
             return True
         frame = frame.f_back
     return False

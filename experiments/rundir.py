@@ -155,18 +155,18 @@ class AtomicRunDir:
         interrupts.checkpoint("rename")
         # A signal that arrived at any moment before the rename (even one a library
         # swallowed, or one raised inside this protected method) marks the run.
-        signum = interrupts.received()
-        if (exc_type is not None and issubclass(exc_type, KeyboardInterrupt)) or signum is not None:
-            suffix = ".interrupted"
-            name = signal_name(signum) if signum is not None else "KeyboardInterrupt"
-            (self.tmp / "interrupted.txt").write_text(f"{name}\n")
-        elif exc_type is not None or self.failed_reason is not None:
-            suffix = ".failed"
-            reason = self.failed_reason if exc_type is None else f"{exc_type.__name__}: {exc}"
-            (self.tmp / "error.txt").write_text(str(reason) + "\n")
-        else:
-            suffix = ""
         with interrupts.renaming():  # the interrupt watchdog never renames at the same time
+            signum = interrupts.received()
+            if (exc_type is not None and issubclass(exc_type, KeyboardInterrupt)) or signum is not None:
+                suffix = ".interrupted"
+                name = signal_name(signum) if signum is not None else "KeyboardInterrupt"
+                (self.tmp / "interrupted.txt").write_text(f"{name}\n")
+            elif exc_type is not None or self.failed_reason is not None:
+                suffix = ".failed"
+                reason = self.failed_reason if exc_type is None else f"{exc_type.__name__}: {exc}"
+                (self.tmp / "error.txt").write_text(str(reason) + "\n")
+            else:
+                suffix = ""
             self._forget()
             for _ in range(100):
                 target = _free_name(self.final.with_name(self.final.name + suffix))

@@ -82,7 +82,10 @@ POINTS = [
      [*NO_OUTPUTS, "--set", "passive.simulate_steps=0", "--set", "optimizer.enabled=false",
       "--set", "mujoco.modes=[passive]", "--set", "mujoco.steps=20"]),
     ("passive_downhill.yaml", "write/figures@0.2", ["--set", "outputs.recording=false", *PASSIVE_ONLY]),
-    ("passive_downhill.yaml", "write/recording@0.1", ["--set", "outputs.figures=false", *PASSIVE_ONLY]),
+    # With the 100-step simulation in it, the recording takes long enough to write that
+    # the signal lands inside it (0.1 s into a passive-only recording missed it once).
+    ("passive_downhill.yaml", "write/recording@0.02",
+     ["--set", "outputs.figures=false", "--set", "optimizer.enabled=false", "--set", "mujoco.modes=[]"]),
     ("passive_downhill.yaml", "write/metrics", [*NO_OUTPUTS, *PASSIVE_ONLY]),
     ("passive_downhill.yaml", "rename:SIGTERM", [*NO_OUTPUTS, *PASSIVE_ONLY]),
 ]
@@ -402,3 +405,18 @@ def test_a_signal_inside_a_c_call_that_checks_none_still_ends_the_run_in_time(tm
     assert t_exit - float(sent.group(1)) < BOUND_S
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.interrupted"]
     assert (tmp_path / "r.interrupted" / "interrupted.txt").read_text().strip() == "SIGINT"
+
+
+def test_no_repeated_raise_inside_a_finalizer():
+    """A raise inside __del__ cannot reach the run: Python prints it ("Exception ignored
+    in ...", with a traceback) and goes on. Seen in CI: a repeat landed in rerun's
+    RecordingStream.__del__. The handler skips finalizers; the next repeat raises."""
+    frames = []
+
+    class Finalized:
+        def __del__(self):
+            frames.append(sys._getframe())
+
+    Finalized()  # collected at once (CPython reference counting)
+    assert frames and interrupts._in_protected(frames[0])
+    assert not interrupts._in_protected(sys._getframe())
