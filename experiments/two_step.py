@@ -43,6 +43,7 @@ from experiments.pipeline import (
 )
 from walker import NoLimitCycleError
 from walker import simulate as simulate_walker
+from walker.gait import PeriodicOrbit
 from walker.params import AsymmetricWalkerParams, as_asymmetric
 from walker.simulate import SimulationOptions
 
@@ -259,7 +260,7 @@ def run_optimizer(cfg: ExperimentConfig, params, metrics: Metrics) -> tuple[Stag
 
 
 @dataclass(frozen=True)
-class StrideValidation:
+class StrideValidation(PeriodicOrbit):
     """Forward-integration check of a StrideSolution.
 
     Attributes:
@@ -276,14 +277,6 @@ class StrideValidation:
     reason: str
     errors: dict[str, float]
     multipliers: np.ndarray
-
-    @property
-    def max_multiplier(self) -> float:
-        return float(np.max(np.abs(self.multipliers)))
-
-    @property
-    def stable(self) -> bool:
-        return bool(self.max_multiplier < 1.0)
 
 
 def _open_loop_stride(sol, x0: np.ndarray) -> np.ndarray:
