@@ -72,3 +72,19 @@ def eigenvalue_bounds(J: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndar
     overlap = np.abs(np.sum(vl.conj() * vr, axis=0))
     spread = np.einsum("ik,ij,jk->k", np.abs(vl), B, np.abs(vr))
     return w, spread / overlap
+
+
+def assert_fd_jacobian_agrees(J: np.ndarray, J_h: np.ndarray, J_2h: np.ndarray, step: float, eps: float,
+                              multipliers: np.ndarray) -> np.ndarray:
+    """Assert that the central differences J_h (step h) agree with the exact Jacobian J
+    (k, k) entrywise and in their eigenvalues within the run-time FD bound, and that the
+    bound is tight enough to mean something (below 1e-3 of the largest |multiplier|).
+    Returns the eigenvalues of J (k,), for further checks."""
+    B = central_difference_bound(J_h, J_2h, step, eps)
+    assert np.all(np.abs(J_h - J) <= B)
+    ev_exact, bound = eigenvalue_bounds(J, B)
+    ev_fd = np.linalg.eigvals(J_h)
+    for lam, b in zip(ev_exact, bound):
+        assert np.min(np.abs(ev_fd - lam)) <= b, (lam, ev_fd, b)
+    assert np.max(bound) < 1e-3 * np.max(np.abs(multipliers))
+    return ev_exact

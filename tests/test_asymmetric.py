@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tests.fd_bounds import central_difference_bound, eigenvalue_bounds, integrator_error
+from tests.fd_bounds import assert_fd_jacobian_agrees, integrator_error
 from walker import AsymmetricWalkerParams, LegParams, NoLimitCycleError, WalkerParams, find_limit_cycle, simulate
 from walker.model import numeric
 from walker.params import PARAM_NAMES
@@ -189,13 +189,7 @@ def test_exact_and_finite_difference_stride_multipliers_agree(unequal_cycle):
                            lambda x: simulate(UNEQUAL, SLOPE, x, 2, options=tight).post_impact_states[2], c.state, h,
                            ratio=100.0)
     assert eps < 1e-9  # far above CVODES' global error at 1e-12: the tolerances are not in force
-    B = central_difference_bound(J, J_2h, h, eps)
-    assert np.all(np.abs(J - c.jacobian) <= B)
-    ev_exact, bound = eigenvalue_bounds(c.jacobian, B)
-    ev = np.linalg.eigvals(J)
-    for lam, b in zip(ev_exact, bound):
-        assert np.min(np.abs(ev - lam)) <= b
-    assert np.max(bound) < 1e-3 * np.max(np.abs(c.multipliers))
+    assert_fd_jacobian_agrees(c.jacobian, J, J_2h, h, eps, c.multipliers)
     # The other starting leg gives the same gait, shifted by one step.
     other = find_stride_cycle(UNEQUAL, SLOPE, first_stance="right")
     np.testing.assert_allclose(other.states, c.states[::-1], atol=1e-8)

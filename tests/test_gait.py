@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.fd_bounds import central_difference_bound, eigenvalue_bounds, integrator_error
+from tests.fd_bounds import assert_fd_jacobian_agrees, integrator_error
 from tests.reference_walker import ReferenceWalker
 from walker import AsymmetricWalkerParams, LegParams, NoLimitCycleError, simulate
 from walker.gait import (
@@ -227,10 +227,4 @@ def test_exact_and_finite_difference_multipliers_of_the_four_step_map(params, pe
         ratio=100.0,
     )
     assert eps < 1e-9  # far above CVODES' global error at 1e-12: the tolerances are not in force
-    B = central_difference_bound(J, J_2h, h, eps)
-    assert np.all(np.abs(J - g.jacobian) <= B)
-    ev_exact, bound = eigenvalue_bounds(g.jacobian, B)
-    ev = np.linalg.eigvals(J)
-    for lam, b in zip(ev_exact, bound):
-        assert np.min(np.abs(ev - lam)) <= b, (lam, ev, b)
-    assert np.max(bound) < 1e-3 * np.max(np.abs(g.multipliers))
+    assert_fd_jacobian_agrees(g.jacobian, J, J_2h, h, eps, g.multipliers)

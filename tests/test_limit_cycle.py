@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.fd_bounds import central_difference_bound, eigenvalue_bounds, integrator_error
+from tests.fd_bounds import assert_fd_jacobian_agrees, integrator_error
 from tests.reference_walker import ReferenceWalker
 from walker import NoLimitCycleError, WalkerParams, continue_slope, find_limit_cycle, simulate
 from walker.limit_cycle import classify_gait, finite_difference_jacobian, stride_map
@@ -45,15 +45,8 @@ def test_exact_and_finite_difference_multipliers_agree(params, slope, cycle):
                            ratio=100.0)
     # A CVODES global error larger than 1e-9 would mean the default 1e-12 tolerances are not in force.
     assert eps < 1e-9
-    B = central_difference_bound(J_h, J_2h, h, eps)
-    assert np.all(np.abs(J_h - cycle.jacobian) <= B)
-    ev_exact, bound = eigenvalue_bounds(cycle.jacobian, B)
-    ev_fd = np.linalg.eigvals(J_h)
+    ev_exact = assert_fd_jacobian_agrees(cycle.jacobian, J_h, J_2h, h, eps, cycle.multipliers)
     np.testing.assert_allclose(np.sort_complex(ev_exact), np.sort_complex(cycle.multipliers), atol=1e-12)
-    for lam, b in zip(ev_exact, bound):
-        assert np.min(np.abs(ev_fd - lam)) <= b
-    # The bound is tight enough to mean something: far below the multipliers' size.
-    assert np.max(bound) < 1e-3 * np.max(np.abs(cycle.multipliers))
 
 
 REFERENCE_CASES = [
@@ -95,13 +88,7 @@ def _compare_with_reference(mu, beta, L, g, slope_deg):
     eps = integrator_error(lambda z: ref.step(z, 1.5 * T)[0], lambda z: tight.step(z, 1.5 * T)[0], lc.state, h,
                            ratio=1e-13 / 2.5e-14)
     assert eps < 1e-9  # far above DOP853's global error at 1e-13: the tolerances are not in force
-    B = central_difference_bound(J_h, J_2h, h, eps)
-    assert np.all(np.abs(J_h - lc.jacobian) <= B)
-    ev_exact, bound = eigenvalue_bounds(lc.jacobian, B)
-    ev = np.linalg.eigvals(J_h)
-    for lam, b in zip(ev_exact, bound):
-        assert np.min(np.abs(ev - lam)) <= b
-    assert np.max(bound) < 1e-3 * np.max(np.abs(lc.multipliers))
+    assert_fd_jacobian_agrees(lc.jacobian, J_h, J_2h, h, eps, lc.multipliers)
 
 
 def test_default_search_finds_the_long_gait_for_many_walkers():
