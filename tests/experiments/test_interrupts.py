@@ -354,11 +354,16 @@ def test_metrics_of_an_interrupted_run_are_not_written_as_ok(tmp_path):
                      {"enabled": False}, "mujoco": {"modes": []}, "passive": {"simulate_steps": 0},
                      "outputs": {"recording": False, "figures": False}})
     os.environ[interrupts.TEST_HOOK_ENV] = "passive"
+    # A pytest started as a background job (`pytest &`) inherits SIGINT ignored, and
+    # handling() keeps an inherited SIG_IGN as Python does: give this process the
+    # default handler, as a foreground terminal would.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         with pytest.raises(interrupts.Interrupted):
             pipeline.run(cfg, tmp_path / "r")
     finally:
         os.environ.pop(interrupts.TEST_HOOK_ENV, None)
+        signal.signal(signal.SIGINT, previous)
     assert [p.name for p in tmp_path.iterdir()] == ["r.interrupted"]
     metrics = tmp_path / "r.interrupted" / "metrics.json"
     assert not metrics.exists() or json.loads(metrics.read_text()).get("run/status") != "ok"
