@@ -220,9 +220,12 @@ def mujoco_vs_analytic(result, path: Path) -> Path | None:
         ang, _ = _leg0(np.asarray(res.x), np.asarray(res.stance_leg))
         ax.plot(t, ang, color=C_MUJOCO, lw=2, label="MuJoCo, leg 0")
         if ref is not None and len(res.strike_times) + 1 > 0:
+            from walker.replay import as_reference  # TRANSITIONAL (issue 13): the one-step GaitSolution
+
+            ref = as_reference(ref)
             n = max(int(res.steps_completed) + 1, 1)
-            tr, xr, _, step = periodic_samples(ref, n)
-            a_ref, _ = _leg0(xr, step % 2)
+            tr, xr, _, step, _ = stride_samples(ref, -(-n // len(ref.step_periods)))
+            a_ref, _ = _leg0(xr, step % 2)  # the replay's legs alternate from leg 0
             keep = tr <= t[-1]
             ax.plot(tr[keep], a_ref[keep], color=C_PASSIVE, ls="--", lw=1.3, label="analytic reference, leg 0")
         for ts in np.asarray(res.strike_times):

@@ -122,14 +122,15 @@ def periodic_samples(sol, n_steps: int, rate_hz: float = 200.0) -> tuple[np.ndar
 
 def stride_samples(sol, n_strides: int, rate_hz: float = 200.0) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                                         np.ndarray, np.ndarray]:
-    """(t, x, u, step_index, stance_leg) of a two-step gait (a
-    walker.spacetime_stride.StrideSolution: .step_periods (2,), .stance and
+    """(t, x, u, step_index, stance_leg) of an n-step gait (a walker.replay.GaitReference,
+    e.g. a walker.spacetime_stride.StrideSolution: .step_periods (n,), .stance and
     .sample(k, t)) repeated n_strides times at rate_hz (8 to MAX_STEP_SAMPLES a step); stance_leg is 0 for the
-    left leg and 1 for the right one, x is in each step's stance/swing roles."""
+    left leg and 1 for the right one (the label of the pattern step), x is in each step's stance/swing roles."""
     ts, xs, us, steps, legs = [], [], [], [], []
     offset = 0.0
+    n_pattern = len(sol.step_periods)
     for j in range(n_strides):
-        for k in range(2):
+        for k in range(n_pattern):
             T = float(sol.step_periods[k])
             n = _samples_per_step(T, rate_hz)
             phase = np.linspace(0.0, T, n + 1)
@@ -137,7 +138,7 @@ def stride_samples(sol, n_strides: int, rate_hz: float = 200.0) -> tuple[np.ndar
             ts.append(offset + phase)
             xs.append(np.array(x))
             us.append(np.array(u))
-            steps.append(np.full(n + 1, 2 * j + k))
+            steps.append(np.full(n + 1, n_pattern * j + k))
             legs.append(np.full(n + 1, LEGS.index(sol.stance[k])))
             offset += T
     return np.concatenate(ts), np.concatenate(xs), np.concatenate(us), np.concatenate(steps), np.concatenate(legs)

@@ -353,7 +353,7 @@ def run_validation(cfg: ExperimentConfig, sol, metrics: Metrics) -> tuple[Stage,
 
 def replay_stride(params, slope: float, mode: str, x0, reference, options, first_stance: str, on_step=None):
     """The one call into walker.replay for a two-step gait: an asymmetric walker and a
-    StrideReference (a StrideSolution, or ``passive_stride_reference`` of a StrideCycle)."""
+    two-step GaitReference (a StrideSolution, or ``passive_reference`` of a StrideCycle)."""
     from walker import replay as rp
 
     return rp.replay(params, slope, mode, x0=x0, reference=reference, options=options, on_step=on_step,
@@ -363,13 +363,13 @@ def replay_stride(params, slope: float, mode: str, x0, reference, options, first
 def run_replay(cfg: ExperimentConfig, params, mode: str, passive: PassiveResult | None,
                opt: OptimizationResult | None, metrics: Metrics, progress: bool = False):
     from experiments.pipeline import replay_options
-    from walker.replay import passive_stride_reference
+    from walker.replay import passive_reference
 
     options = replay_options(cfg)
     if mode == "passive":
         if passive is None or passive.stride is None:
             return Stage("skipped", "no passive stride cycle to replay"), None, None
-        reference = passive_stride_reference(params, cfg.slope_rad, passive.stride)
+        reference = passive_reference(params, cfg.slope_rad, passive.stride)
         x0, first = passive.stride.state, passive.stride.stance[0]
     else:
         if opt is None or not opt.solution.success:

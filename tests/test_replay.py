@@ -239,10 +239,11 @@ def test_tracking_the_passive_reference(params, slope, cycle, reference):
 
 def test_passive_reference_is_a_gait_reference(reference, cycle):
     assert isinstance(reference, GaitReference)
-    x, u = reference.sample(0.0)
+    assert reference.stance == cycle.stance == ("left",)
+    x, u = reference.sample(0, 0.0)
     np.testing.assert_allclose(x, cycle.state, atol=1e-9)
     np.testing.assert_array_equal(u, np.zeros(2))
-    x_end, _ = reference.sample(2.0 * reference.step_period)  # clamped to the strike
+    x_end, _ = reference.sample(0, 2.0 * reference.step_periods[0])  # clamped to the strike
     np.testing.assert_allclose(x_end[0], -x_end[1], atol=1e-6)
 
 

@@ -20,19 +20,21 @@ Findings these tests pin down (measured here, timestep 1e-4):
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from walker.model import NumericFunction, model, numeric
 from walker.params import LEGS, AsymmetricWalkerParams, LegParams
 from walker.replay import (
+    GaitReference,
     ModelMismatchError,
-    PassiveStrideReference,
+    PassiveReference,
     ReplayOptions,
     ReplayResult,
-    StrideReference,
     build_model,
-    passive_stride_reference,
+    passive_reference,
     pinned_dynamics,
     replay,
     verify_model,
@@ -167,8 +169,8 @@ def test_mass_matrix_per_stance_leg(lld3, stance):
 
 
 def test_passive_stride_reference(lld1, cycle1):
-    ref = passive_stride_reference(lld1, SLOPE, cycle1)
-    assert isinstance(ref, StrideReference) and isinstance(ref, PassiveStrideReference)
+    ref = passive_reference(lld1, SLOPE, cycle1)
+    assert isinstance(ref, GaitReference) and isinstance(ref, PassiveReference)
     np.testing.assert_allclose(ref.step_periods, cycle1.step_periods, rtol=1e-9)
     strike = numeric("strike_function")
     for k, side in enumerate(cycle1.stance):
@@ -181,12 +183,17 @@ def test_passive_stride_reference(lld1, cycle1):
 
 
 def test_bad_stride_references_raise(lld1, cycle1):
-    with pytest.raises(TypeError, match="StrideReference"):
+    with pytest.raises(TypeError, match="GaitReference"):
         replay(lld1, SLOPE, "tracking", reference=cycle1)  # a StrideCycle has no sample(k, t)
-    ref = passive_stride_reference(lld1, SLOPE, cycle1)
-    bad = PassiveStrideReference(stance=("left", "left"), step_periods=ref.step_periods, phases=ref.phases)
-    with pytest.raises(ValueError, match="stance"):
+    ref = passive_reference(lld1, SLOPE, cycle1)
+    bad = dataclasses.replace(ref, stance=("left", "left"))
+    with pytest.raises(ValueError, match=r"step 1 \(stance leg 'right'.*pattern step 1, whose stance leg is 'left'"):
         replay(lld1, SLOPE, "tracking", reference=bad)
+    # the pattern's steps must be replayed on their own legs: step 1 of ('left', 'right') is a right step
+    with pytest.raises(ValueError, match="pattern step 1, whose stance leg is 'right'"):
+        replay(lld1, SLOPE, "tracking", reference=ref, first_step=1, first_stance="left")
+    with pytest.raises(ValueError, match="first_step must be an integer in"):
+        replay(lld1, SLOPE, "tracking", reference=ref, first_step=2)
     with pytest.raises(ValueError, match="first_stance"):
         replay(lld1, SLOPE, "passive", x0=cycle1.state, first_stance="middle")
 
@@ -229,7 +236,7 @@ def test_tracking_the_unstable_passive_stride(lld1, cycle1):
     """The same cycle with zero feedforward and PD on the passive reference: 20 steps
     on the cycle with small feedback (0.14 N m RMS measured, the symmetric walker's
     passive tracking needs 0.16)."""
-    ref = passive_stride_reference(lld1, SLOPE, cycle1)
+    ref = passive_reference(lld1, SLOPE, cycle1)
     res = replay(lld1, SLOPE, "tracking", reference=ref, options=ReplayOptions(n_steps=20))
     assert res.ok, res.reason
     _check_against_cycle(res, cycle1, 20)

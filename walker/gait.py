@@ -469,6 +469,102 @@ def finite_difference_gait_jacobian(
     return J
 
 
+@dataclass(frozen=True)
+class PatternMatch:
+    """The steps of a walk (a MuJoCo replay, a simulation) lined up with an n-step
+    Gait's pattern: walk step j is matched with pattern step (first_step + j) mod n.
+
+    Attributes:
+        steps: n, the length of the pattern.
+        first_step: the pattern step that walk step 0 matches (the phase).
+        skip: walk steps left out at the start (transients).
+        pattern_steps: (m,) pattern step of each compared walk step skip, skip + 1, ...
+        period_errors: (m,) step period over the pattern step's, minus 1 [-].
+        strike_angle_errors: (m,) strike angle minus the pattern step's [rad] (the
+            post-impact stance angle theta_S+ that the strike starts, i.e. the
+            striking leg's angle theta_N^-).
+    """
+
+    steps: int
+    first_step: int
+    skip: int
+    pattern_steps: np.ndarray
+    period_errors: np.ndarray
+    strike_angle_errors: np.ndarray
+
+    def _max_per_step(self, errors: np.ndarray) -> np.ndarray:
+        return np.array([np.max(np.abs(errors[self.pattern_steps == k]), initial=np.nan) for k in range(self.steps)])
+
+    @property
+    def max_period_errors(self) -> np.ndarray:
+        """(n,) max |relative step period error| per pattern step [-] (NaN where none was compared)."""
+        return self._max_per_step(self.period_errors)
+
+    @property
+    def max_strike_angle_errors_deg(self) -> np.ndarray:
+        """(n,) max |strike angle error| per pattern step [deg] (NaN where none was compared)."""
+        return np.rad2deg(self._max_per_step(self.strike_angle_errors))
+
+
+def match_pattern(
+    gait: Gait,
+    step_periods: np.ndarray,
+    strike_angles: np.ndarray,
+    *,
+    stance_legs: np.ndarray | None = None,
+    skip: int = 0,
+) -> PatternMatch:
+    """Line a walk's steps up with the n-step pattern of ``gait`` and measure the errors.
+
+    Walk step j (period step_periods[j], strike angle strike_angles[j]) is compared
+    with pattern step k = (s + j) mod n: its period gait.step_periods[k] and strike
+    angle gait.pre_impact_states[k, THETA_N] (= states[k + 1, THETA_S]). The phase s
+    minimizes the sum over the compared steps of (period error)^2 + (angle error
+    [rad])^2, among the phases whose stance legs match ``stance_legs`` when the
+    gait's legs are unequal (for equal legs any phase may match).
+
+    Args:
+        gait: the n-step gait.
+        step_periods: (m0,) periods of the walk's completed steps [s].
+        strike_angles: (m0,) their strike angles [rad] (ReplayResult.strike_angles,
+            or SimulationResult.pre_impact_states[:, THETA_N]).
+        stance_legs: (m0,) physical stance leg of each step (0 left, 1 right), used
+            to restrict the phase for unequal legs.
+        skip: leading steps left out of the comparison (and the phase choice).
+
+    Raises:
+        ValueError: mismatched lengths, skip outside [0, m0), or no phase whose
+            stance legs match.
+    """
+    periods = np.asarray(step_periods, dtype=float).reshape(-1)
+    angles = np.asarray(strike_angles, dtype=float).reshape(-1)
+    if periods.shape != angles.shape:
+        raise ValueError(f"step_periods {periods.shape} and strike_angles {angles.shape} differ in shape")
+    if not (isinstance(skip, (int, np.integer)) and 0 <= skip < len(periods)):
+        raise ValueError(f"skip must be an integer in [0, {len(periods)}) for {len(periods)} steps, got {skip!r}")
+    n = gait.steps
+    j = np.arange(skip, len(periods))
+    phases = list(range(n))
+    if stance_legs is not None and not as_asymmetric(gait.params).symmetric:
+        legs = np.asarray(stance_legs, dtype=int).reshape(-1)[: len(periods)]
+        if len(legs) != len(periods):
+            raise ValueError(f"stance_legs needs one entry per step ({len(periods)}), got {len(legs)}")
+        side = np.array([LEGS.index(v) for v in gait.stance])
+        phases = [s for s in phases if np.all(side[(s + j) % n] == legs[j])]
+        if not phases:
+            raise ValueError(f"no phase of the gait's stance legs {gait.stance!r} matches the walk's stance legs")
+    best = None
+    for s in phases:
+        k = (s + j) % n
+        dT = periods[j] / gait.step_periods[k] - 1.0
+        dA = angles[j] - gait.pre_impact_states[k, THETA_N]
+        score = float(np.sum(dT**2) + np.sum(dA**2))
+        if best is None or score < best[0]:
+            best = (score, s, k, dT, dA)
+    _, s, k, dT, dA = best
+    return PatternMatch(steps=n, first_step=s, skip=skip, pattern_steps=k, period_errors=dT, strike_angle_errors=dA)
+
+
 def flip_margin(gait: PeriodicOrbit) -> float:
     """min over real multipliers of (lambda + 1): negative once one is below -1
     (a flip, i.e. period-doubling, instability); inf without real multipliers."""

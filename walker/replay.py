@@ -31,13 +31,14 @@ Frames and signs (checked in tests/test_replay.py against walker.model):
   is evaluated by MuJoCo inside every integrator stage. The reference (and the
   feedforward torque) is held for one control interval, sampled at its midpoint.
 
-Reference and phase: the reference is indexed by the time since the last foot strike
-(clamped to [0, step_period]: a late step holds the reference's pre-impact sample).
-A one-step ``GaitReference`` serves every step (the legs swap roles at each strike);
-a two-step ``StrideReference`` (``walker.spacetime_stride.StrideSolution``, or
-``passive_stride_reference`` of a ``walker.stride.StrideCycle``) has one phase per
-stance leg, and the step on stance leg ``side`` replays phase
-``reference.stance.index(side)`` with that phase's step period.
+Reference and phase: a ``GaitReference`` is a pattern of n steps (a one-step gait,
+a two-step stride, a period-4 gait; an optimized gait or ``passive_reference`` of a
+walker.gait.Gait), each indexed by the time since its strike (clamped to
+[0, step_periods[k]]: a late step holds the reference's pre-impact sample). Replayed
+step j = 0, 1, ... replays pattern step (first_step + j) mod n, with that step's
+period; the legs swap roles at each strike. With unequal legs every pattern step
+must be replayed on its own stance leg, which ``replay`` checks.
+``ReplayResult.compare_with`` lines a replay's steps up with an n-step Gait.
 
 Unequal legs (``AsymmetricWalkerParams``): physical leg 0 (MJCF ``leg_0``) is the
 LEFT leg and leg 1 (``leg_1``) the RIGHT one, for a ``WalkerParams`` as well (its two
@@ -112,11 +113,11 @@ import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
 import mjcf
-from walker.limit_cycle import LimitCycle
+from walker.gait import Gait, PatternMatch, match_pattern
 from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, NumericFunction, numeric
 from walker.params import LEGS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
 from walker.simulate import check_slope, simulate
-from walker.stride import StrideCycle, symmetry_index
+from walker.stride import symmetry_index
 
 MODES: tuple[str, ...] = ("passive", "open_loop", "tracking")
 CONTACTS: tuple[str, ...] = ("contact", "pinned")
@@ -158,33 +159,34 @@ _UNUSED = (
 
 @runtime_checkable
 class GaitReference(Protocol):
-    """A one-step gait to replay; the legs swap roles at each strike.
+    """An n-step gait to replay (walker.gait's conventions, DESIGN.md): step k of the
+    pattern, k = 0 .. n-1, starts at its strike; the pattern repeats after n steps.
 
     Attributes:
-        step_period: duration of the step [s].
+        stance: (n,) stance leg of each pattern step, "left" or "right".
+        step_periods: (n,) duration of each pattern step [s].
 
-    ``sample(t)`` takes the time since the last strike t [s], in [0, step_period],
-    and returns (x (4,) [rad, rad, rad/s, rad/s] in stance/swing roles,
-    u (2,) = (tau_A, tau_H) [N m]).
+    ``sample(k, t)`` takes the pattern step k and the time since its strike t [s],
+    in [0, step_periods[k]], and returns (x (4,) [rad, rad, rad/s, rad/s] in step
+    k's stance/swing roles, u (2,) = (tau_A, tau_H) [N m]).
     """
 
-    step_period: float
+    stance: tuple[str, ...]
+    step_periods: np.ndarray
 
-    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]: ...
+    def sample(self, k: int, t: float) -> tuple[np.ndarray, np.ndarray]: ...
 
 
 @dataclass(frozen=True)
-class PassiveReference:
-    """The passive limit cycle as a GaitReference (zero torque).
+class PassiveStep:
+    """One step of a passive gait, sampled by walker.simulate.
 
     Attributes:
-        step_period: analytic step period [s].
-        t: (K,) sample times of one step from walker.simulate [s].
+        t: (K,) sample times since the step's strike [s], increasing, from 0 to the step period.
         x: (K, 4) states there [rad, rad, rad/s, rad/s].
         xdot: (K, 4) walker.model dynamics there, for cubic Hermite interpolation.
     """
 
-    step_period: float
     t: np.ndarray
     x: np.ndarray
     xdot: np.ndarray
@@ -193,134 +195,143 @@ class PassiveReference:
     def __post_init__(self) -> None:
         object.__setattr__(self, "_spline", CubicHermiteSpline(self.t, self.x, self.xdot, axis=0))
 
-    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(x (4,), u (2,) = 0) at time t [s] since the strike, clamped to the step."""
-        return self._spline(min(max(t, 0.0), self.step_period)), np.zeros(2)
-
-
-def passive_reference(params: WalkerParams, slope: float, cycle: LimitCycle) -> PassiveReference:
-    """The passive gait of ``cycle`` as a GaitReference, from walker.simulate.
-
-    One step is integrated from ``cycle.state`` (CVODES, 1e-12) and interpolated by
-    cubic Hermite splines with the model's own derivatives (error about 1e-6 rad).
-    """
-    sim = simulate(params, slope, cycle.state, 1)
-    if sim.steps_completed != 1:
-        raise ValueError(f"the cycle's state does not complete a step: {sim.reason}")
-    t, keep = np.unique(sim.t, return_index=True)
-    x = sim.x[keep]
-    dyn = numeric("dynamics")
-    p = params.vector(slope)
-    xdot = np.array([dyn(xi, np.zeros(2), p) for xi in x])
-    return PassiveReference(step_period=float(sim.strike_times[0]), t=t, x=x, xdot=xdot)
-
-
-@runtime_checkable
-class StrideReference(Protocol):
-    """A two-step gait to replay, one phase per stance leg (walker.spacetime_stride's
-    StrideSolution is one; ``passive_stride_reference`` makes one from a StrideCycle).
-
-    Attributes:
-        stance: stance side of phase 0 and phase 1, ("left", "right") or ("right", "left").
-        step_periods: (2,) duration of each phase [s].
-
-    ``sample(k, t)`` takes the phase k and the time since its strike t [s], in
-    [0, step_periods[k]], and returns (x (4,) [rad, rad, rad/s, rad/s] in phase k's
-    stance/swing roles, u (2,) = (tau_A, tau_H) [N m]).
-    """
-
-    stance: tuple[str, str]
-    step_periods: np.ndarray
-
-    def sample(self, k: int, t: float) -> tuple[np.ndarray, np.ndarray]: ...
+    def sample(self, t: float) -> np.ndarray:
+        """x (4,) at time t [s] since the strike, clamped to the step."""
+        return self._spline(min(max(t, 0.0), float(self.t[-1])))
 
 
 @dataclass(frozen=True)
-class PassiveStrideReference:
-    """A passive stride cycle as a StrideReference (zero torque).
+class PassiveReference:
+    """A passive n-step gait as a GaitReference (zero torque).
 
     Attributes:
-        stance: stance side of phase 0 and phase 1.
-        step_periods: (2,) analytic step periods [s].
-        phases: one PassiveReference per phase (its times since the phase's strike).
+        stance: (n,) stance leg of each step.
+        step_periods: (n,) step periods of the simulated gait [s].
+        steps: n PassiveSteps, one per pattern step.
     """
 
-    stance: tuple[str, str]
+    stance: tuple[str, ...]
     step_periods: np.ndarray
-    phases: tuple[PassiveReference, PassiveReference]
+    steps: tuple[PassiveStep, ...]
 
     def sample(self, k: int, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(x (4,), u (2,) = 0) of phase k at time t [s] since its strike, clamped to the step."""
-        return self.phases[k].sample(t)
+        """(x (4,), u (2,) = 0) of step k at time t [s] since its strike, clamped to the step."""
+        return self.steps[k].sample(t), np.zeros(2)
 
 
-def passive_stride_reference(
-    params: WalkerParams | AsymmetricWalkerParams, slope: float, cycle: StrideCycle
-) -> PassiveStrideReference:
-    """The passive stride of ``cycle`` as a StrideReference, from walker.simulate.
+def passive_reference(params: WalkerParams | AsymmetricWalkerParams, slope: float, gait: Gait) -> PassiveReference:
+    """The passive gait of ``gait`` (any n: a LimitCycle, a StrideCycle, a period-4
+    Gait) as a GaitReference, from walker.simulate.
 
-    One stride is integrated from ``cycle.state`` with ``first_stance =
-    cycle.stance[0]`` (CVODES, 1e-12), each step with its own stance leg's parameter
-    vector, and each step is interpolated by cubic Hermite splines with the model's
-    own derivatives, as in ``passive_reference``.
+    The n steps are integrated from ``gait.states[0]`` with ``first_stance =
+    gait.stance[0]`` (CVODES, 1e-12), each with its own stance leg's parameter
+    vector, and each step is interpolated by cubic Hermite splines with the
+    model's own derivatives (error about 1e-6 rad).
     """
     walker = as_asymmetric(params)
-    sim = simulate(walker, slope, cycle.state, 2, first_stance=cycle.stance[0])
-    if sim.steps_completed != 2:
-        raise ValueError(f"the cycle's state does not complete a stride: {sim.reason}")
+    n = gait.steps
+    sim = simulate(walker, slope, gait.states[0], n, first_stance=gait.stance[0])
+    if sim.steps_completed != n:
+        raise ValueError(f"the gait's state does not complete its {n} step(s): {sim.reason}")
     dyn = numeric("dynamics")
     starts = np.concatenate([[0.0], sim.strike_times])
-    phases = []
-    for k, side in enumerate(cycle.stance):
+    steps = []
+    for k, side in enumerate(gait.stance):
         rows = sim.step_index == k
         t, keep = np.unique(sim.t[rows] - starts[k], return_index=True)
         x = sim.x[rows][keep]
         p = walker.vector(slope, side)
-        xdot = np.array([dyn(xi, np.zeros(2), p) for xi in x])
-        phases.append(PassiveReference(step_period=float(sim.step_periods[k]), t=t, x=x, xdot=xdot))
-    return PassiveStrideReference(
-        stance=tuple(cycle.stance), step_periods=np.array(sim.step_periods[:2]), phases=tuple(phases)
+        steps.append(PassiveStep(t=t, x=x, xdot=np.array([dyn(xi, np.zeros(2), p) for xi in x])))
+    return PassiveReference(stance=tuple(gait.stance), step_periods=np.array(sim.step_periods[:n]), steps=tuple(steps))
+
+
+# TRANSITIONAL (issue 13): remove when GaitSolution is n-step
+@dataclass(frozen=True)
+class _OneStep:
+    """A one-step reference with ``step_period`` [s] and ``sample(t)`` (walker.spacetime's
+    GaitSolution) as a one-step GaitReference labelled "left" (equal legs only)."""
+
+    solution: object
+    stance: tuple[str, ...] = ("left",)
+
+    @property
+    def step_periods(self) -> np.ndarray:
+        return np.array([float(self.solution.step_period)])
+
+    def sample(self, k: int, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.solution.sample(t)
+
+
+def as_reference(reference: object) -> GaitReference:
+    """``reference`` as a GaitReference: itself when it has stance, step_periods and
+    sample(k, t); a one-step object with step_period and sample(t) is wrapped (the
+    transitional adapter). TypeError otherwise."""
+    if isinstance(reference, GaitReference):
+        return reference
+    if hasattr(reference, "step_period") and callable(getattr(reference, "sample", None)):
+        return _OneStep(reference)  # TRANSITIONAL (issue 13)
+    raise TypeError(
+        "reference must be a GaitReference (stance, step_periods and sample(k, t)), got "
+        f"{type(reference).__name__}"
     )
 
 
-class _Phases:
-    """The reference as each physical leg's stance phase sees it (leg 0 left, 1 right).
+class _Pattern:
+    """The reference as the replay's steps see it: step j = 0, 1, ... replays pattern
+    step (first_step + j) mod n.
 
-    period(leg) [s] and sample(leg, t) -> (x (4,), u (2,)) for the step on stance leg
-    ``leg``; without a reference the period is infinite and the sample NaN.
+    period(j) [s] and sample(j, t) -> (x (4,), u (2,)) for replayed step j; without
+    a reference the period is infinite and the sample NaN.
     """
 
-    def __init__(self, reference: GaitReference | StrideReference | None) -> None:
+    def __init__(self, reference: GaitReference | None, first_step: int) -> None:
         self.reference = reference
-        self.stride = reference is not None and _is_stride(reference)
+        self.first_step = first_step
         if reference is None:
-            self.periods = (math.inf, math.inf)
-        elif self.stride:
-            stance = tuple(reference.stance)
-            if sorted(stance) != sorted(LEGS):
-                raise ValueError(f"a StrideReference's stance must be ('left', 'right') in some order, got {stance!r}")
-            self.k = tuple(stance.index(side) for side in LEGS)
-            periods = np.asarray(reference.step_periods, dtype=float).reshape(-1)
-            if periods.shape != (2,):
-                raise ValueError(f"a StrideReference's step_periods must be (2,), got shape {periods.shape}")
-            self.periods = (float(periods[self.k[0]]), float(periods[self.k[1]]))
-        else:
-            self.periods = (float(reference.step_period),) * 2
+            self.n, self.periods = 1, np.array([math.inf])
+            return
+        self.n = len(reference.stance)
+        periods = np.asarray(reference.step_periods, dtype=float).reshape(-1)
+        if self.n < 1 or periods.shape != (self.n,):
+            raise ValueError(
+                f"a GaitReference needs one step period per stance entry, got stance {tuple(reference.stance)!r} "
+                f"and step_periods of shape {periods.shape}"
+            )
+        bad = [side for side in reference.stance if side not in LEGS]
+        if bad:
+            raise ValueError(f"a GaitReference's stance entries must be 'left' or 'right', got {bad[0]!r}")
+        if not (isinstance(first_step, (int, np.integer)) and 0 <= first_step < self.n):
+            raise ValueError(
+                f"first_step must be an integer in [0, {self.n - 1}] for this reference, got {first_step!r}"
+            )
+        self.periods = periods
 
-    def period(self, leg: int) -> float:
-        return self.periods[leg]
+    def pattern_step(self, j: int) -> int:
+        """Pattern step replayed by step j."""
+        return (self.first_step + j) % self.n
 
-    def sample(self, leg: int, t: float) -> tuple[np.ndarray, np.ndarray]:
+    def period(self, j: int) -> float:
+        return float(self.periods[self.pattern_step(j) if self.reference is not None else 0])
+
+    def sample(self, j: int, t: float) -> tuple[np.ndarray, np.ndarray]:
         if self.reference is None:
             return np.full(4, np.nan), np.zeros(2)
-        if self.stride:
-            return self.reference.sample(self.k[leg], t)
-        return self.reference.sample(t)
+        return self.reference.sample(self.pattern_step(j), t)
 
-
-def _is_stride(reference: object) -> bool:
-    """A StrideReference (checked first: an object with both interfaces is a stride)."""
-    return isinstance(reference, StrideReference)
+    def check_legs(self, first: int) -> None:
+        """ValueError unless each pattern step's stance leg is the physical stance leg
+        of the steps that replay it (legs alternate from leg ``first``): needed for
+        unequal legs, whose steps differ by leg."""
+        stance = tuple(self.reference.stance)
+        for j in range(2 * self.n):  # one period of both the legs and the pattern
+            k, leg = self.pattern_step(j), LEGS[(first + j) % 2]
+            if stance[k] != leg:
+                raise ValueError(
+                    f"the reference's stance legs {stance!r} do not match the walker's alternating steps: replayed "
+                    f"step {j} (stance leg {leg!r}, the first on {LEGS[first]!r}) replays pattern step {k}, whose "
+                    f"stance leg is {stance[k]!r}; with unequal legs each step must be replayed on its own leg (a "
+                    "pattern of an even number of alternating steps, first_stance that of pattern step first_step)"
+                )
 
 
 @dataclass(frozen=True)
@@ -469,8 +480,8 @@ class ReplayResult:
         step_lengths: (n,) lead of the swing foot's ground point over the stance
             foot's, along the slope, in the pre-impact state [m].
         leg_lengths: (2,) L of physical legs 0 (left) and 1 (right) [m].
-        asymmetric: the replay was of an AsymmetricWalkerParams or of a
-            StrideReference; ``metrics`` then adds the per-side figures.
+        asymmetric: the replay was of an AsymmetricWalkerParams or of a reference
+            of n >= 2 steps; ``metrics`` then adds the per-side figures.
     """
 
     mode: str
@@ -506,8 +517,26 @@ class ReplayResult:
 
     @property
     def step_periods(self) -> np.ndarray:
-        """(n,) time between consecutive strikes, the first from t = 0 [s]."""
+        """(n,) time between consecutive strikes, the first from t = 0 [s]: step j's period."""
         return np.diff(np.concatenate([[self.t[0]], self.strike_times]))
+
+    @property
+    def strike_angles(self) -> np.ndarray:
+        """(n,) strike angle of step j [rad]: the striking (swing) leg's angle θ_N in
+        MuJoCo's pre-impact state, which is the post-impact stance angle θ_S+ of the
+        next step (the impact swaps the legs and keeps the angles), as in
+        walker.gait.Gait (pre_impact_states[:, THETA_N] = states[k + 1, THETA_S])
+        and the bifurcation diagrams. Half the inter-leg angle for equal legs."""
+        return self.pre_impact_states[:, THETA_N].copy()
+
+    def compare_with(self, gait: Gait, skip: int = 0) -> PatternMatch:
+        """The completed steps against the n-step pattern of ``gait``
+        (walker.gait.match_pattern: phase aligned, per-step period and strike-angle
+        errors; ``skip`` leading steps left out)."""
+        n = self.steps_completed
+        return match_pattern(
+            gait, self.step_periods, self.strike_angles, stance_legs=self.step_stance_leg[:n], skip=skip
+        )
 
     def _swings(self, side: str) -> np.ndarray:
         """(n,) bool: the completed steps on which leg ``side`` swings and strikes."""
@@ -903,11 +932,12 @@ def replay(
     slope: float,
     mode: str,
     x0: np.ndarray | None = None,
-    reference: GaitReference | StrideReference | None = None,
+    reference: GaitReference | None = None,
     options: ReplayOptions | None = None,
     on_step: Callable[[int], None] | None = None,
     *,
     first_stance: str | None = None,
+    first_step: int = 0,
 ) -> ReplayResult:
     """Replay a gait in MuJoCo for up to ``options.n_steps`` foot strikes.
 
@@ -919,17 +949,21 @@ def replay(
             (reference torques plus PD on the reference, gains options.kp/kd).
         x0: (4,) post-impact state (θ_S, θ_N, θ̇_S, θ̇_N) [rad, rad/s] of the first
             step, whose stance leg is ``first_stance``; default: the reference's
-            state at t = 0 (for a StrideReference, of the phase whose stance leg is
-            ``first_stance``).
-        reference: a one-step GaitReference (every step) or a two-step
-            StrideReference (the step on stance leg ``side`` replays phase
-            ``reference.stance.index(side)``); required for open_loop and tracking,
-            optional for passive (then only the error against it is logged).
+            state at t = 0 of pattern step ``first_step``.
+        reference: a GaitReference of n steps: replayed step j = 0, 1, ... replays
+            pattern step (first_step + j) mod n, with that step's period and
+            samples (a one-step object with step_period and sample(t) is accepted
+            as n = 1 for now; see ``as_reference``). Required for open_loop and
+            tracking, optional for passive (then only the error against it is
+            logged). With unequal legs the stance leg of every pattern step must
+            be the physical stance leg of the steps that replay it.
         options: ReplayOptions.
         on_step: called with the number of strikes so far after each strike (for a
             progress bar at the I/O edge).
         first_stance: "left" (leg 0) or "right" (leg 1), the stance leg of the first
-            step; None: ``reference.stance[0]`` for a StrideReference, else "left".
+            step; None: the stance leg of pattern step ``first_step``, else "left"
+            without a reference. The legs alternate from it.
+        first_step: the pattern step the replay starts at, in [0, n).
 
     Returns:
         ReplayResult. Falls, slips, MuJoCo warnings and NaNs are reported in its
@@ -939,7 +973,9 @@ def replay(
         ValueError: bad input, named in the message: an unknown mode, a missing
             reference, a non-finite x0 or slope, a slope beyond +-90 deg, a
             max_step_time above 20 sqrt(L/g), a leg too light for MuJoCo
-            (m_L L^2 < 1e-2 kg m^2).
+            (m_L L^2 < 1e-2 kg m^2), a first_step outside the pattern, a pattern
+            whose stance legs do not match the steps of a walker with unequal legs.
+        TypeError: a reference without the GaitReference interface.
 
     Work bound: at most n_steps steps of at most max_step_time each, i.e. at most
     n_steps * max_step_time of simulated time and n_steps * max_step_time /
@@ -953,7 +989,8 @@ def replay(
     if not isinstance(opts, ReplayOptions):
         raise TypeError(f"options must be a ReplayOptions, got {type(opts).__name__}")
     slope = check_slope(slope)
-    bound = MAX_STEP_TIME_FACTOR * as_asymmetric(params).time_scale
+    walker = as_asymmetric(params)
+    bound = MAX_STEP_TIME_FACTOR * walker.time_scale
     if opts.max_step_time is not None and opts.max_step_time > bound:
         raise ValueError(
             f"ReplayOptions.max_step_time {opts.max_step_time:.4g} s is above the bound {MAX_STEP_TIME_FACTOR:g} "
@@ -962,25 +999,23 @@ def replay(
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if mode != "passive" and reference is None:
-        raise ValueError(f"mode {mode!r} needs a reference (a GaitReference or a StrideReference)")
-    if reference is not None and not (_is_stride(reference) or isinstance(reference, GaitReference)):
-        raise TypeError(
-            "reference must have step_period and sample(t) (GaitReference) or stance, step_periods and "
-            f"sample(k, t) (StrideReference), got {type(reference).__name__}"
-        )
-    phases = _Phases(reference)
+        raise ValueError(f"mode {mode!r} needs a reference (a GaitReference)")
+    pattern = _Pattern(None if reference is None else as_reference(reference), first_step)
     if first_stance is None:
-        first_stance = str(reference.stance[0]) if phases.stride else "left"
+        first_stance = pattern.reference.stance[first_step] if reference is not None else "left"
     first = _leg_index(first_stance, "first_stance")
+    if reference is not None and not walker.symmetric:
+        pattern.check_legs(first)
     if x0 is None:
         if reference is None:
             raise ValueError("give x0 or a reference")
-        x0 = phases.sample(first, 0.0)[0]
+        x0 = pattern.sample(0, 0.0)[0]
     x0 = _check_x(x0, "x0")
     opts = replace(opts, integrator=_integrator(opts, mode))
-    asymmetric = isinstance(params, AsymmetricWalkerParams) or phases.stride
+    # per-side figures: unequal legs, or a pattern of several steps (its left and right steps may differ)
+    asymmetric = isinstance(params, AsymmetricWalkerParams) or pattern.n > 1
     with _captured_warnings() as texts:
-        return _run(as_asymmetric(params), slope, mode, x0, phases, first, asymmetric, opts, texts, on_step)
+        return _run(walker, slope, mode, x0, pattern, first, asymmetric, opts, texts, on_step)
 
 
 def _run(
@@ -988,7 +1023,7 @@ def _run(
     slope: float,
     mode: str,
     x0: np.ndarray,
-    reference: _Phases,
+    reference: _Pattern,
     first: int,
     asymmetric: bool,
     opts: ReplayOptions,
@@ -1010,7 +1045,7 @@ def _run(
     kp = opts.kp if mode == "tracking" else (0.0, 0.0)
     kd = opts.kd if mode == "tracking" else (0.0, 0.0)
     use_ff = mode != "passive"
-    longest = max(reference.periods) if reference.reference is not None else 0.0
+    longest = float(np.max(reference.periods)) if reference.reference is not None else 0.0
     max_step_time = opts.max_step_time or max(6.0 * params.time_scale, 2.0 * longest)
     min_hip = opts.min_hip_height * params.leg_length
     # parameter vector of a step on each physical stance leg (leg 0 left, 1 right)
@@ -1018,7 +1053,8 @@ def _run(
     impact, dyn = numeric("impact"), numeric("dynamics")
 
     stance = first
-    period = reference.period(stance)
+    step = 0  # replayed step; it replays reference step (first_step + step) mod n
+    period = reference.period(step)
     w.place(stance, x0)
     w.set_gains(stance, kp, kd)
     armed = False  # is the swing foot's contact (or strike test) on?
@@ -1043,7 +1079,7 @@ def _run(
         rec.ff.append(u_ff.copy())
         rec.force.append(d.actuator_force.copy())
         rec.site.append(d.site_xpos.copy())  # all sites; the feet are picked in _result
-        rec.ref.append(reference.sample(stance, min(d.time - t_strike, period))[0] if use_ref else nan4)
+        rec.ref.append(reference.sample(step, min(d.time - t_strike, period))[0] if use_ref else nan4)
 
     def restore(state: np.ndarray) -> None:
         mujoco.mj_setState(m, d, state, _STATE_SIG)
@@ -1101,7 +1137,7 @@ def _run(
         else:
             n = chunk
         if use_ff:
-            x_ref, u = reference.sample(stance, min(phase + 0.5 * n * dt, period))
+            x_ref, u = reference.sample(step, min(phase + 0.5 * n * dt, period))
             u_ff = np.asarray(u, dtype=float)
             if not (np.all(np.isfinite(u_ff)) and np.all(np.isfinite(x_ref))):
                 status, reason, fall_time = "error", f"reference is not finite at phase {phase:.4f} s", d.time
@@ -1159,11 +1195,12 @@ def _run(
                 w.set_contact(stance, False)
             stance, swing = swing, stance
             rec.step_legs.append(stance)
-            period = reference.period(stance)
+            step += 1
+            period = reference.period(step)
             armed = False
             w.set_gains(stance, kp, kd)
             if use_ff:
-                x_ref, u = reference.sample(stance, 0.5 * dt)
+                x_ref, u = reference.sample(step, 0.5 * dt)
                 u_ff = np.asarray(u, dtype=float)
                 w.set_ctrl(
                     stance,
