@@ -493,7 +493,8 @@ class PatternMatch:
     strike_angle_errors: np.ndarray
 
     def _max_per_step(self, errors: np.ndarray) -> np.ndarray:
-        return np.array([np.max(np.abs(errors[self.pattern_steps == k]), initial=np.nan) for k in range(self.steps)])
+        per_step = (np.abs(errors[self.pattern_steps == k]) for k in range(self.steps))
+        return np.array([np.max(e) if len(e) else np.nan for e in per_step])
 
     @property
     def max_period_errors(self) -> np.ndarray:
