@@ -20,6 +20,13 @@ Two integration engines share that event logic:
 * ``engine="scipy"``: ``scipy.integrate.solve_ivp`` (DOP853) on the same scan.
   It takes any torque law ``u(t, x)`` and serves as an independent integrator in the
   tests. It is about 50x slower.
+* ``engine="rk4"`` (passive only): the classical fixed-step Runge-Kutta method,
+  ``rk4_substeps`` steps between dense samples, its one step compiled to C by
+  CasADi's JIT (gcc; the interpreted step is the fallback). About 4x faster than
+  CVODES, for long runs such as a bifurcation diagram (thousands of steps per slope);
+  its global error is O(h^4), and halving h (``rk4_substeps`` doubled) estimates it
+  (Richardson: error of h ~ 16/15 |x_h - x_{h/2}|): about 6e-9 rad per step at the
+  default 8 substeps (h ~ T/170) at 4 deg, against 1e-12 for CVODES.
 
 A ``PiecewiseTorque`` (the optimizer's torque profiles) is integrated by CVODES
 interval by interval, where it is smooth.
@@ -32,7 +39,9 @@ state (4,), and returns (tau_A, tau_H) [N m]; it is applied afresh on every step
 from __future__ import annotations
 
 import math
+import os
 import re
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
@@ -99,6 +108,7 @@ _GRID_POINTS = 24  # dense-output points per integration chunk
 MAX_STEPS = 10_000
 MAX_STEP_TIME_FACTOR = 100.0
 TOLERANCE_RANGE = (1e-14, 1e-2)  # accepted rtol and atol; tighter than 1e-14 is below round-off
+ENGINES = ("casadi", "scipy", "rk4")
 
 
 @dataclass(frozen=True)
@@ -109,14 +119,19 @@ class SimulationOptions:
         max_step_time: a step with no foot strike within this time is a fall [s];
             None means 6 sqrt(L/g), about 2.6 passive step periods. Finite and
             > 0, and ``simulate`` refuses more than MAX_STEP_TIME_FACTOR sqrt(L/g).
-        rtol, atol: integrator tolerances (CVODES or DOP853), in TOLERANCE_RANGE.
-        engine: "casadi" or "scipy"; None picks casadi without torque, scipy with.
+        rtol, atol: integrator tolerances (CVODES or DOP853), in TOLERANCE_RANGE
+            (the fixed-step rk4 engine has none: its error is set by rk4_substeps).
+        engine: "casadi", "scipy" or "rk4" (passive only); None picks casadi without
+            torque, scipy with.
+        rk4_substeps: rk4 steps between two dense samples (1 / _GRID_POINTS of a
+            chunk of about 1.15 step periods), an integer in [1, 256].
     """
 
     max_step_time: float | None = None
     rtol: float = 1e-12
     atol: float = 1e-12
     engine: str | None = None
+    rk4_substeps: int = 8
 
     def __post_init__(self) -> None:
         t = self.max_step_time
@@ -127,8 +142,11 @@ class SimulationOptions:
             v = getattr(self, name)
             if not (_is_real(v) and lo <= v <= hi):
                 raise ValueError(f"SimulationOptions.{name} must be in [{lo:g}, {hi:g}], got {v!r}")
-        if self.engine not in (None, "casadi", "scipy"):
-            raise ValueError(f"SimulationOptions.engine must be 'casadi', 'scipy' or None, got {self.engine!r}")
+        if self.engine not in (None, *ENGINES):
+            raise ValueError(f"SimulationOptions.engine must be 'casadi', 'scipy', 'rk4' or None, got {self.engine!r}")
+        n = self.rk4_substeps
+        if not (isinstance(n, (int, np.integer)) and not isinstance(n, bool) and 1 <= n <= 256):
+            raise ValueError(f"SimulationOptions.rk4_substeps must be an integer in [1, 256], got {n!r}")
 
 
 def _is_real(v: object) -> bool:
@@ -246,6 +264,37 @@ def _casadi_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFunc
     xs, Ts, ps = ca.MX.sym("x0", 4), ca.MX.sym("T"), ca.MX.sym("p", N_PARAMS)
     grid_fn = ca.Function("grid", [xs, Ts, ps], [G(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
     end_fn = ca.Function("end", [xs, Ts, ps], [F(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
+    return NumericFunction(grid_fn), NumericFunction(end_fn)
+
+
+@cache
+def _rk4_flows(substeps: int) -> tuple[NumericFunction, NumericFunction]:
+    """(grid flow, end flow) of the passive swing phase by fixed-step RK4, with the
+    signatures of ``_casadi_flows``: grid (x0 (4,), duration [s], p) -> X (4,
+    _GRID_POINTS), ``substeps`` RK4 steps between samples; end (x0, duration, p)
+    -> x (4,) after ``substeps`` steps of duration / substeps. Built once per process."""
+    m = model()
+    x, h, p = ca.SX.sym("x", 4), ca.SX.sym("h"), ca.SX.sym("p", N_PARAMS)
+
+    def f(state):
+        return m.dynamics(state, ca.DM.zeros(2), p)
+
+    k1 = f(x)
+    k2 = f(x + 0.5 * h * k1)
+    k3 = f(x + 0.5 * h * k2)
+    k4 = f(x + h * k3)
+    out = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    try:  # one step as C (about 0.5 s to compile): 10x faster than CasADi's interpreter
+        step = ca.Function("rk4_step", [x, h, p], [out], {
+            "jit": True, "compiler": "shell", "jit_temp_suffix": True,
+            "jit_options": {"flags": ["-O1"], "verbose": False, "directory": tempfile.gettempdir() + os.sep}})
+    except RuntimeError:  # no C compiler: the same step, interpreted
+        step = ca.Function("rk4_step", [x, h, p], [out])
+    steps = step.fold(substeps)  # x after `substeps` steps of the same h
+    xs, D, ps = ca.MX.sym("x0", 4), ca.MX.sym("D"), ca.MX.sym("p", N_PARAMS)
+    samples = steps.mapaccum("rk4_grid", _GRID_POINTS, [0], [0])
+    grid_fn = ca.Function("rk4_grid", [xs, D, ps], [samples(xs, D / (_GRID_POINTS * substeps), ps)])
+    end_fn = ca.Function("rk4_end", [xs, D, ps], [steps(xs, D / substeps, ps)])
     return NumericFunction(grid_fn), NumericFunction(end_fn)
 
 
@@ -448,8 +497,12 @@ def _collect(ts: list, xs: list, times: np.ndarray, states: np.ndarray, hit):
 
 
 def _step_casadi(x0: np.ndarray, p: np.ndarray, max_time: float, chunk: float, opts: SimulationOptions):
-    """One swing phase with CVODES. Returns (times, states, strike_time, x_minus, bad)."""
-    grid_flow, end_flow = _casadi_flows(opts.rtol, opts.atol)
+    """One swing phase with CVODES (or fixed-step RK4 with engine "rk4"). Returns
+    (times, states, strike_time, x_minus, bad)."""
+    if opts.engine == "rk4":
+        grid_flow, end_flow = _rk4_flows(int(opts.rk4_substeps))
+    else:
+        grid_flow, end_flow = _casadi_flows(opts.rtol, opts.atol)
     ts, xs = [np.zeros(1)], [x0[None, :]]
     t_start, x_start = 0.0, x0.copy()
     while t_start < max_time:
@@ -632,8 +685,10 @@ def simulate(
     p = leg_vectors[LEGS.index(first_stance)]
     schedule = isinstance(torque, PiecewiseTorque)
     engine = opts.engine or ("casadi" if torque is None or schedule else "scipy")
-    if engine not in ("casadi", "scipy"):
-        raise ValueError(f"engine must be 'casadi' or 'scipy', got {engine!r}")
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be 'casadi', 'scipy' or 'rk4', got {engine!r}")
+    if engine == "rk4" and torque is not None:
+        raise ValueError("engine='rk4' integrates the passive walker only; use 'casadi' or 'scipy' with a torque")
     if engine == "casadi" and torque is not None and not schedule:
         raise ValueError(
             "engine='casadi' integrates the passive walker or a PiecewiseTorque; use engine='scipy' "
@@ -660,7 +715,7 @@ def simulate(
             try:
                 if engine == "casadi" and schedule:
                     st, sx, t_strike, x_minus, bad = _step_schedule(x, p, max_time, torque, opts)
-                elif engine == "casadi":
+                elif engine in ("casadi", "rk4"):
                     st, sx, t_strike, x_minus, bad = _step_casadi(x, p, max_time, chunk, opts)
                 else:
                     st, sx, t_strike, x_minus, bad = _step_scipy(x, p, max_time, chunk, torque, opts)
