@@ -349,6 +349,40 @@ class SweepSection:
         return math.prod(sizes) if self.grid else min(sizes)
 
 
+@dataclass(frozen=True)
+class CascadeSection:
+    """Bifurcation diagram of the passive gait over slope (experiments.cascade): at
+    each slope, theta_S+ of ``steps`` steps after ``transient_steps``, each slope
+    started from the last state of the previous one (continuation chains), with the
+    period-doubling slopes located from the n-step gaits (walker.cascade)."""
+
+    enabled: bool = _key(False, "draw the bifurcation diagram")
+    slope_start_deg: float = _key(4.0, "first slope", "deg", 0.0, 45.0, lo_open=True, hi_open=True)
+    slope_stop_deg: float = _key(5.2, "last slope", "deg", 0.0, 45.0, lo_open=True, hi_open=True)
+    slopes: int = _key(200, "number of slopes, evenly spaced from slope_start_deg to slope_stop_deg", "slopes", 2,
+                       5000)
+    transient_steps: int = _key(100, "steps walked at each slope before recording", "steps", 0, 10000)
+    steps: int = _key(300, "steps recorded at each slope (one theta_S+ dot each)", "steps", 1, 10000)
+    chains: int = _key(
+        4, "continuation chains, interleaved: chain c walks slopes c, c + chains, ... in order, each from the last "
+        "state of its previous slope (the jobs the backend runs in parallel)", "chains", 1, 256
+    )
+    backend: Literal["local", "serial", "dask"] = _key(
+        "local", "where the chains run: a local process pool, in process, or a Dask LocalCluster (experiments.sweeps)"
+    )
+    workers: int | None = _key(None, "processes of the local or dask backend (null: the CPU count)", "processes", 1,
+                               256)
+    doubling_levels: int = _key(3, "doublings to locate and mark: 1 -> 2, 2 -> 4, 4 -> 8, ... (0: none)", "levels",
+                                0, 6)
+    doubling_scan_deg: float = _key(
+        0.02, "continuation step of the n-step gait in the doubling search (then bisection)", "deg", 0.0, 1.0,
+        lo_open=True
+    )
+    doubling_tol_deg: float = _key(
+        5e-8, "width of the final bisection bracket of each doubling slope", "deg", 0.0, 0.01, lo_open=True
+    )
+
+
 # Outcome tokens a stage reports when it fails (Stage.outcome in experiments.pipeline);
 # "failed" in an expect entry matches any of them except an exception.
 OptimizerOutcome = Literal[
@@ -397,6 +431,9 @@ class ExpectSection:
     sweep: Literal["failed", "points_failed"] | None = _key(
         None, "expected failure of the sweep: points_failed (some sweep points failed)"
     )
+    cascade: Literal["failed", "doubling_not_found", "every_slope_fell"] | None = _key(
+        None, "expected failure of the bifurcation diagram: doubling_not_found, every_slope_fell"
+    )
 
     def entries(self) -> dict[str, str]:
         """{stage name (passive, optimizer, mujoco/open_loop, ...): expected outcome} of the set keys."""
@@ -434,6 +471,7 @@ class ExperimentConfig:
     mujoco: MujocoSection = _key(MujocoSection, "MuJoCo replays")
     outputs: OutputsSection = _key(OutputsSection, "outputs")
     sweep: SweepSection = _key(SweepSection, "parameter sweep")
+    cascade: CascadeSection = _key(CascadeSection, "bifurcation diagram over slope (period-doubling cascade)")
     expect: ExpectSection = _key(ExpectSection, "failures that are the result (null: every enabled stage must succeed)")
 
     @property
@@ -494,8 +532,10 @@ _HASH_OMIT_AT_DEFAULT: dict[str, Any] = {
     "optimizer.stride": "auto",
     "optimizer.stride_period_s": None,
     "optimizer.min_strike_rate_rad_s": 0.1,
+    "expect.cascade": None,  # before "expect": a config that sets another expect key keeps its hash
     "expect": {"passive": None, "simulation": None, "optimizer": None, "validation": None,
                "mujoco": {"passive": None, "open_loop": None, "tracking": None}, "sweep": None},
+    "cascade": dataclasses.asdict(CascadeSection()),
 }
 
 
@@ -838,7 +878,37 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
     if v.enabled and v.require_stable and not v.multipliers:
         errors.append("validation.require_stable: true needs the multipliers, but validation.multipliers is false; "
                       "set validation.multipliers: true or validation.require_stable: false")
+    errors.extend(_check_cascade(cfg))
     errors.extend(_check_cost(cfg))
+    return errors
+
+
+MAX_CASCADE_STEPS = 2_000_000  # slopes x (transient + recorded) steps: ~1-2 ms a step, so 35-70 core-minutes
+
+
+def _check_cascade(cfg: ExperimentConfig) -> list[str]:
+    """The cascade's slope range, step count and cost, and what it cannot be combined with."""
+    c = cfg.cascade
+    if not c.enabled:
+        return []
+    errors = []
+    if not c.slope_start_deg < c.slope_stop_deg:
+        errors.append(f"cascade.slope_stop_deg: expected a slope above cascade.slope_start_deg "
+                      f"({c.slope_start_deg:g} deg), received {c.slope_stop_deg:g}")
+    if c.transient_steps + c.steps > 10_000:
+        errors.append(f"cascade.steps: transient_steps + steps = {c.transient_steps + c.steps:,} is more than the "
+                      "10,000 steps of one simulation (walker.simulate.MAX_STEPS)")
+    total = c.slopes * (c.transient_steps + c.steps)
+    if total > MAX_CASCADE_STEPS:
+        errors.append(f"cascade.slopes: {c.slopes:,} slopes x {c.transient_steps + c.steps:,} steps = {total:,} "
+                      f"passive steps, more than the limit of {MAX_CASCADE_STEPS:,} (about 1-2 ms each on one core)")
+    if c.chains > c.slopes:
+        errors.append(f"cascade.chains: expected at most cascade.slopes ({c.slopes}) chains, received {c.chains}")
+    if not cfg.walker.symmetric:
+        errors.append("cascade.enabled: the cascade is drawn for equal legs, received "
+                      + "; ".join(cfg.walker.differences()))
+    if cfg.sweep.enabled:
+        errors.append("cascade.enabled: a config draws either a cascade or a sweep; move the sweep to its own config")
     return errors
 
 

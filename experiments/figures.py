@@ -8,7 +8,12 @@
                             step, constrained against unconstrained (paper Figs. 3, 4);
 * ``mujoco_vs_analytic.png``leg angles of each MuJoCo replay against the reference;
 * ``multipliers.png``       passive and optimized multipliers with the unit circle;
-* ``sweep.png``             metrics against the swept value.
+* ``sweep.png``             metrics against the swept value;
+* ``bifurcation.png``       the period-doubling cascade (cascade runs): every recorded
+                            post-impact stance angle theta_S+ against slope, one dot
+                            each (Goswami, Thuilot and Espiau's diagrams), the located
+                            doubling slopes as labelled vertical lines, and where the
+                            walker fell.
 
 Two-step (stride) runs, experiments.two_step:
 
@@ -325,6 +330,45 @@ def sweep(result, path: Path) -> Path | None:
     return _save(fig, path)
 
 
+def bifurcation(result, path: Path) -> Path | None:
+    """theta_S+ [deg] against slope [deg]: every recorded value a dot, the doublings
+    (walker.cascade.locate_doublings) as vertical lines, falls as red ticks."""
+    res = result.cascade
+    if res is None:
+        return None
+    fig, (ax, ax_n) = plt.subplots(2, 1, figsize=(9.0, 6.6), sharex=True, gridspec_kw={"height_ratios": [4, 1]})
+    x = np.concatenate([np.full(len(t), s) for s, t in zip(res.slopes_deg, res.theta_s_deg)])
+    y = np.concatenate(res.theta_s_deg) if len(res.theta_s_deg) else np.zeros(0)
+    steps = max((len(t) for t in res.theta_s_deg), default=0)
+    ax.plot(x, y, ",", color="k", alpha=0.6, rasterized=True)
+    ax.plot(x, y, ".", color="k", ms=0.8, alpha=0.35, mew=0, rasterized=True,
+            label=f"theta_S+ of {steps} steps per slope (after the transient)")
+    fell = res.slopes_deg[res.fell]
+    if fell.size:
+        lo = np.nanmin(y) if y.size else 0.0
+        ax.plot(fell, np.full(fell.size, lo), "|", color=C_OPT, ms=8, label=f"walker fell ({fell.size} slopes)")
+    colors = ("#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2")
+    for k, d in enumerate(res.doublings):
+        if not np.isfinite(d.slope):
+            continue
+        deg = float(np.degrees(d.slope))
+        for a in (ax, ax_n):
+            a.axvline(deg, color=colors[k % len(colors)], lw=0.9, ls="--")
+        ax.text(deg, 1.0, f"{d.steps}→{2 * d.steps}\n{deg:.6f}°", transform=ax.get_xaxis_transform(),
+                rotation=0, ha="right", va="top", fontsize=7, color=colors[k % len(colors)])
+    ax.set_ylabel(r"post-impact stance angle $\theta_S^+$ [deg]")
+    ax.set_title(f"{result.config.name}: period-doubling cascade of the passive gait", fontsize=11)
+    ax.legend(fontsize=7, loc="lower left", markerscale=8)
+    ax.grid(alpha=0.25)
+    ok = ~res.fell
+    ax_n.semilogy(res.slopes_deg[ok], res.distinct[ok], ".", color=C_PASSIVE, ms=3)
+    ax_n.set_ylabel("distinct\nvalues", fontsize=9)
+    ax_n.set_xlabel("slope γ [deg]")
+    ax_n.grid(alpha=0.25, which="both")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 # ----------------------------------------------------------------------------- two-step runs
 
 
@@ -552,7 +596,8 @@ def write_all(result, out: Path) -> list[Path]:
                    ("multipliers", multipliers))
     else:
         figures = (("phase_portrait", phase_portrait), ("convergence", convergence), ("step", step_profiles),
-                   ("mujoco_vs_analytic", mujoco_vs_analytic), ("multipliers", multipliers), ("sweep", sweep))
+                   ("mujoco_vs_analytic", mujoco_vs_analytic), ("multipliers", multipliers), ("sweep", sweep),
+                   ("bifurcation", bifurcation))
     made = []
     for name, fn in figures:
         path = fn(result, out / f"{name}.png")

@@ -115,6 +115,7 @@ class RunResult:
     replays: dict[str, Any] = field(default_factory=dict)  # mode -> walker.replay.ReplayResult
     replay_references: dict[str, Any] = field(default_factory=dict)  # mode -> reference (.sample, .step_period)
     sweep: SweepResult | None = None
+    cascade: Any | None = None  # experiments.cascade.CascadeResult
 
     @property
     def ok(self) -> bool:
@@ -481,6 +482,16 @@ def _run_sweep(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResul
     return stage, result
 
 
+def _run_cascade(cfg: ExperimentConfig, params: WalkerParams, metrics: Metrics, progress: bool):
+    """The bifurcation diagram over slope (experiments.cascade) and its metrics."""
+    from experiments import cascade
+
+    res = cascade.compute(cfg, params, progress)
+    metrics.update(cascade.metrics(res))
+    bad = cascade.failure(res)
+    return (failed_stage(*bad) if bad else Stage("ok")), res
+
+
 # ----------------------------------------------------------------------------- outcome
 
 
@@ -585,11 +596,13 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
     plan += [f"mujoco/{mode}" for mode in cfg.mujoco.modes]
     if cfg.sweep.enabled:
         plan.append("sweep")
+    if cfg.cascade.enabled:
+        plan.append("cascade")
 
     passive = opt = val = None
     replays: dict[str, Any] = {}
     references: dict[str, Any] = {}
-    sweep = None
+    sweep = cascade = None
     if cfg.two_step:
         from experiments import two_step as ts
 
@@ -638,6 +651,10 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
                 for k, pm in enumerate(sweep.metrics):
                     for key, v in pm.items():
                         metrics[f"sweep/{k:02d}/{key}"] = v
+        elif name == "cascade":
+            out = _guarded(name, lambda: _run_cascade(cfg, params, metrics, progress), stages)
+            if out:
+                stages[name], cascade = out
 
     for name, stage in stages.items():
         metrics[f"run/stage/{name}"] = stage.status
@@ -649,7 +666,8 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
     metrics["run/wall_time_s"] = time.perf_counter() - t_start
     metrics = {k: _clean(v) for k, v in metrics.items()}
     return RunResult(config=cfg, params=params, metrics=metrics, stages=stages, passive=passive,
-                     optimization=opt, validation=val, replays=replays, replay_references=references, sweep=sweep)
+                     optimization=opt, validation=val, replays=replays, replay_references=references, sweep=sweep,
+                     cascade=cascade)
 
 
 # ----------------------------------------------------------------------------- outputs
@@ -699,6 +717,10 @@ def _save_trajectories(result: RunResult, out: Path) -> None:
         arrays["sweep_values"] = result.sweep.values
     if arrays:
         np.savez_compressed(out / "trajectories.npz", **arrays)
+    if result.cascade is not None:
+        from experiments import cascade
+
+        cascade.write_data(result.cascade, out)
     columns = ["t_s", "theta_s_rad", "theta_n_rad", "rate_s_rad_s", "rate_n_rad_s",
                "tau_ankle_nm", "tau_hip_nm", "tau_ankle_normalized_rad_s2", "tau_hip_normalized_rad_s2"]
     for tag, sol in solutions:

@@ -19,6 +19,12 @@ Entity layout (degrees in logged values, as at every report boundary):
 * ``multipliers/``           unit circle and multipliers (LineStrips2D, Points2D);
 * ``sweep/<metric>``         sweep metrics on the ``sweep_index`` timeline and on
                              ``sweep_value_x1000`` (the swept value times 1000);
+* ``cascade/theta_s_deg``     the bifurcation diagram (cascade runs): every recorded
+                             theta_S+ [deg] as a point on the ``slope_x1000``
+                             timeline (the slope [deg] times 1000); ``cascade/
+                             distinct`` the number of distinct values per slope,
+                             ``cascade/fell`` 1 at slopes where the walker fell;
+                             ``cascade/doublings`` a markdown table of the doublings;
 * ``metrics/<name>``         every numeric metric of metrics.json (static Scalars);
 * ``summary``                markdown summary.
 
@@ -40,7 +46,8 @@ that) and each analytic step at most ``kinematics.MAX_STEP_SAMPLES`` samples (20
 below that), so a huge walker (``walker.leg_length: 1e6``) writes as much as a small one.
 
 Timelines: ``sim_time`` (duration, s), ``step`` (sequence), ``sweep_index`` and
-``sweep_value_x1000`` (sequence) for sweeps. Only this module calls Rerun.
+``sweep_value_x1000`` (sequence) for sweeps, ``slope_x1000`` (sequence) for the
+cascade. Only this module calls Rerun.
 """
 
 from __future__ import annotations
@@ -355,12 +362,55 @@ def blueprint(result) -> rrb.Blueprint:
     )
 
 
+def cascade_blueprint() -> rrb.Blueprint:
+    """The bifurcation diagram (theta_S+ against slope x 1000) over the distinct
+    counts and falls, beside the doublings table and the summary."""
+    hidden = rrb.PlotLegend(visible=False)
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="cascade/theta_s_deg", name="theta_S+ [deg] against slope x 1000 [deg]",
+                                   plot_legend=hidden),
+                rrb.TimeSeriesView(origin="cascade/counts", name="distinct theta_S+ values; fell (1)",
+                                   plot_legend=hidden),
+                row_shares=[3, 1]),
+            rrb.Vertical(rrb.TextDocumentView(origin="cascade/doublings", name="doublings"),
+                         rrb.TextDocumentView(origin="summary", name="summary")),
+            column_shares=[3, 1]),
+        rrb.TimePanel(timeline="slope_x1000", expanded=False), collapse_panels=True)
+
+
+def _log_cascade(rec: rr.RecordingStream, res) -> None:
+    """The diagram's points, counts and doublings (experiments.cascade.CascadeResult)."""
+    milli = np.round(res.slopes_deg * 1000.0).astype(np.int64)
+    times = np.concatenate([np.full(len(t), m) for m, t in zip(milli, res.theta_s_deg)]) if len(milli) else []
+    values = np.concatenate(res.theta_s_deg) if len(res.theta_s_deg) else np.zeros(0)
+    rec.log("cascade/theta_s_deg", rr.SeriesPoints(colors=[(0, 0, 0)], marker_sizes=[1.0], names=["theta_S+"]),
+            static=True)
+    if len(values):
+        rec.send_columns("cascade/theta_s_deg", indexes=[rr.TimeColumn("slope_x1000", sequence=times)],
+                         columns=rr.Scalars.columns(scalars=values))
+    for name, vals, color in (("distinct", res.distinct, (31, 119, 180)), ("fell", res.fell, (214, 39, 40))):
+        rec.log(f"cascade/counts/{name}", rr.SeriesPoints(colors=[color], marker_sizes=[2.0], names=[name]),
+                static=True)
+        rec.send_columns(f"cascade/counts/{name}", indexes=[rr.TimeColumn("slope_x1000", sequence=milli)],
+                         columns=rr.Scalars.columns(scalars=np.asarray(vals, float)))
+    lines = ["| doubling | slope [deg] |", "| --- | --- |"]
+    for d in res.doublings:
+        where = f"{np.degrees(d.slope):.9f}" if np.isfinite(d.slope) else f"not found: {d.reason}"
+        lines.append(f"| {d.steps} -> {2 * d.steps} | {where} |")
+    rec.log("cascade/doublings", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN), static=True)
+
+
 def write_recording(result, path: Path) -> Path:
     """Log the run into ``path`` (an .rrd with the blueprint inside)."""
     cfg, params = result.config, result.params
     slope = cfg.slope_rad
     rec = rr.RecordingStream("spacetime_gait", recording_id=f"{cfg.name}-{cfg.config_hash()[:12]}")
-    rec.save(str(path), default_blueprint=blueprint(result))
+    only_cascade = result.cascade is not None and result.passive is None and result.optimization is None
+    rec.save(str(path), default_blueprint=cascade_blueprint() if only_cascade else blueprint(result))
+    if result.cascade is not None:
+        _log_cascade(rec, result.cascade)
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("multipliers", rr.Transform3D(scale=(100.0, -100.0, 1.0)), static=True)
     rec.log("summary", rr.TextDocument(_summary(result), media_type=rr.MediaType.MARKDOWN), static=True)

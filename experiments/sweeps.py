@@ -32,7 +32,7 @@ directory, this module treats every point as an independent job:
   resumes exactly as well.
 * **Interrupts** (experiments.interrupts). Ctrl-C or SIGTERM stops the driver
   within a fraction of a second: queued chains are cancelled and the pool's
-  processes terminated (``_terminate``); the workers ignore SIGINT and die with
+  processes terminated (``backends.terminate``); the workers ignore SIGINT and die with
   the driver (``interrupts.worker_init``). A point is stored only when it
   finished without an interrupt, so points in flight are recomputed on resume.
 
@@ -45,19 +45,15 @@ same command finds it again) holds ``config.yaml``, ``provenance.json``,
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import contextlib
 import csv
 import dataclasses
 import hashlib
 import itertools
 import json
-import logging
 import math
-import multiprocessing
 import os
 import random
-import signal
 import time
 import traceback
 from collections.abc import Callable, Iterable
@@ -68,7 +64,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from experiments import interrupts
+from experiments import backends, interrupts
 from experiments.config import ExperimentConfig, SweepSection, dump_yaml
 from experiments.pipeline import (
     SweepResult,
@@ -461,146 +457,6 @@ class SweepOutcome:
         return self.missing == 0
 
 
-class _Progress:
-    """tqdm bar over the points to compute: done, failed, remaining and ETA."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        from tqdm import tqdm
-
-        self.bar = tqdm(total=total, desc="sweep", unit="pt", disable=not enabled, smoothing=0.1, dynamic_ncols=True)
-        self.seen: set[str] = set()
-        self.failed = 0
-        self.total = total
-
-    def record(self, rec: Record) -> None:
-        if rec["kind"] != "point" or rec["name"] in self.seen:
-            return
-        self.seen.add(rec["name"])
-        self.failed += rec["status"] != "ok"
-        self.bar.update(1)
-        self.bar.set_postfix(failed=self.failed, remaining=self.total - len(self.seen), refresh=False)
-
-    def poll(self, store: Path, wanted: set[str]) -> None:
-        folder = store / "points"
-        if not folder.is_dir():
-            return
-        for f in folder.glob("*.json"):
-            if f.stem in wanted and f.stem not in self.seen:
-                with contextlib.suppress(json.JSONDecodeError, OSError):
-                    self.record(json.loads(f.read_text()))
-
-    def close(self) -> None:
-        self.bar.close()
-
-
-def _run_serial(jobs, progress, collect) -> None:
-    for job in jobs:
-        collect(run_chain(job, on_record=progress.record))
-
-
-def _run_futures(futures: dict, wait_any, progress, store, wanted, collect, errors) -> None:
-    """Drain futures (concurrent.futures or Dask), polling the store for progress."""
-    pending = set(futures)
-    while pending:
-        finished, pending = wait_any(pending)
-        progress.poll(store, wanted)
-        for fut in finished:
-            try:
-                collect(fut.result())
-            except Exception as err:  # a lost worker: its chain's unfinished points stay missing
-                errors.append(f"chain {futures[fut]}: {type(err).__name__}: {err}")
-
-
-def _run_local(jobs, workers, progress, store, wanted, collect, errors) -> None:
-    # fork: workers inherit the imported modules and CasADi functions (spawn costs ~2 s each).
-    ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else None)
-    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=interrupts.worker_init,
-                                  initargs=(os.getpid(),))
-    try:
-        futures = {pool.submit(run_chain, job): job.index for job in jobs}
-
-        def wait_any(pending):
-            return cf.wait(pending, timeout=0.5, return_when=cf.FIRST_COMPLETED)
-
-        _run_futures(futures, wait_any, progress, store, wanted, collect, errors)
-    except BaseException:  # Ctrl-C, SIGTERM or a driver error: stop now, not after the running chains
-        interrupts.stop_repeating()
-        _terminate(pool)
-        raise
-    pool.shutdown(wait=True)
-
-
-@interrupts.protected
-def _terminate(pool: cf.ProcessPoolExecutor, grace_s: float = 1.0) -> None:
-    """Cancel the queued chains and end the pool's processes: SIGTERM, then SIGKILL
-    after ``grace_s`` [s]. (``ProcessPoolExecutor.terminate_workers`` is Python
-    3.14+; ``_processes`` is the pid -> Process map it uses.)"""
-    procs = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in procs:
-        with contextlib.suppress(Exception):
-            proc.terminate()
-    deadline = time.monotonic() + grace_s
-    for proc in procs:
-        proc.join(max(0.0, deadline - time.monotonic()))
-        if proc.is_alive():
-            proc.kill()
-            proc.join(1.0)
-
-
-def _run_dask(jobs, workers, scheduler, progress, store, wanted, collect, errors) -> None:
-    try:
-        from dask.distributed import Client, LocalCluster, wait
-    except ImportError as err:  # pragma: no cover - depends on the install
-        raise RuntimeError("the dask backend needs dask.distributed: pip install -e .[distributed]") from err
-    with contextlib.ExitStack() as stack:
-        cluster = None
-        if scheduler:
-            client = stack.enter_context(Client(scheduler))
-        else:
-            cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                       dashboard_address=None, silence_logs=logging.WARNING))
-            client = stack.enter_context(Client(cluster))
-        futures = {client.submit(run_chain, job, key=f"{job.key}-{os.getpid()}-{time.time_ns()}", pure=False):
-                   job.index for job in jobs}
-        stack.callback(_cancel_dask, client, list(futures))  # runs first on the way out, also on Ctrl-C
-
-        def wait_any(pending):
-            try:
-                res = wait(list(pending), timeout=0.5, return_when="FIRST_COMPLETED")
-            except TimeoutError:  # dask raises on timeout
-                return set(), pending
-            return set(res.done), set(res.not_done)
-
-        try:
-            _run_futures(futures, wait_any, progress, store, wanted, collect, errors)
-        except BaseException:
-            interrupts.stop_repeating()  # the cluster's close below must not be interrupted
-            if cluster is not None:  # else the nanny waits 4 s for a busy worker before it kills it
-                _kill_local_workers(cluster)
-            raise
-
-
-@interrupts.protected
-def _kill_local_workers(cluster) -> None:
-    """SIGKILL the worker processes of our own LocalCluster (they hold nothing
-    unsaved: records are written atomically)."""
-    for nanny in list(getattr(cluster, "workers", {}).values()):
-        with contextlib.suppress(Exception):
-            nanny.close_gracefully(reason="sweep interrupted")  # Nanny's "do not restart the worker"
-        pid = getattr(nanny, "pid", None)
-        if pid:
-            with contextlib.suppress(OSError):
-                os.kill(pid, signal.SIGKILL)
-
-
-@interrupts.protected
-def _cancel_dask(client, futures: list) -> None:
-    """Cancel the chains still queued or running (a no-op for finished ones)."""
-    with contextlib.suppress(Exception):
-        client.cancel(futures, force=True)
-
-
 # ----------------------------------------------------------------------------- driver
 
 
@@ -641,7 +497,7 @@ def run_sweep(cfg: ExperimentConfig, out_dir: str | Path | None = None, *, backe
                              None if remote else str(out), driver_pid=os.getpid()))
     reused = len(pl.points) - len(wanted)
     errors: list[str] = []
-    bar = _Progress(len(wanted), progress)
+    bar = backends.Progress(len(wanted), progress)
 
     def collect(recs: Iterable[Record]) -> None:
         for rec in recs:
@@ -654,11 +510,12 @@ def run_sweep(cfg: ExperimentConfig, out_dir: str | Path | None = None, *, backe
     try:
         with interrupts.handling():
             if backend == "serial":
-                _run_serial(jobs, bar, collect)
+                backends.run_serial(jobs, bar, collect, run_chain)
             elif backend == "local":
-                _run_local(jobs, workers or os.cpu_count() or 1, bar, out, wanted, collect, errors)
+                backends.run_local(jobs, workers or os.cpu_count() or 1, bar, out, wanted, collect, errors, run_chain)
             else:
-                _run_dask(jobs, workers or os.cpu_count() or 1, scheduler, bar, out, wanted, collect, errors)
+                backends.run_dask(jobs, workers or os.cpu_count() or 1, scheduler, bar, out, wanted, collect, errors,
+                                  run_chain)
             interrupts.check()
     finally:
         interrupts.stop_repeating()
