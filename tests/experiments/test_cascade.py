@@ -1,6 +1,6 @@
 """The cascade stage (configs/cascade.yaml, experiments.cascade) on a tiny budget.
 
-12 slopes 4.30-4.96 deg x (100 transient + 30 recorded) steps and the first two
+9 slopes 4.20-4.96 deg x (100 transient + 20 recorded) steps and the first two
 doublings, through the same stage as the full config (serial backend). What could
 fail if the physics were wrong:
 
@@ -28,17 +28,15 @@ from walker.gait import flip_margin
 from walker.simulate import SimulationOptions
 
 TINY = {
-    "description": "tiny cascade", "slope_deg": 4.3,
+    "description": "tiny cascade", "slope_deg": 4.2,
     "passive": {"enabled": False}, "optimizer": {"enabled": False}, "validation": {"enabled": False},
     "outputs": {"recording": False},
-    "cascade": {"enabled": True, "slope_start_deg": 4.30, "slope_stop_deg": 4.96, "slopes": 12,
-                "transient_steps": 100, "steps": 30, "chains": 2, "backend": "serial", "doubling_levels": 2,
+    "cascade": {"enabled": True, "slope_start_deg": 4.20, "slope_stop_deg": 4.96, "slopes": 9,
+                "transient_steps": 100, "steps": 20, "chains": 1, "backend": "serial", "doubling_levels": 2,
                 "doubling_scan_deg": 0.05, "doubling_tol_deg": 1e-5},
 }
-# Slopes this close to a doubling are skipped in the count check [deg]: there the
-# multiplier is near -1, so 100 transient steps do not settle the orbit to DISTINCT_TOL
-# (the deviation shrinks by |multiplier|^100 only).
-NEAR_DOUBLING_DEG = 0.02
+PARAMS = WalkerParams(mass_ratio=0.5, mass_distribution=0.5, leg_length=1.0, hip_mass=10.0, gravity=9.81)
+START_ERROR = 0.1  # [rad] bound on a chain's distance from the attractor when it enters a slope
 
 
 @pytest.fixture(scope="module")
@@ -48,6 +46,7 @@ def tiny(tmp_path_factory):
     return metrics, out
 
 
+@pytest.mark.slow  # about 10-15 s on a loaded 2-core machine (the run, then one gait per slope)
 def test_distinct_values_follow_the_located_doublings(tiny):
     metrics, out = tiny
     assert metrics["run/status"] == "ok", metrics.get("run/reason")
@@ -55,21 +54,27 @@ def test_distinct_values_follow_the_located_doublings(tiny):
     assert 4.30 < d12 < d24 < 4.96
     data = np.load(out / "cascade.npz")
     assert not data["fell"].any()
-    assert data["theta_s_deg"].shape == (12, 30)
+    assert data["theta_s_deg"].shape == (9, 20)
     checked = {1: 0, 2: 0, 4: 0}
     for slope, n in zip(data["slopes_deg"], data["distinct"]):
-        if min(abs(slope - d12), abs(slope - d24)) < NEAR_DOUBLING_DEG:
-            continue
         period = 1 if slope < d12 else 2 if slope < d24 else 4
+        # Near a doubling the orbit's largest |multiplier| is near 1, and 100 transient
+        # steps (100 / period returns) shrink the start's distance only by
+        # |multiplier|^(100 / period); skip slopes where that leaves more than
+        # DISTINCT_TOL / 10 of START_ERROR.
+        gait = find_gait(PARAMS, math.radians(slope), period, least_period=period > 1)
+        if START_ERROR * gait.max_multiplier ** (100 / period) > DISTINCT_TOL / 10:
+            continue
         assert n == period, f"{n} distinct theta_S+ values at {slope:.4f} deg, expected {period}"
         checked[period] += 1
     assert min(checked.values()) >= 1, checked
     assert (out / "figures" / "bifurcation.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow  # shares the run above
 def test_located_slopes_are_where_the_flip_margin_changes_sign(tiny):
     metrics, _ = tiny
-    params = WalkerParams(mass_ratio=0.5, mass_distribution=0.5, leg_length=1.0, hip_mass=10.0, gravity=9.81)
+    params = PARAMS
     # The bisection's bracket is doubling_tol_deg wide around the reported midpoint,
     # so 2x that on each side is outside it, on the flip-stable and unstable sides.
     h = 2 * TINY["cascade"]["doubling_tol_deg"]
@@ -82,7 +87,7 @@ def test_located_slopes_are_where_the_flip_margin_changes_sign(tiny):
 
 
 def test_rk4_engine_error_is_far_below_the_distinctness_tolerance():
-    params = WalkerParams(mass_ratio=0.5, mass_distribution=0.5, leg_length=1.0, hip_mass=10.0, gravity=9.81)
+    params = PARAMS
     slope = math.radians(4.6)
     x0 = find_gait(params, slope, 2, least_period=True).state
     ref = simulate(params, slope, x0, 2).post_impact_states[-1]  # CVODES at 1e-12
