@@ -27,6 +27,7 @@ temporary folder, which the driver polls for its progress bar.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -253,7 +254,7 @@ def metrics(res: CascadeResult) -> dict[str, Any]:
     # period_2 up to the second, ..., and after_<n>_<2n> beyond the last one.
     located = [d for d in res.doublings if math.isfinite(d.slope)]
     edges = [-math.inf, *(math.degrees(d.slope) for d in located), math.inf]
-    for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+    for k, (a, b) in enumerate(itertools.pairwise(edges)):
         name = f"period_{2**k}" if k < len(located) else f"after_{located[-1].steps}_{2 * located[-1].steps}"
         inside = (res.slopes_deg >= a) & (res.slopes_deg < b) & ~res.fell
         if not inside.any():
