@@ -344,8 +344,9 @@ def bifurcation(result, path: Path) -> Path | None:
     y = np.concatenate(res.theta_s_deg) if len(res.theta_s_deg) else np.zeros(0)
     steps = max((len(t) for t in res.theta_s_deg), default=0)
     ax.plot(x, y, ",", color="k", alpha=0.6, rasterized=True)
-    ax.plot(x, y, ".", color="k", ms=0.8, alpha=0.35, mew=0, rasterized=True,
-            label=f"theta_S+ of {steps} steps per slope (after the transient)")
+    ax.plot(x, y, ".", color="k", ms=0.8, alpha=0.35, mew=0, rasterized=True)
+    # A legend proxy: the 0.8 px dots themselves would be invisible in the legend.
+    ax.plot([], [], ".", color="k", ms=5, label=f"theta_S+ of {steps} steps per slope (after the transient)")
     fell = res.slopes_deg[res.fell]
     if fell.size:
         lo = np.nanmin(y) if y.size else 0.0
@@ -357,11 +358,13 @@ def bifurcation(result, path: Path) -> Path | None:
         deg = float(np.degrees(d.slope))
         for a in (ax, ax_n):
             a.axvline(deg, color=colors[k % len(colors)], lw=0.9, ls="--")
-        ax.text(deg, 1.0, f"{d.steps}→{2 * d.steps}\n{deg:.6f}°", transform=ax.get_xaxis_transform(),
-                rotation=0, ha="right", va="top", fontsize=7, color=colors[k % len(colors)])
+        # Alternate sides so that close doublings (2->4, 4->8) do not overprint.
+        ax.text(deg, 1.0, f" {d.steps}→{2 * d.steps} \n {deg:.6f}° ", transform=ax.get_xaxis_transform(),
+                rotation=0, ha="right" if k % 2 == 0 else "left", va="top", fontsize=7,
+                color=colors[k % len(colors)])
     ax.set_ylabel(r"post-impact stance angle $\theta_S^+$ [deg]")
     ax.set_title(f"{result.config.name}: period-doubling cascade of the passive gait", fontsize=11)
-    ax.legend(fontsize=7, loc="lower left", markerscale=8)
+    ax.legend(fontsize=7, loc="lower left")
     ax.grid(alpha=0.25)
     ok = ~res.fell
     ax_n.semilogy(res.slopes_deg[ok], res.distinct[ok], ".", color=C_PASSIVE, ms=3)
