@@ -360,7 +360,7 @@ def bifurcation(result, path: Path) -> Path | None:
             a.axvline(deg, color=colors[k % len(colors)], lw=0.9, ls="--")
         # Alternate sides so that close doublings (2->4, 4->8) do not overprint.
         ax.text(deg, 1.0, f" {d.steps}→{2 * d.steps} \n {deg:.6f}° ", transform=ax.get_xaxis_transform(),
-                rotation=0, ha="right" if k % 2 == 0 else "left", va="top", fontsize=7,
+                rotation=0, ha="left" if k % 2 == 0 else "right", va="top", fontsize=7,
                 color=colors[k % len(colors)])
     ax.set_ylabel(r"post-impact stance angle $\theta_S^+$ [deg]")
     ax.set_title(f"{result.config.name}: period-doubling cascade of the passive gait", fontsize=11)
