@@ -215,13 +215,9 @@ class OptimizerSection:
     )
     step_period_s: float | None = _key(None, "fixed step period (null: free)", "s", 0.0, None, lo_open=True)
     speed_m_s: float | None = _key(None, "target mean speed (null: free)", "m/s", 0.0, None, lo_open=True)
-    stride: Literal["auto"] | bool = _key(
-        "auto", "two-step formulation (a left and a right step: walker.stride passive cycle, "
-        "walker.spacetime_stride optimizer); auto: when the legs differ or a left/right limit is set; "
-        "false: one symmetric step"
-    )
     stride_period_s: float | None = _key(
-        None, "fixed stride period, left plus right step (two-step runs; null: free)", "s", 0.0, None, lo_open=True
+        None, "fixed stride period, left plus right step (two-step runs, steps: 2; null: free)", "s", 0.0, None,
+        lo_open=True
     )
     min_strike_rate_rad_s: float = _key(
         0.1, "two-step runs: the strike function (foot elevation seen from the stance foot) must fall at least this "
@@ -405,8 +401,27 @@ class ExpectSection:
         return {k: v for k, v in out.items() if v is not None}
 
 
-# Keys removed in issue 12 (every enabled stage is required now), with what to write instead.
-REMOVED_KEYS = {
+# Largest ``steps``: the cascade's levels 1, 2, 4, 8, 16 (period 32 lies in a slope
+# window narrower than 1e-3 deg, beyond what a config can aim at) and any stride length
+# up to 16; each step is one more integration per Newton iteration.
+MAX_STEPS = 16
+# Largest ``steps`` the optimizer (and so validation and the open-loop and tracking
+# replays) handles: walker.spacetime (1) and walker.spacetime_stride (2). Raise it when
+# the n-step optimizer replaces them (experiments.pipeline, "optimizer" section).
+MAX_OPTIMIZER_STEPS = 2
+
+
+def _stride_instead(value: Any) -> str:
+    """What to write instead of the removed ``optimizer.stride: value``."""
+    steps = {"auto": "auto", "true": "2", "false": "1"}.get(str(value).lower(), "auto, 1 or 2")
+    return (f"write the top-level key `steps: {steps}` instead (steps: auto|1|2|4|..., the number of steps after "
+            "which the gait repeats; stride: auto -> steps: auto, true -> 2, false -> 1)")
+
+
+# Keys removed, with what to write instead: issue 12 (every enabled stage is required
+# now) and issue 13 (optimizer.stride became the top-level steps; a callable gets the value).
+REMOVED_KEYS: dict[str, Any] = {
+    "optimizer.stride": _stride_instead,
     "passive.required": "every enabled stage is required now; declare a failure that is the result in "
     "expect.passive (e.g. expect: {passive: no_cycle}), or set passive.enabled: false",
     "optimizer.required": "every enabled stage is required now; declare a failure that is the result in "
@@ -427,6 +442,12 @@ class ExperimentConfig:
     slope_deg: float = _key(
         3.0, "terrain slope gamma, > 0 downhill, < 0 uphill", "deg", -45.0, 45.0, lo_open=True, hi_open=True
     )
+    steps: Literal["auto"] | int = _key(
+        "auto", "steps after which the gait repeats, one formulation for every stage: 1 (one symmetric step), 2 (a "
+        "stride: a left and a right step), 4, 8, ... (the period-doubling cascade: passive stage and passive replay "
+        "only, until the n-step optimizer lands); auto: 2 when the legs differ or a left/right limit is set, else 1",
+        "steps", 1, MAX_STEPS,
+    )
     walker: WalkerSection = _key(WalkerSection, "walker parameters")
     passive: PassiveSection = _key(PassiveSection, "passive analysis")
     optimizer: OptimizerSection = _key(OptimizerSection, "space-time optimizer")
@@ -441,20 +462,27 @@ class ExperimentConfig:
         return math.radians(self.slope_deg)
 
     @property
-    def two_step(self) -> bool:
-        """The run uses the two-step (stride) formulation: optimizer.stride true, or
-        auto with unequal legs or a left/right limit."""
-        if self.optimizer.stride == "auto":
-            return not self.walker.symmetric or self.optimizer.constraints.per_side
-        return self.optimizer.stride is True
+    def n_steps(self) -> int:
+        """The resolved ``steps``: with auto, 2 for unequal legs or a left/right limit
+        (the two sides differ, so the gait repeats after a stride), else 1."""
+        if self.steps == "auto":
+            return 2 if not self.walker.symmetric or self.optimizer.constraints.per_side else 1
+        return int(self.steps)
 
-    def two_step_why(self) -> str:
-        """Why the run is two-step, for error messages."""
-        if self.optimizer.stride is True:
-            return "optimizer.stride is true"
+    @property
+    def two_step(self) -> bool:
+        """The run uses the two-step (stride) formulation (n_steps == 2)."""
+        return self.n_steps == 2
+
+    def steps_why(self) -> str:
+        """Why the run has n_steps steps, for error messages."""
+        if self.steps != "auto":
+            return f"steps is {self.steps}"
         if not self.walker.symmetric:
             return "the legs differ: " + "; ".join(self.walker.differences())
-        return "a left/right limit is set in optimizer.constraints"
+        if self.optimizer.constraints.per_side:
+            return "a left/right limit is set in optimizer.constraints"
+        return "steps: auto with equal legs and no left/right limit"
 
     def to_dict(self) -> dict[str, Any]:
         """Plain, fully resolved mapping (lists for tuples), as written to config.yaml."""
@@ -491,7 +519,7 @@ _HASH_OMIT_AT_DEFAULT: dict[str, Any] = {
     "walker.right": {k: None for k in LEG_KEYS},
     "optimizer.constraints.left": {k: None for k in LIMIT_KEYS},
     "optimizer.constraints.right": {k: None for k in LIMIT_KEYS},
-    "optimizer.stride": "auto",
+    "steps": "auto",
     "optimizer.stride_period_s": None,
     "optimizer.min_strike_rate_rad_s": 0.1,
     "expect": {"passive": None, "simulation": None, "optimizer": None, "validation": None,
@@ -590,8 +618,8 @@ class _Loader:
         for key in data:
             if key not in names:
                 where = f"{path}.{key}" if path else str(key)
-                if where in REMOVED_KEYS:  # issue 12
-                    self.errors.append(f"{where}: removed; {REMOVED_KEYS[where]}")
+                if where in REMOVED_KEYS:  # issues 12 and 13
+                    self.errors.append(removed_key_error(where, data[key]))
                     continue
                 close = difflib.get_close_matches(str(key), names, n=1, cutoff=0.6)
                 hint = f"; did you mean {close[0]}?" if close else f"; valid keys: {', '.join(names)}"
@@ -627,7 +655,9 @@ class _Loader:
                 for a in args:
                     if get_origin(a) is tuple and len(get_args(a)) == len(value):
                         return self.value(a, value, path, meta)
-            self.fail(path, _type_name(tp) + unit, value)
+            numeric = isinstance(value, (int, float)) and not isinstance(value, bool)
+            bounds = _bounds_text(meta) if numeric and any(a in (int, float) for a in args) else ""
+            self.fail(path, _type_name(tp) + bounds + unit, value)
             return _BAD
         if dataclasses.is_dataclass(tp):
             return self.section(tp, value, path)
@@ -707,8 +737,17 @@ def _numeric_leaf(path: str) -> tuple[Any, dict] | None:
     return None
 
 
-def _check_unknown_path(path: str) -> str | None:
-    """An error line if the dotted path does not name a key of the schema."""
+def removed_key_error(path: str, value: Any) -> str:
+    """The error line of a key in REMOVED_KEYS, set to ``value``."""
+    instead = REMOVED_KEYS[path]
+    return f"{path}: removed; {instead(value) if callable(instead) else instead}"
+
+
+def _check_unknown_path(path: str, value: Any = None) -> str | None:
+    """An error line if the dotted path does not name a key of the schema (``value``:
+    what --set gives it, for the message of a removed key)."""
+    if path in REMOVED_KEYS:
+        return removed_key_error(path, value)
     cls: Any = ExperimentConfig
     walked = []
     for part in path.split("."):
@@ -763,7 +802,7 @@ def from_dict(data: Any, overrides: list[str] | tuple[str, ...] = (), source: st
     errors = []
     for text in overrides:
         key, value = parse_override(text)
-        bad = _check_unknown_path(key)
+        bad = _check_unknown_path(key, value)
         if bad:
             errors.append(f"--set {bad}")
             continue
@@ -793,7 +832,7 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
             f"optimizer.seed: 'passive' needs a downhill slope (slope_deg > 0), received slope_deg {cfg.slope_deg:g}; "
             "use paper_small or paper_large"
         )
-    errors.extend(_check_two_step(cfg))
+    errors.extend(_check_steps(cfg))
     lengths = set()
     for i, axis in enumerate(cfg.sweep.axes):
         where = f"sweep.axes[{i}]"
@@ -927,30 +966,44 @@ def _check_cost(cfg: ExperimentConfig) -> list[str]:
     return errors
 
 
-def _check_two_step(cfg: ExperimentConfig) -> list[str]:
-    """Options of one formulation used with the other (optimizer.stride)."""
+def _check_steps(cfg: ExperimentConfig) -> list[str]:
+    """Options of one gait length used with another (``steps``): the stages each
+    length has, and the keys that belong to one formulation only."""
     o = cfg.optimizer
-    if o.stride is False:
+    n = cfg.n_steps
+    if n == 1:
         errors = []
         if not cfg.walker.symmetric:
-            errors.append("optimizer.stride: false (one symmetric step) needs equal legs, received "
-                          + "; ".join(cfg.walker.differences()) + "; use auto or true")
+            errors.append("steps: 1 (one symmetric step) needs equal legs, received "
+                          + "; ".join(cfg.walker.differences()) + "; use auto or an even number of steps")
         if o.constraints.per_side:
             sides = [f"optimizer.constraints.{s}.{k}" for s in SIDES for k in LIMIT_KEYS
                      if getattr(getattr(o.constraints, s), k) is not None]
-            errors.append(f"optimizer.stride: false (one symmetric step) cannot apply per-leg limits, received "
-                          f"{', '.join(sides)}; use auto or true, or the shared optimizer.constraints keys")
-        return errors
-    if not cfg.two_step:
+            errors.append(f"steps: 1 (one symmetric step) cannot apply per-leg limits, received "
+                          f"{', '.join(sides)}; use auto or 2, or the shared optimizer.constraints keys")
+        if errors:
+            return errors
         if o.stride_period_s is not None:
-            return [f"optimizer.stride_period_s: is for two-step runs (optimizer.stride, unequal legs or per-leg "
+            return [f"optimizer.stride_period_s: is for two-step runs (steps: 2, unequal legs or per-leg "
                     f"limits), received {o.stride_period_s:g} in a one-step run; use optimizer.step_period_s"]
         if o.min_strike_rate_rad_s != 0.1:
-            return [f"optimizer.min_strike_rate_rad_s: is for two-step runs (optimizer.stride, unequal legs or "
+            return [f"optimizer.min_strike_rate_rad_s: is for two-step runs (steps: 2, unequal legs or "
                     f"per-leg limits), received {o.min_strike_rate_rad_s:g} in a one-step run"]
         return []
-    why = cfg.two_step_why()
+    why = cfg.steps_why()
+    label = "two-step" if n == 2 else f"{n}-step"
     errors = []
+    if n % 2 and not cfg.walker.symmetric:
+        errors.append(f"steps: a walker with unequal legs repeats after an even number of steps, received {n} ("
+                      + "; ".join(cfg.walker.differences()) + ")")
+    if n > MAX_OPTIMIZER_STEPS and o.enabled:
+        errors.append(f"optimizer.enabled: the optimizer handles gaits of at most {MAX_OPTIMIZER_STEPS} steps "
+                      f"(one step or a stride), received steps {n}; set optimizer.enabled: false (the passive "
+                      "stage and the passive MuJoCo replay run any number of steps)")
+    if n > MAX_OPTIMIZER_STEPS and set(cfg.mujoco.modes) - {"passive"}:
+        bad = ", ".join(m for m in cfg.mujoco.modes if m != "passive")
+        errors.append(f"mujoco.modes: {bad} replays an optimized gait, which needs at most {MAX_OPTIMIZER_STEPS} "
+                      f"steps, received steps {n}; use [passive]")
     if o.transcription != "hermite_simpson":
         errors.append(f"optimizer.transcription: the two-step (stride) optimizer is Hermite-Simpson only, received "
                       f"{o.transcription!r} (two-step because {why}); use hermite_simpson")
@@ -958,10 +1011,10 @@ def _check_two_step(cfg: ExperimentConfig) -> list[str]:
         errors.append(f"optimizer.step_period_s: fixes the one-step period; a two-step run (because {why}) has two "
                       f"step periods, received {o.step_period_s:g}; use optimizer.stride_period_s")
     if cfg.passive.gait != "long":
-        errors.append(f"passive.gait: the two-step passive analysis follows the long-period gait, received "
-                      f"{cfg.passive.gait!r} (two-step because {why})")
+        errors.append(f"passive.gait: the {label} passive analysis follows the long-period gait, received "
+                      f"{cfg.passive.gait!r} ({label} because {why})")
     if cfg.sweep.enabled:
-        errors.append(f"sweep: two-step runs cannot be swept yet (sweeps run the one-step stages; two-step because "
+        errors.append(f"sweep: {label} runs cannot be swept yet (sweeps run the one-step stages; {label} because "
                       f"{why})")
     return errors
 

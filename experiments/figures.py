@@ -10,7 +10,7 @@
 * ``multipliers.png``       passive and optimized multipliers with the unit circle;
 * ``sweep.png``             metrics against the swept value.
 
-Two-step (stride) runs, experiments.two_step:
+Two-step (stride) runs (``steps: 2``, experiments.pipeline):
 
 * ``stride.png``            both steps of the optimized stride (right step = left
                             stance, then left step = right stance): each leg's angle
@@ -90,13 +90,14 @@ def _plot_cycle(ax, ang, rate, color, label, lw=2.0, ls="-"):
 def phase_portrait(result, path: Path) -> Path | None:
     passive = result.passive
     opt = result.optimization
-    if (passive is None or passive.cycle is None) and (opt is None or not opt.solution.success):
+    if (passive is None or passive.gait is None) and (opt is None or not opt.solution.success):
         return None
     fig, ax = plt.subplots(figsize=(6.4, 5.0))
-    if passive is not None and passive.cycle is not None:
+    if passive is not None and passive.gait is not None:
         tr = passive.cycle_trajectory
         ang, rate = _leg0(tr.x, tr.stance_leg)
-        _plot_cycle(ax, ang, rate, C_PASSIVE, "passive limit cycle (forward integration)")
+        what = "limit cycle" if passive.gait.steps == 1 else f"{passive.gait.steps}-step gait"
+        _plot_cycle(ax, ang, rate, C_PASSIVE, f"passive {what} (forward integration)")
     if opt is not None:
         if opt.unconstrained is not None and opt.unconstrained.success:
             ang, rate = _gait_two_steps(opt.unconstrained)
@@ -122,11 +123,8 @@ def convergence(result, path: Path) -> Path | None:
     post = np.rad2deg(passive.simulation.post_impact_states)
     steps = np.arange(len(post))
     fig, axes = plt.subplots(2, 2, figsize=(9.0, 5.8), sharey="row", gridspec_kw={"width_ratios": [2, 1]})
-    fps = []  # fixed points: the one-step cycle, or both steps' of the stride cycle
-    if passive.cycle is not None:
-        fps = [np.rad2deg(passive.cycle.state)]
-    elif getattr(passive, "stride", None) is not None:
-        fps = list(np.rad2deg(passive.stride.states))
+    # fixed points: the start of each step of the passive gait (one for a one-step gait)
+    fps = [] if passive.gait is None else list(np.rad2deg(passive.gait.states))
     zoom = min(len(post) - 1, 15)
     for col, last in enumerate((len(post) - 1, zoom)):
         a1, a2 = axes[0, col], axes[1, col]
@@ -153,7 +151,8 @@ def convergence(result, path: Path) -> Path | None:
         n = passive.simulation.steps_completed
         note = f"no fixed point; {passive.simulation.status} after {n} step{'s' if n != 1 else ''}"
     else:
-        what = "fixed point" if len(fps) == 1 else "fixed points of the two steps"
+        what = "fixed point" if len(fps) == 1 else "fixed points of the two steps" if len(fps) == 2 else \
+            f"fixed points of the {len(fps)} steps"
         note = f"thin lines: {what}; within 1e-4 of it from step {conv}"
     fig.suptitle(f"Passive walker from ({x0[0]:.4g}, {x0[1]:.4g}) deg, ({x0[2]:.4g}, {x0[3]:.4g}) deg/s on a "
                  f"{result.config.slope_deg:g} deg slope: state just after each foot strike\n({note})", fontsize=10)
@@ -241,10 +240,10 @@ def mujoco_vs_analytic(result, path: Path) -> Path | None:
 
 def multipliers(result, path: Path) -> Path | None:
     sets = []
-    if result.passive is not None and result.passive.cycle is not None:
-        sets.append((result.passive.cycle.multipliers, C_PASSIVE, "o", "passive (exact)"))
-    if result.passive is not None and getattr(result.passive, "stride", None) is not None:
-        sets.append((result.passive.stride.multipliers, C_PASSIVE, "o", "passive stride cycle (exact)"))
+    n = result.steps
+    if result.passive is not None and result.passive.gait is not None:
+        what = {1: "passive", 2: "passive stride cycle"}.get(n, f"passive {n}-step gait")
+        sets.append((result.passive.gait.multipliers, C_PASSIVE, "o", f"{what} (exact)"))
     if result.validation is not None and np.all(np.isfinite(result.validation.multipliers)):
         label = ("optimized stride, open loop (central differences)" if result.two_step
                  else "optimized gait (forward integration)")
@@ -264,7 +263,8 @@ def multipliers(result, path: Path) -> Path | None:
     ax.set_ylim(-r, r)
     ax.set_xlabel("real")
     ax.set_ylabel("imaginary")
-    ax.set_title("Floquet multipliers of the " + ("two-step stride map" if result.two_step else "stride map"))
+    ax.set_title("Floquet multipliers of the " + {1: "stride map", 2: "two-step stride map"}.get(
+        n, f"{n}-step return map"))
     ax.legend(fontsize=8, loc="lower left")
     ax.grid(alpha=0.3)
     return _save(fig, path)

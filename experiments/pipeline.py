@@ -1,15 +1,56 @@
-"""The experiment pipeline: ``run(config, out_dir) -> metrics``.
+"""The experiment pipeline: ``run(config, out_dir) -> metrics``, for gaits of any n steps.
 
 Stages, each as the config asks (DESIGN.md, "What the system is"):
 
-1. passive    limit cycle of the passive walker (Newton on the stride map, exact
-              multipliers) and the paper's 100-step simulation from
-              (+15 deg, -15 deg, -60 deg/s, 0) (paper Fig. 2);
-2. optimizer  space-time constraints optimization (walker.spacetime), and with
-              pathologic constraints also the unconstrained gait for comparison;
+1. passive    the passive gait of n = ``config.n_steps`` steps (walker.gait.find_gait:
+              Newton on the n-step return map, exact multipliers); for unequal legs
+              the leg homotopy from the mean walker (``follow_leg_homotopy``), which
+              also says where the gait stops existing; for equal legs and n a power
+              of two the gait of least period n where the period-doubling cascade
+              has reached it, else the lower-period gait repeated to n steps; and
+              the paper's 100-step simulation from (+15 deg, -15 deg, -60 deg/s, 0)
+              (paper Fig. 2);
+2. optimizer  space-time constraints optimization, one step (walker.spacetime) or a
+              stride (walker.spacetime_stride, per-leg limits), and with pathologic
+              constraints also the same gait without them (the compensation);
 3. validation forward integration of the optimized gait in the analytic model;
 4. mujoco     replays in MuJoCo (walker.replay): passive, open_loop, tracking;
-5. sweep      the stages above at every sweep point.
+5. sweep      the one-step stages above at every sweep point.
+
+n. A run has n = ``config.n_steps`` steps (``steps: auto|1|2|4|...``; auto is 2 for
+unequal legs or a left/right limit, else 1). n = 1 and n = 2 keep the metric names
+of the one-step and the two-step (stride) runs. The optimizer, the validation and
+the open-loop and tracking replays handle n <= 2 (experiments.config
+MAX_OPTIMIZER_STEPS); the functions of the "optimizer" and "validation" sections
+below are the only callers of walker.spacetime / walker.spacetime_stride, so that
+the n-step optimizer replaces just them.
+
+Naming. "Left step" is the step on which the left leg swings and strikes (the right
+leg is the stance leg), as in gait analysis and walker.stride; metric names ending
+in ``_left``/``_right`` (before the unit) refer to that step or to that leg, as
+documented per metric in the README. Symmetry indices are 2 (L - R) / (L + R) [-].
+
+Metrics of an n-step passive gait, n > 2 (step k = 0 .. n-1 in dynamical order,
+step 0 on the left leg's stance):
+
+* ``run/steps`` n; ``passive/steps`` n; ``passive/least_period`` the smallest d
+  with the gait repeating after d steps (n for the period-n gait of the cascade,
+  1 for the period-one gait repeated) [steps]; ``passive/exists``;
+* ``passive/period_s`` sum of the step periods [s]; ``passive/speed_m_s`` sum of
+  the step lengths over the period [m/s];
+* ``passive/max_multiplier``, ``passive/stable``, ``passive/multiplier_<i>_re`` /
+  ``_im`` (the n-step return map's, i = 0..3 by decreasing modulus) [-];
+  ``passive/newton_iterations``;
+* per step, ``passive/step_<k>/stance`` ("left" or "right"), ``step_period_s``
+  [s] (the paper's stride period), ``step_length_m`` [m] (its stride length),
+  ``theta_s_deg`` [deg], ``rate_s_deg_s`` and ``rate_n_deg_s`` [deg/s]: the
+  post-impact state at the start of step k;
+* with unequal legs ``passive/homotopy_points``, ``passive/homotopy_fraction``,
+  and where the gait is lost ``passive/lost_*`` and ``passive/last/...`` as for
+  the stride (``passive/stride/...``);
+* ``mujoco/passive/...`` as for one step (the replay has no reference yet, so no
+  ``rms_error_deg``); the per-step pattern against the analytic cycle will come
+  from ``gait_pattern_metrics`` (a hook, below).
 
 A failing stage records its status, outcome and reason in the metrics and the run
 goes on where that makes sense (no replay of a gait that was never found). The run
@@ -38,16 +79,21 @@ import numpy as np
 from tqdm import tqdm
 
 from experiments import interrupts
-from experiments.config import LIMIT_KEYS, ExperimentConfig, dump_yaml, with_value
+from experiments.config import LIMIT_KEYS, SIDES, ExperimentConfig, dump_yaml, with_value
 from experiments.rundir import AtomicRunDir, provenance
-from walker import LimitCycle, NoLimitCycleError, SimulationResult, WalkerParams, continue_slope, find_limit_cycle
+from walker import Gait, LimitCycle, NoLimitCycleError, SimulationResult, WalkerParams, continue_slope, find_limit_cycle
 from walker import simulate as simulate_walker
-from walker.params import AsymmetricWalkerParams, LegParams, as_asymmetric
+from walker.gait import LegHomotopy, PeriodicOrbit, find_gait, flip_margin, follow_leg_homotopy, section_state
+from walker.params import LEGS, AsymmetricWalkerParams, LegParams, as_asymmetric
+from walker.simulate import SimulationOptions
 
 log = logging.getLogger("experiments")
 
 Metrics = dict[str, Any]
 TIMING_SUFFIX = "_time_s"  # metrics that differ between identical runs
+HOMOTOPY_MAX_STEP = 0.025  # [-] largest homotopy step, dense enough to see where stability changes (~1 s more)
+EFFORT_FLOOR = 1e-9  # [rad^2/s^4] below this on both sides the effort symmetry index is noise (None)
+CONVERGED = 1e-4  # "converges within four decimal places" (paper, Results) [rad, rad/s]
 
 
 def is_timing(name: str) -> bool:
@@ -82,11 +128,26 @@ def failed_stage(outcome: str, reason: str) -> Stage:
 
 @dataclass(frozen=True)
 class PassiveResult:
-    cycle: LimitCycle | None  # the one-step cycle (None in two-step runs)
-    cycle_trajectory: SimulationResult | None  # two steps from the fixed point (one leg's full cycle)
-    simulation: SimulationResult | None  # simulate_steps from the paper's initial state
-    stride: Any | None = None  # two-step runs: walker.stride.StrideCycle, None if it does not exist
-    homotopy: Any | None = None  # two-step runs with unequal legs: walker.stride.LegHomotopy
+    """The passive stage: the n-step gait (None if not found), n steps from it (or 2n
+    for odd n, one leg's full cycle), the forward simulation from
+    passive.initial_state, and for unequal legs the leg homotopy."""
+
+    gait: Gait | None
+    cycle_trajectory: SimulationResult | None
+    simulation: SimulationResult | None
+    homotopy: LegHomotopy | None = None
+
+    @property
+    def cycle(self) -> LimitCycle | None:
+        """The one-step gait (LimitCycle view), None unless n = 1."""
+        return LimitCycle.of(self.gait) if self.gait is not None and self.gait.steps == 1 else None
+
+    @property
+    def stride(self):
+        """The two-step gait (walker.stride.StrideCycle view), None unless n = 2."""
+        from walker.stride import StrideCycle
+
+        return StrideCycle.of(self.gait) if self.gait is not None and self.gait.steps == 2 else None
 
 
 @dataclass(frozen=True)
@@ -111,7 +172,7 @@ class RunResult:
     stages: dict[str, Stage]
     passive: PassiveResult | None = None
     optimization: OptimizationResult | None = None
-    validation: Any | None = None  # walker.spacetime.Validation, or experiments.two_step.StrideValidation
+    validation: Any | None = None  # walker.spacetime.Validation, or a StrideValidation
     replays: dict[str, Any] = field(default_factory=dict)  # mode -> walker.replay.ReplayResult
     replay_references: dict[str, Any] = field(default_factory=dict)  # mode -> reference (.sample, .step_period)
     sweep: SweepResult | None = None
@@ -121,9 +182,14 @@ class RunResult:
         return self.metrics.get("run/status") == "ok"
 
     @property
+    def steps(self) -> int:
+        """n, the steps after which the run's gait repeats (config.n_steps)."""
+        return self.config.n_steps
+
+    @property
     def two_step(self) -> bool:
-        """A two-step (stride) run (experiments.two_step)."""
-        return self.config.two_step
+        """A two-step (stride) run: the per-side views of figures and recording."""
+        return self.steps == 2
 
 
 def params_of(cfg: ExperimentConfig) -> WalkerParams | AsymmetricWalkerParams:
@@ -158,10 +224,20 @@ def _clean(value: Any) -> Any:
     return value if value is None else str(value)
 
 
+def _multiplier_metrics(z: np.ndarray, prefix: str) -> Metrics:
+    """``prefix/multiplier_<i>_re`` and ``_im`` of the multipliers z (4,) complex."""
+    m: Metrics = {}
+    for i, zi in enumerate(z):
+        m[f"{prefix}/multiplier_{i}_re"] = float(zi.real)
+        m[f"{prefix}/multiplier_{i}_im"] = float(zi.imag)
+    return m
+
+
 # ----------------------------------------------------------------------------- passive
 
 
 def passive_metrics(cycle: LimitCycle) -> Metrics:
+    """A one-step gait (n = 1): its figures under ``passive/``."""
     m: Metrics = {
         "passive/step_period_s": cycle.step_period,
         "passive/theta_s_deg": _deg(cycle.state[0]),
@@ -173,10 +249,214 @@ def passive_metrics(cycle: LimitCycle) -> Metrics:
         "passive/stable": cycle.stable,
         "passive/newton_iterations": cycle.newton_iterations,
     }
-    for i, z in enumerate(cycle.multipliers):
-        m[f"passive/multiplier_{i}_re"] = float(z.real)
-        m[f"passive/multiplier_{i}_im"] = float(z.imag)
+    m.update(_multiplier_metrics(cycle.multipliers, "passive"))
     return m
+
+
+def stride_cycle_metrics(cycle, prefix: str) -> Metrics:
+    """A two-step gait (walker.stride.StrideCycle): per-side step periods [s] and
+    lengths [m], symmetry indices [-], stride period [s], length [m] and speed [m/s],
+    the post-impact state at the start of each side's step, multipliers of the stride map."""
+    m: Metrics = {f"{prefix}/{k}": v for k, v in cycle.asymmetry().items()}
+    m.update({
+        f"{prefix}/stride_period_s": cycle.stride_period,
+        f"{prefix}/stride_length_m": cycle.stride_length,
+        f"{prefix}/speed_m_s": cycle.speed,
+        f"{prefix}/max_multiplier": cycle.max_multiplier,
+        f"{prefix}/stable": cycle.stable,
+        f"{prefix}/newton_iterations": cycle.newton_iterations,
+    })
+    for side in SIDES:  # the side's step starts with the other leg in stance
+        x = cycle.states[cycle.stance.index(AsymmetricWalkerParams.other(side))]
+        m[f"{prefix}/theta_s_{side}_deg"] = _deg(x[0])
+        m[f"{prefix}/rate_s_{side}_deg_s"] = _deg(x[2])
+        m[f"{prefix}/rate_n_{side}_deg_s"] = _deg(x[3])
+    m.update(_multiplier_metrics(cycle.multipliers, prefix))
+    return m
+
+
+def steps_gait_metrics(gait: Gait, prefix: str) -> Metrics:
+    """A gait of n > 2 steps: per-step figures under ``prefix/step_<k>/`` and the
+    n-step map's multipliers (names in the module docstring)."""
+    m: Metrics = {
+        f"{prefix}/steps": gait.steps,
+        f"{prefix}/least_period": gait.least_period(),
+        f"{prefix}/period_s": gait.period,
+        f"{prefix}/speed_m_s": gait.speed,
+        f"{prefix}/max_multiplier": gait.max_multiplier,
+        f"{prefix}/stable": gait.stable,
+        f"{prefix}/newton_iterations": gait.newton_iterations,
+    }
+    for k in range(gait.steps):
+        x, s = gait.states[k], f"{prefix}/step_{k}"
+        m.update({
+            f"{s}/stance": gait.stance[k],
+            f"{s}/step_period_s": float(gait.step_periods[k]),
+            f"{s}/step_length_m": float(gait.step_lengths[k]),
+            f"{s}/theta_s_deg": _deg(x[0]),
+            f"{s}/rate_s_deg_s": _deg(x[2]),
+            f"{s}/rate_n_deg_s": _deg(x[3]),
+        })
+    m.update(_multiplier_metrics(gait.multipliers, prefix))
+    return m
+
+
+def gait_prefix(steps: int) -> str:
+    """Where the passive gait's metrics go: ``passive/stride`` for a stride, else ``passive``."""
+    return "passive/stride" if steps == 2 else "passive"
+
+
+def gait_metrics(gait: Gait, prefix: str | None = None) -> Metrics:
+    """The passive gait's metrics, by its step count (the names of one step, of a
+    stride, or per step k for n > 2) under ``prefix`` (default gait_prefix(n))."""
+    from walker.stride import StrideCycle
+
+    if gait.steps == 1:
+        return passive_metrics(LimitCycle.of(gait))
+    if gait.steps == 2:
+        return stride_cycle_metrics(StrideCycle.of(gait), prefix or gait_prefix(2))
+    return steps_gait_metrics(gait, prefix or gait_prefix(gait.steps))
+
+
+def _gait_word(steps: int) -> str:
+    return {1: "cycle", 2: "stride cycle"}.get(steps, f"{steps}-step gait")
+
+
+def _pct(x: float) -> str:
+    return f"{100.0 * x:.4g}%"
+
+
+def equal_legs_gait(walker, slope: float, steps: int, gait: str = "long") -> Gait:
+    """The passive gait of ``steps`` steps of a walker with equal legs.
+
+    For steps a power of two, once the one-step gait has flipped (a real multiplier
+    below -1, walker.gait.flip_margin), the gait of the highest period 2^j <= steps
+    that the period-doubling cascade has reached at this slope (``least_period``),
+    repeated to ``steps`` steps; otherwise the one-step gait repeated. Raises
+    NoLimitCycleError when there is no one-step gait.
+    """
+    base = find_gait(walker, slope, 1, gait=gait)
+    if steps == 1:
+        return base
+    if steps & (steps - 1) == 0 and flip_margin(base) < 0:
+        level = steps
+        while level > 1:
+            try:
+                found = find_gait(walker, slope, level, least_period=True)
+            except NoLimitCycleError:  # that level of the cascade is not reached yet here
+                level //= 2
+                continue
+            return found if level == steps else find_gait(walker, slope, steps, guess=found)
+    return find_gait(walker, slope, steps, guess=base)
+
+
+def _homotopy_metrics(homotopy: LegHomotopy, walker: AsymmetricWalkerParams, prefix: str) -> tuple[Metrics, str]:
+    """Metrics of the leg homotopy under ``prefix``, and why the gait is lost ("" if not)."""
+    m: Metrics = {f"{prefix}/homotopy_points": len(homotopy.fractions),
+                  f"{prefix}/homotopy_fraction": float(homotopy.fractions[-1])}
+    unstable = np.nonzero(homotopy.max_multipliers >= 1.0)[0]
+    if len(unstable):  # where the sampled path first loses stability
+        i = int(unstable[0])
+        m[f"{prefix}/unstable_from_discrepancy"] = float(homotopy.discrepancies[i])
+        if i > 0:
+            m[f"{prefix}/stable_below_discrepancy"] = float(homotopy.discrepancies[i - 1])
+    if homotopy.complete:
+        return m, ""
+    lo, hi = homotopy.lost_between
+    d_lo, d_hi = homotopy.lost_discrepancy
+    m.update({f"{prefix}/lost_fraction_lo": lo, f"{prefix}/lost_fraction_hi": hi,
+              f"{prefix}/lost_discrepancy_lo": d_lo, f"{prefix}/lost_discrepancy_hi": d_hi})
+    last = homotopy.cycle
+    m.update(gait_metrics(last, f"{prefix}/last"))
+    m[f"{prefix}/last/leg_length_discrepancy"] = homotopy.discrepancy_at(lo)
+    why = (f"no passive {_gait_word(last.steps)} at leg-length discrepancy {_pct(walker.leg_length_discrepancy)}: "
+           f"the leg homotopy from the mean walker loses it between {_pct(d_lo)} and {_pct(d_hi)} "
+           f"(fraction {lo:.4g}-{hi:.4g})")
+    return m, why
+
+
+def _convergence_metrics(gait: Gait, sim: SimulationResult, symmetric: bool) -> Metrics:
+    """How the forward simulation approaches the gait: the error max |x - x*| [rad,
+    rad/s] of its last post-impact state, and the first step after which it stays
+    below CONVERGED (-1: never). Simulated step j (stance leg LEGS[j % 2]) is
+    compared with step (j + s) % n of the gait, for the phase s whose stance legs
+    agree (any s for equal legs) that ends nearest."""
+    post = sim.post_impact_states
+    n, j = gait.steps, np.arange(len(sim.post_impact_states))
+    shifts = [s for s in range(n)
+              if symmetric or all(gait.stance[(k + s) % n] == LEGS[k % 2] for k in range(n))]
+    err = min((np.max(np.abs(post - gait.states[(j + s) % n]), axis=1) for s in shifts), key=lambda e: e[-1])
+    far = np.nonzero(err >= CONVERGED)[0]
+    converged = int(far[-1] + 1) if len(far) else 0
+    return {"passive/sim/final_state_error": float(err[-1]),
+            "passive/sim/converged_step": converged if converged < len(err) else -1}
+
+
+def _simulate_from_initial_state(cfg: ExperimentConfig, params, gait: Gait | None, metrics: Metrics):
+    """The paper's forward simulation from passive.initial_state (left stance first),
+    and its metrics; None when passive.simulate_steps is 0."""
+    if cfg.passive.simulate_steps <= 0:
+        return None
+    walker = as_asymmetric(params)
+    x0 = np.deg2rad(np.asarray(cfg.passive.initial_state, dtype=float))
+    if not walker.symmetric:
+        # Both feet on the slope at the start, as in the paper's protocol: theta_N on
+        # the post-impact section L_S cos(theta_S) = L_N cos(theta_N) of the left stance.
+        x0 = section_state(x0[0], x0[2], x0[3], walker.vector(cfg.slope_rad, "left"))[0]
+        metrics["passive/sim/initial_theta_n_deg"] = _deg(x0[1])
+    sim = simulate_walker(params, cfg.slope_rad, x0, cfg.passive.simulate_steps, first_stance="left")
+    metrics["passive/sim/status"] = sim.status
+    metrics["passive/sim/steps_completed"] = sim.steps_completed
+    if sim.status != "completed" and cfg.n_steps > 1:
+        metrics["passive/sim/reason"] = sim.reason
+    if gait is not None and (sim.steps_completed or gait.steps == 1):
+        metrics.update(_convergence_metrics(gait, sim, walker.symmetric))
+    if sim.steps_completed and cfg.n_steps != 2:
+        last = sim.post_impact_states[-1]
+        metrics["passive/sim/final_theta_s_deg"] = _deg(last[0])
+        metrics["passive/sim/final_rate_s_deg_s"] = _deg(last[2])
+        metrics["passive/sim/final_rate_n_deg_s"] = _deg(last[3])
+    return sim
+
+
+def _run_passive(cfg: ExperimentConfig, params, metrics: Metrics) -> tuple[Stage, PassiveResult | None]:
+    """The passive n-step gait (find_gait; the leg homotopy for unequal legs) and the
+    forward simulation from passive.initial_state."""
+    n, slope = cfg.n_steps, cfg.slope_rad
+    if slope <= 0.0:
+        return Stage("skipped", f"no passive gait at slope {cfg.slope_deg:g} deg (level or uphill)"), None
+    walker = as_asymmetric(params)
+    prefix = gait_prefix(n)
+    homotopy, gait, stage = None, None, Stage("ok")
+    try:
+        if walker.symmetric:
+            gait = equal_legs_gait(params if n == 1 else walker, slope, n, cfg.passive.gait)
+        else:
+            homotopy = follow_leg_homotopy(walker, slope, steps=n, max_step=HOMOTOPY_MAX_STEP)
+            gait = homotopy.cycle if homotopy.complete else None
+    except NoLimitCycleError as err:
+        if n == 1:
+            return failed_stage("no_cycle", str(err)), None
+        metrics[f"{prefix}/exists"] = False
+        return failed_stage("no_cycle", f"no passive {_gait_word(n)}: {err}"), None
+    if n > 1:
+        metrics[f"{prefix}/exists"] = gait is not None
+    if homotopy is not None:
+        m, why = _homotopy_metrics(homotopy, walker, prefix)
+        metrics.update(m)
+        if why:
+            stage = failed_stage("no_cycle", why)
+    trajectory = None
+    if gait is not None:
+        metrics.update(gait_metrics(gait))
+        # n steps from the fixed point, 2n for odd n: each leg's full cycle.
+        trajectory = simulate_walker(params, slope, gait.state, n if n % 2 == 0 else 2 * n,
+                                     first_stance=gait.stance[0])
+        if cfg.passive.require_stable and not gait.stable:
+            stage = failed_stage("unstable", f"passive {_gait_word(n)} is unstable: max |multiplier| = "
+                                             f"{gait.max_multiplier:.3f}")
+    sim = _simulate_from_initial_state(cfg, params, gait, metrics)
+    return stage, PassiveResult(gait=gait, cycle_trajectory=trajectory, simulation=sim, homotopy=homotopy)
 
 
 def simulation_stage(cfg: ExperimentConfig, sim: SimulationResult | None) -> Stage | None:
@@ -191,66 +471,17 @@ def simulation_stage(cfg: ExperimentConfig, sim: SimulationResult | None) -> Sta
                                     f"steps: {sim.reason}")
 
 
-def _run_passive(cfg: ExperimentConfig, params: WalkerParams, metrics: Metrics) -> tuple[Stage, PassiveResult | None]:
-    slope = cfg.slope_rad
-    if slope <= 0.0:
-        return Stage("skipped", f"no passive gait at slope {cfg.slope_deg:g} deg (level or uphill)"), None
-    try:
-        cycle = find_limit_cycle(params, slope, gait=cfg.passive.gait)
-    except NoLimitCycleError as err:
-        return failed_stage("no_cycle", str(err)), None
-    metrics.update(passive_metrics(cycle))
-    two_steps = simulate_walker(params, slope, cycle.state, 2)
-    sim = None
-    if cfg.passive.simulate_steps > 0:
-        x0 = np.deg2rad(np.asarray(cfg.passive.initial_state, dtype=float))
-        sim = simulate_walker(params, slope, x0, cfg.passive.simulate_steps)
-        metrics["passive/sim/status"] = sim.status
-        metrics["passive/sim/steps_completed"] = sim.steps_completed
-        err = np.max(np.abs(sim.post_impact_states - cycle.state), axis=1)
-        metrics["passive/sim/final_state_error"] = float(err[-1])
-        # First step after which the post-impact state stays within 1e-4 of the
-        # fixed point ("converges within four decimal places", paper Results).
-        far = np.nonzero(err >= 1e-4)[0]
-        converged = int(far[-1] + 1) if len(far) else 0
-        metrics["passive/sim/converged_step"] = converged if converged < len(err) else -1
-        if sim.steps_completed:
-            last = sim.post_impact_states[-1]
-            metrics["passive/sim/final_theta_s_deg"] = _deg(last[0])
-            metrics["passive/sim/final_rate_s_deg_s"] = _deg(last[2])
-            metrics["passive/sim/final_rate_n_deg_s"] = _deg(last[3])
-    stage = Stage("ok")
-    if cfg.passive.require_stable and not cycle.stable:
-        stage = failed_stage("unstable", f"passive cycle is unstable: max |multiplier| = {cycle.max_multiplier:.3f}")
-    return stage, PassiveResult(cycle=cycle, cycle_trajectory=two_steps, simulation=sim)
-
-
 # ----------------------------------------------------------------------------- optimizer
+#
+# Today's two optimizers: walker.spacetime (one step) and walker.spacetime_stride (a
+# stride). The n-step optimizer replaces this section: optimizer_options (config ->
+# options), optimize (the call), optimizer_metrics (solution -> metrics).
 
 
 def _spacetime():
     from walker import spacetime
 
     return spacetime
-
-
-def gait_options(cfg: ExperimentConfig, constrained: bool = True):
-    """walker.spacetime.GaitOptions from the config (degrees -> radians here)."""
-    st = _spacetime()
-    o, c = cfg.optimizer, cfg.optimizer.constraints
-    kwargs = dict(
-        transcription=o.transcription,
-        intervals=o.intervals,
-        objective=o.objective,
-        objective_form=o.objective_form,
-        seed=o.seed,
-        max_step_period=o.max_step_period_s,
-        step_period=o.step_period_s,
-        speed=o.speed_m_s,
-    )
-    if constrained:
-        kwargs.update(limits_si({k: getattr(c, k) for k in LIMIT_KEYS}))
-    return st.GaitOptions(**kwargs)
 
 
 def limits_si(values: dict[str, Any]) -> dict[str, Any]:
@@ -271,14 +502,71 @@ def limits_si(values: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def gait_options(cfg: ExperimentConfig, constrained: bool = True):
+    """walker.spacetime.GaitOptions (one step) from the config (degrees -> radians here)."""
+    st = _spacetime()
+    o, c = cfg.optimizer, cfg.optimizer.constraints
+    kwargs = dict(
+        transcription=o.transcription,
+        intervals=o.intervals,
+        objective=o.objective,
+        objective_form=o.objective_form,
+        seed=o.seed,
+        max_step_period=o.max_step_period_s,
+        step_period=o.step_period_s,
+        speed=o.speed_m_s,
+    )
+    if constrained:
+        kwargs.update(limits_si({k: getattr(c, k) for k in LIMIT_KEYS}))
+    return st.GaitOptions(**kwargs)
+
+
+def stride_options(cfg: ExperimentConfig, constrained: bool = True):
+    """walker.spacetime_stride.StrideOptions (two steps) from the config, with each
+    leg's SideLimits (its own limits, else the shared ones)."""
+    from walker.spacetime_stride import SideLimits, StrideOptions
+
+    o = cfg.optimizer
+    kwargs: dict[str, Any] = dict(
+        intervals=o.intervals,
+        objective=o.objective,
+        objective_form=o.objective_form,
+        seed=o.seed,
+        max_step_period=o.max_step_period_s,
+        speed=o.speed_m_s,
+        stride_period=o.stride_period_s,
+        min_strike_rate=o.min_strike_rate_rad_s,
+    )
+    for side in SIDES:
+        kwargs[side] = SideLimits(**limits_si(o.constraints.side(side))) if constrained else SideLimits()
+    return StrideOptions(**kwargs)
+
+
+def optimizer_options(cfg: ExperimentConfig, constrained: bool = True):
+    """The optimizer's options for the run's n steps (GaitOptions or StrideOptions)."""
+    return stride_options(cfg, constrained) if cfg.n_steps == 2 else gait_options(cfg, constrained)
+
+
+def optimize(params, slope: float, options, initial=None):
+    """One call of the optimizer that ``options`` is for; ``initial`` a warm start
+    (one-step solutions only)."""
+    from walker.spacetime_stride import StrideOptions
+
+    if isinstance(options, StrideOptions):
+        from walker.spacetime_stride import optimize_stride
+
+        return optimize_stride(params, slope, options)
+    return _spacetime().optimize_gait(params, slope, options, initial=initial)
+
+
 def has_constraints(cfg: ExperimentConfig) -> bool:
-    """A shared pathologic limit is set (per-leg limits make the run two-step)."""
-    return any(getattr(cfg.optimizer.constraints, k) is not None for k in LIMIT_KEYS)
+    """A pathologic limit is set, shared or on one leg."""
+    return cfg.optimizer.constraints.any
 
 
 def solution_metrics(sol, prefix: str = "opt") -> Metrics:
-    """GaitSolution.metrics() (DESIGN names) plus the initial state, peaks and
-    constraint violations, under ``prefix``."""
+    """A one-step GaitSolution: GaitSolution.metrics() (DESIGN names) plus the initial
+    state, peaks and constraint violations, under ``prefix``."""
     m: Metrics = {f"{prefix}/{k.split('/', 1)[1]}": v for k, v in sol.metrics().items()}
     m[f"{prefix}/build_time_s"] = float(sol.build_time)
     if not sol.success:
@@ -298,14 +586,65 @@ def solution_metrics(sol, prefix: str = "opt") -> Metrics:
     return m
 
 
-def _run_optimizer(cfg: ExperimentConfig, params: WalkerParams, metrics: Metrics):
-    st = _spacetime()
-    sol = st.optimize_gait(params, cfg.slope_rad, gait_options(cfg))
-    metrics.update(solution_metrics(sol, "opt"))
+def stride_solution_metrics(sol, prefix: str = "opt") -> Metrics:
+    """A StrideSolution: status, objective and timings under ``prefix``, the stride
+    under ``prefix/stride``, constraint violations under ``prefix/violation``."""
+    scale = sol.params.torque_scale
+    m: Metrics = {
+        f"{prefix}/status": sol.status,
+        f"{prefix}/success": bool(sol.success),
+        f"{prefix}/iterations": int(sol.iterations),
+        f"{prefix}/solve_time_s": float(sol.solve_time),
+        f"{prefix}/build_time_s": float(sol.build_time),
+        f"{prefix}/objective": float(sol.objective),
+        f"{prefix}/speed_m_s": sol.speed,
+        f"{prefix}/seed": sol.stages[0].removeprefix("seed: ") if sol.stages else "",
+        f"{prefix}/max_defect": float(max(sol.violations.get("dynamics", 0.0), sol.violations.get("impact", 0.0))),
+    }
+    if not sol.success:
+        m[f"{prefix}/reason"] = sol.reason
+    s = f"{prefix}/stride"
+    m[f"{s}/stride_period_s"] = sol.stride_period
+    m[f"{s}/stride_length_m"] = sol.stride_length
+    for k, v in sol.asymmetry().items():
+        m[f"{s}/{k.replace('_Nm', '_nm')}"] = v
+    if sol.effort_of("left") + sol.effort_of("right") < EFFORT_FLOOR:
+        m[f"{s}/effort_symmetry_index"] = None  # both steps passive: the ratio is round-off
+    x_all = np.concatenate([sol.x, sol.x_mid], axis=1)  # (2, 2N+1, 4) nodes and midpoints
+    u_all = np.concatenate([sol.u, sol.u_mid], axis=1)
+    for side in SIDES:
+        swing = sol.stance.index(AsymmetricWalkerParams.other(side))  # phase in which this leg swings: its step
+        stance = sol.stance.index(side)
+        x0 = sol.x[swing, 0]
+        m[f"{s}/theta_s_{side}_deg"] = _deg(x0[0])
+        m[f"{s}/rate_s_{side}_deg_s"] = _deg(x0[2])
+        m[f"{s}/rate_n_{side}_deg_s"] = _deg(x0[3])
+        m[f"{s}/torque_rms_ankle_{side}"] = m[f"{s}/torque_rms_ankle_{side}_nm"] / scale
+        m[f"{s}/torque_rms_hip_{side}"] = m[f"{s}/torque_rms_hip_{side}_nm"] / scale
+        m[f"{s}/max_swing_rate_{side}_deg_s"] = _deg(np.max(np.abs(x_all[swing, :, 3])))
+        m[f"{s}/max_abs_torque_ankle_{side}_nm"] = float(np.max(np.abs(u_all[stance, :, 0])))
+        m[f"{s}/max_abs_torque_hip_{side}_nm"] = float(np.max(np.abs(u_all[swing, :, 1])))
+    # d(swing-foot elevation)/dt at each strike [rad/s]: < 0 descends; the bound
+    # -min_strike_rate keeps a tangential (grazing) touchdown out.
+    for k, rate in enumerate(sol.strike_rates):
+        m[f"{s}/strike_rate_{AsymmetricWalkerParams.other(sol.stance[k])}_rad_s"] = float(rate)
+    for name, v in sorted(sol.violations.items()):
+        m[f"{prefix}/violation/{name}"] = float(v)
+    return m
+
+
+def optimizer_metrics(cfg: ExperimentConfig, sol, prefix: str = "opt") -> Metrics:
+    """The solution's metrics for the run's n steps."""
+    return stride_solution_metrics(sol, prefix) if cfg.n_steps == 2 else solution_metrics(sol, prefix)
+
+
+def _run_optimizer(cfg: ExperimentConfig, params, metrics: Metrics) -> tuple[Stage, OptimizationResult]:
+    sol = optimize(params, cfg.slope_rad, optimizer_options(cfg))
+    metrics.update(optimizer_metrics(cfg, sol, "opt"))
     unconstrained = None
     if has_constraints(cfg) and cfg.optimizer.compare_unconstrained:
-        unconstrained = st.optimize_gait(params, cfg.slope_rad, gait_options(cfg, constrained=False))
-        metrics.update(solution_metrics(unconstrained, "opt_unconstrained"))
+        unconstrained = optimize(params, cfg.slope_rad, optimizer_options(cfg, constrained=False))
+        metrics.update(optimizer_metrics(cfg, unconstrained, "opt_unconstrained"))
     return optimizer_stage(sol, unconstrained), OptimizationResult(sol, unconstrained)
 
 
@@ -320,7 +659,15 @@ def optimizer_stage(sol, unconstrained) -> Stage:
     return Stage("ok")
 
 
+# ----------------------------------------------------------------------------- validation
+#
+# One step: walker.spacetime.validate. A stride: walker.spacetime_stride.validate_stride
+# and the open-loop stride multipliers by central differences (StrideValidation). The
+# n-step optimizer's validation replaces this section.
+
+
 def validation_metrics(val, prefix: str = "validate") -> Metrics:
+    """A one-step walker.spacetime.Validation under ``prefix``."""
     m = {f"{prefix}/{k.split('/', 1)[1]}": v for k, v in val.metrics().items()}
     if not np.all(np.isfinite(val.multipliers)):  # not computed (validation.multipliers: false)
         m.pop(f"{prefix}/max_multiplier", None)
@@ -330,7 +677,7 @@ def validation_metrics(val, prefix: str = "validate") -> Metrics:
     return m
 
 
-def _run_validation(cfg: ExperimentConfig, sol, metrics: Metrics):
+def _validate_step(cfg: ExperimentConfig, sol, metrics: Metrics):
     val = _spacetime().validate(sol, multipliers=cfg.validation.multipliers)
     metrics.update(validation_metrics(val))
     if not val.ok:
@@ -339,6 +686,97 @@ def _run_validation(cfg: ExperimentConfig, sol, metrics: Metrics):
         why = f"optimized cycle is unstable: max |multiplier| = {val.max_multiplier:.3f}"
         return failed_stage("unstable", why), val
     return Stage("ok"), val
+
+
+@dataclass(frozen=True)
+class StrideValidation(PeriodicOrbit):
+    """Forward-integration check of a StrideSolution.
+
+    Attributes:
+        ok, reason: walker.spacetime_stride.validate_stride (each step strikes at its
+            last node, not early).
+        errors: its per-phase errors (strike_time_error_k [s], end_state_error_k
+            [rad, rad/s], impact_link).
+        multipliers: (4,) complex eigenvalues of the stride map under the
+            feedforward torques (central differences of two simulated steps),
+            sorted by decreasing modulus; NaN when not computed.
+    """
+
+    ok: bool
+    reason: str
+    errors: dict[str, float]
+    multipliers: np.ndarray
+
+
+def _open_loop_stride(sol, x0: np.ndarray) -> np.ndarray:
+    """Post-impact state (4,) after the two steps of ``sol`` from x0, each step under
+    its own feedforward torque schedule (walker.simulate)."""
+    x = np.asarray(x0, float)
+    for k, stance in enumerate(sol.stance):
+        sim = simulate_walker(sol.params, sol.slope, x, 1, torque=sol.torque_schedule(k),
+                              options=SimulationOptions(max_step_time=3.0 * float(sol.step_periods[k])),
+                              first_stance=stance)
+        if not sim.ok:
+            raise NoLimitCycleError(f"perturbed phase {k} ({stance} stance) does not strike: {sim.reason}")
+        x = sim.post_impact_states[1]
+    return x
+
+
+def open_loop_stride_multipliers(sol, fd_step: float = 1e-5) -> np.ndarray:
+    """(4,) eigenvalues of the open-loop stride map dP2/dx0 (central differences
+    about the optimized x[0, 0]), sorted by decreasing modulus."""
+    J = np.zeros((4, 4))
+    for j in range(4):
+        e = np.zeros(4)
+        e[j] = fd_step
+        J[:, j] = (_open_loop_stride(sol, sol.x[0, 0] + e) - _open_loop_stride(sol, sol.x[0, 0] - e)) / (2 * fd_step)
+    z = np.linalg.eigvals(J)
+    return z[np.argsort(-np.abs(z), kind="stable")]
+
+
+def stride_validation_metrics(val: StrideValidation, sol) -> Metrics:
+    m: Metrics = {"validate/ok": val.ok}
+    if not val.ok:
+        m["validate/reason"] = val.reason
+    for k, stance in enumerate(sol.stance):
+        side = AsymmetricWalkerParams.other(stance)  # phase k is the step of the leg that swings in it
+        m[f"validate/stride/strike_time_error_{side}_s"] = val.errors.get(f"strike_time_error_{k}", math.nan)
+        m[f"validate/stride/end_state_error_{side}"] = val.errors.get(f"end_state_error_{k}", math.nan)
+    m["validate/stride/impact_link"] = val.errors.get("impact_link", math.nan)
+    if np.all(np.isfinite(val.multipliers)):
+        m["validate/stride/max_multiplier"] = val.max_multiplier
+        m["validate/stride/stable"] = val.stable
+        m.update(_multiplier_metrics(val.multipliers, "validate/stride"))
+    return m
+
+
+def _validate_stride(cfg: ExperimentConfig, sol, metrics: Metrics) -> tuple[Stage, StrideValidation]:
+    from walker.spacetime_stride import validate_stride
+
+    ok, errors, reason = validate_stride(sol)
+    mults = np.full(4, np.nan + 0j)
+    note = ""
+    if ok and cfg.validation.multipliers:
+        try:
+            mults = open_loop_stride_multipliers(sol)
+        except NoLimitCycleError as err:
+            note = f"stride multipliers not computed: {err}"
+            metrics["validate/stride/multipliers_reason"] = note
+    val = StrideValidation(ok=ok, reason=reason, errors=errors, multipliers=mults)
+    metrics.update(stride_validation_metrics(val, sol))
+    if not ok:
+        return failed_stage("rejected", reason), val
+    if cfg.validation.require_stable and not (np.all(np.isfinite(mults)) and val.stable):
+        if not np.all(np.isfinite(mults)):
+            why = f"optimized stride is not shown stable: {note or 'multipliers not computed'}"
+            return failed_stage("no_multipliers", why), val
+        why = f"optimized stride is unstable: max |multiplier| = {val.max_multiplier:.3f}"
+        return failed_stage("unstable", why), val
+    return Stage("ok", note), val
+
+
+def _run_validation(cfg: ExperimentConfig, sol, metrics: Metrics):
+    return (_validate_stride if cfg.n_steps == 2 else _validate_step)(cfg, sol, metrics)
 
 
 # ----------------------------------------------------------------------------- mujoco
@@ -357,28 +795,63 @@ def replay_options(cfg: ExperimentConfig):
     return rp.ReplayOptions(**kwargs)
 
 
-def _run_replay(cfg: ExperimentConfig, params: WalkerParams, mode: str, passive: PassiveResult | None,
+def replay_start(cfg: ExperimentConfig, params, mode: str, passive: PassiveResult | None,
+                 opt: OptimizationResult | None) -> tuple[np.ndarray, str, Any] | str:
+    """(x0 (4,), first stance leg, reference) of a replay, or why it cannot run.
+
+    The passive replay starts at the passive gait's first post-impact state; its
+    reference is the gait integrated (one step, or a stride), none for n > 2 yet
+    (walker.replay's references are one- and two-step). The other modes replay the
+    optimized gait, which is its own reference.
+    """
+    from walker import replay as rp
+
+    if mode == "passive":
+        if passive is None or passive.gait is None:
+            what = "limit cycle" if cfg.n_steps == 1 else _gait_word(cfg.n_steps)
+            return f"no passive {what} to replay"
+        gait = passive.gait
+        reference = None
+        if gait.steps == 1:
+            reference = rp.passive_reference(params, cfg.slope_rad, passive.cycle)
+        elif gait.steps == 2:
+            reference = rp.passive_stride_reference(params, cfg.slope_rad, passive.stride)
+        return gait.state, gait.stance[0], reference
+    if opt is None or not opt.solution.success:
+        return "no optimized stride to replay" if cfg.n_steps == 2 else "no optimized gait to replay"
+    sol = opt.solution
+    if cfg.n_steps == 2:
+        return np.asarray(sol.x[0, 0]), sol.stance[0], sol
+    return np.asarray(sol.x[0]), "left", sol
+
+
+def gait_pattern_metrics(cfg: ExperimentConfig, passive: PassiveResult | None, res) -> Metrics:
+    """HOOK (issue 13): the per-step pattern of a passive n-step replay (n > 2)
+    against the analytic cycle, step periods within 0.5 % and strike angles within
+    0.2 deg. A walker function (being written alongside) compares the MuJoCo strikes
+    j = k mod n with step k of ``passive.gait``; call it here and return its metrics
+    under ``mujoco/passive/step_<k>/...``. Until then: none."""
+    return {}
+
+
+def _run_replay(cfg: ExperimentConfig, params, mode: str, passive: PassiveResult | None,
                 opt: OptimizationResult | None, metrics: Metrics, progress: bool = False):
     from walker import replay as rp
 
+    start = replay_start(cfg, params, mode, passive, opt)
+    if isinstance(start, str):
+        return Stage("skipped", start), None, None
+    x0, first, reference = start
     options = replay_options(cfg)
-    if mode == "passive":
-        if passive is None or passive.cycle is None:
-            return Stage("skipped", "no passive limit cycle to replay"), None, None
-        reference = rp.passive_reference(params, cfg.slope_rad, passive.cycle)
-        x0 = passive.cycle.state
-    else:
-        if opt is None or not opt.solution.success:
-            return Stage("skipped", "no optimized gait to replay"), None, None
-        reference = opt.solution
-        x0 = np.asarray(opt.solution.x[0])
     with tqdm(total=options.n_steps, desc=f"mujoco {mode}", unit="step", disable=not progress, leave=False) as bar:
         res = rp.replay(params, cfg.slope_rad, mode, x0=x0, reference=reference, options=options,
-                        on_step=lambda n: bar.update(n - bar.n))
+                        on_step=lambda n: bar.update(n - bar.n), first_stance=first)
     m = res.metrics()
     if not m.get(f"mujoco/{mode}/reason"):
         m.pop(f"mujoco/{mode}/reason", None)
     metrics.update(m)
+    if mode == "passive" and cfg.n_steps > 2:
+        metrics.update(gait_pattern_metrics(cfg, passive, res))
     return replay_stage(cfg, res), res, reference
 
 
@@ -421,15 +894,14 @@ def _sweep_point(cfg: ExperimentConfig, stages: tuple[str, ...], previous: Limit
                 m["passive/reason"] = str(err)
     sol = None
     if "optimizer" in stages:
-        st = _spacetime()
         opts = gait_options(cfg)
         if warm is not None and warm.params == params:
-            sol = st.optimize_gait(params, cfg.slope_rad, opts, initial=warm)
+            sol = optimize(params, cfg.slope_rad, opts, initial=warm)
         if sol is None or not sol.success:
-            sol = st.optimize_gait(params, cfg.slope_rad, opts)
+            sol = optimize(params, cfg.slope_rad, opts)
         m.update(solution_metrics(sol, "opt"))
         if "validation" in stages and sol.success:
-            m.update(validation_metrics(st.validate(sol, multipliers=cfg.validation.multipliers)))
+            m.update(validation_metrics(_spacetime().validate(sol, multipliers=cfg.validation.multipliers)))
     return m, cycle, (sol if sol is not None and sol.success else warm)
 
 
@@ -570,10 +1042,11 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
     t_start = time.perf_counter()
     params = params_of(cfg)
     metrics: Metrics = {"run/config": cfg.name, "run/slope_deg": cfg.slope_deg}
+    if cfg.n_steps > 1:
+        metrics["run/steps"] = cfg.n_steps
+        metrics["walker/leg_length_discrepancy"] = as_asymmetric(params).leg_length_discrepancy  # (L_l - L_r) / L
     if cfg.two_step:
         metrics["run/two_step"] = True
-        walker = as_asymmetric(params)
-        metrics["walker/leg_length_discrepancy"] = walker.leg_length_discrepancy  # (L_left - L_right) / mean L
     stages: dict[str, Stage] = {}
     plan = []
     if cfg.passive.enabled:
@@ -590,39 +1063,31 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
     replays: dict[str, Any] = {}
     references: dict[str, Any] = {}
     sweep = None
-    if cfg.two_step:
-        from experiments import two_step as ts
-
-        run_passive, run_optimizer, run_validation, run_replay = (ts.run_passive, ts.run_optimizer,
-                                                                  ts.run_validation, ts.run_replay)
-    else:
-        run_passive, run_optimizer, run_validation, run_replay = (_run_passive, _run_optimizer, _run_validation,
-                                                                  _run_replay)
     bar = tqdm(plan, desc=cfg.name, unit="stage", disable=not progress, leave=False)
     for name in bar:
         bar.set_postfix_str(name)
         if name == "passive":
-            out = _guarded(name, lambda: run_passive(cfg, params, metrics), stages)
+            out = _guarded(name, lambda: _run_passive(cfg, params, metrics), stages)
             if out:
                 stages[name], passive = out
                 sim_stage = simulation_stage(cfg, passive.simulation if passive is not None else None)
                 if sim_stage is not None:
                     stages["simulation"] = sim_stage
         elif name == "optimizer":
-            out = _guarded(name, lambda: run_optimizer(cfg, params, metrics), stages)
+            out = _guarded(name, lambda: _run_optimizer(cfg, params, metrics), stages)
             if out:
                 stages[name], opt = out
         elif name == "validation":
             if opt is None or not opt.solution.success:
                 stages[name] = Stage("skipped", "no optimized gait to validate")
                 continue
-            out = _guarded(name, lambda sol=opt.solution: run_validation(cfg, sol, metrics), stages)
+            out = _guarded(name, lambda sol=opt.solution: _run_validation(cfg, sol, metrics), stages)
             if out:
                 stages[name], val = out
         elif name.startswith("mujoco/"):
             mode = name.split("/", 1)[1]
             def run_mode(mode=mode, pa=passive, op=opt):
-                return run_replay(cfg, params, mode, pa, op, metrics, progress)
+                return _run_replay(cfg, params, mode, pa, op, metrics, progress)
 
             out = _guarded(name, run_mode, stages)
             if out:
@@ -667,6 +1132,10 @@ def _save_trajectories(result: RunResult, out: Path) -> None:
         arrays["passive_stride_states"] = c.states  # (2, 4) start of each step, stance c.stance[k]
         arrays["passive_stride_step_periods"] = c.step_periods
         arrays["passive_stride_multipliers"] = c.multipliers
+    if result.passive and result.passive.gait is not None and result.passive.gait.steps > 2:
+        g = result.passive.gait
+        arrays["passive_gait_states"] = g.states  # (n, 4) start of each step, stance g.stance[k]
+        arrays["passive_gait_step_periods"], arrays["passive_gait_multipliers"] = g.step_periods, g.multipliers
     if result.passive and result.passive.homotopy is not None:
         h = result.passive.homotopy
         arrays["homotopy_fractions"], arrays["homotopy_discrepancies"] = h.fractions, h.discrepancies

@@ -22,7 +22,7 @@ Entity layout (degrees in logged values, as at every report boundary):
 * ``metrics/<name>``         every numeric metric of metrics.json (static Scalars);
 * ``summary``                markdown summary.
 
-Two-step (stride) runs (experiments.two_step) log the legs by side instead of by
+Two-step (stride) runs (``steps: 2``) log the legs by side instead of by
 role, so that the left and right steps can be told apart:
 
 * ``series/angles|rates/<source>/left_deg|right_deg`` (``_deg_s``) each physical leg;
@@ -394,10 +394,11 @@ def write_recording(result, path: Path) -> Path:
         _log_walk(rec, "analytic", w)
         _log_state_series(rec, "analytic", w.t, w.x, u_ff=u)
         walks.append(w)
-    elif passive is not None and passive.cycle is not None:
+    elif passive is not None and passive.gait is not None:
         from walker import simulate
 
-        w = simulation_walk(params, slope, simulate(params, slope, passive.cycle.state, n_steps))
+        g = passive.gait
+        w = simulation_walk(params, slope, simulate(params, slope, g.state, n_steps, first_stance=g.stance[0]))
         _log_walk(rec, "analytic", w)
         _log_state_series(rec, "analytic", w.t, w.x)
         walks.append(w)
@@ -427,7 +428,7 @@ def write_recording(result, path: Path) -> Path:
                                             colors=[(90, 90, 90)], radii=0.004), static=True)
 
     # Phase portraits.
-    if passive is not None and passive.cycle is not None:
+    if not two_step and passive is not None and passive.gait is not None:
         tr = passive.cycle_trajectory
         _log_phase(rec, "passive", tr.x, tr.stance_leg, params.time_scale)
     if two_step and passive is not None and passive.stride is not None and passive.cycle_trajectory is not None:
@@ -450,9 +451,8 @@ def write_recording(result, path: Path) -> Path:
                                                        radii=0.004), static=True)
     rec.log("multipliers/axes", rr.LineStrips2D([[[-1.2, 0], [1.2, 0]], [[0, -1.2], [0, 1.2]]],
                                                 colors=[(170, 170, 170)], radii=0.002), static=True)
-    stride = getattr(passive, "stride", None) if passive is not None else None
-    if passive is not None and (passive.cycle is not None or stride is not None):
-        z = passive.cycle.multipliers if passive.cycle is not None else stride.multipliers
+    if passive is not None and passive.gait is not None:
+        z = passive.gait.multipliers
         rec.log("multipliers/passive", rr.Points2D(np.c_[z.real, z.imag], colors=[_color("passive")], radii=0.035),
                 static=True)
     if result.validation is not None and np.all(np.isfinite(result.validation.multipliers)):
