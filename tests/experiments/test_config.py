@@ -122,12 +122,12 @@ def test_per_leg_keys_inherit_the_symmetric_walker():
     cfg = from_dict({"walker": {"leg_length": 0.9, "right": {"leg_length": 0.87}}})
     assert cfg.walker.leg("left") == {"mass_ratio": 0.5, "mass_distribution": 0.5, "leg_length": 0.9}
     assert cfg.walker.leg("right") == {"mass_ratio": 0.5, "mass_distribution": 0.5, "leg_length": 0.87}
-    assert not cfg.walker.symmetric and cfg.two_step
-    assert "walker.left.leg_length 0.9 != walker.right.leg_length 0.87" in cfg.two_step_why()
+    assert not cfg.walker.symmetric and cfg.two_step and cfg.n_steps == 2
+    assert "walker.left.leg_length 0.9 != walker.right.leg_length 0.87" in cfg.steps_why()
     # Per-leg values equal to the shared ones are still the symmetric walker (one-step run).
     same = from_dict({"walker": {"left": {"mass_ratio": 0.5}, "right": {"leg_length": 1.0}}})
     assert same.walker.symmetric and not same.two_step
-    assert not from_dict({}).two_step
+    assert not from_dict({}).two_step and from_dict({}).n_steps == 1
 
 
 def test_old_configs_keep_their_hash():
@@ -149,8 +149,11 @@ def test_old_configs_keep_their_hash():
          "optimizer.constraints.right.swing_rate_limit_deg_s: expected a number > 0 [deg/s], received -50.0 (float)"),
         ({"optimizer": {"constraints": {"left": {"swing_angle_limits_deg": [20, -20]}}}},
          "optimizer.constraints.left.swing_angle_limits_deg: expected (lo, hi) with lo < hi [deg]"),
-        ({"optimizer": {"stride": "yes"}},
-         "optimizer.stride: expected one of 'auto' or true or false, received 'yes' (str)"),
+        ({"steps": "yes"}, "steps: expected one of 'auto' or an integer [steps], received 'yes' (str)"),
+        ({"steps": 0}, "steps: expected one of 'auto' or an integer in [1, 16] [steps], received 0 (int)"),
+        ({"steps": 32}, "steps: expected one of 'auto' or an integer in [1, 16] [steps], received 32 (int)"),
+        ({"steps": 2.5}, "steps: expected one of 'auto' or an integer in [1, 16] [steps], received 2.5 (float)"),
+        ({"steps": True}, "steps: expected one of 'auto' or an integer [steps], received True (bool)"),
     ],
 )
 def test_bad_per_leg_values_name_the_key(data, expected):
@@ -168,15 +171,17 @@ def test_per_side_limits_fall_back_to_the_shared_ones():
 
 def test_two_step_conflicts_are_clear_errors():
     lld = {"walker": {"right": {"leg_length": 0.97}}}
-    assert ("optimizer.stride: false (one symmetric step) needs equal legs, received walker.left.leg_length 1 != "
-            "walker.right.leg_length 0.97; use auto or true") in error_of({**lld, "optimizer": {"stride": False}})
-    assert "optimizer.stride: false (one symmetric step) cannot apply per-leg limits, received " \
+    assert ("steps: 1 (one symmetric step) needs equal legs, received walker.left.leg_length 1 != "
+            "walker.right.leg_length 0.97; use auto or an even number of steps") in error_of({**lld, "steps": 1})
+    assert "steps: 1 (one symmetric step) cannot apply per-leg limits, received " \
            "optimizer.constraints.right.swing_rate_limit_deg_s" in error_of(
-               {"optimizer": {"stride": False, "constraints": {"right": {"swing_rate_limit_deg_s": 50}}}})
+               {"steps": 1, "optimizer": {"constraints": {"right": {"swing_rate_limit_deg_s": 50}}}})
+    assert "steps: a walker with unequal legs repeats after an even number of steps, received 3" in error_of(
+        {**lld, "steps": 3, "optimizer": {"enabled": False}})
     assert ("optimizer.transcription: the two-step (stride) optimizer is Hermite-Simpson only, received 'paper' "
             "(two-step because the legs differ") in error_of({**lld, "optimizer": {"transcription": "paper"}})
     assert "optimizer.step_period_s: fixes the one-step period" in error_of(
-        {"optimizer": {"stride": True, "step_period_s": 0.7}})
+        {"steps": 2, "optimizer": {"step_period_s": 0.7}})
     assert "optimizer.stride_period_s: is for two-step runs" in error_of({"optimizer": {"stride_period_s": 1.4}})
     assert "passive.gait: the two-step passive analysis follows the long-period gait" in error_of(
         {**lld, "passive": {"gait": "short"}})
@@ -185,12 +190,34 @@ def test_two_step_conflicts_are_clear_errors():
     assert "sweep.axes[0].key: per-leg keys cannot be swept yet" in error_of(
         {"sweep": {"axes": [{"key": "walker.right.leg_length", "values": [0.97]}]}})
     # A symmetric walker may ask for the two-step formulation.
-    assert from_dict({"optimizer": {"stride": True, "stride_period_s": 1.4}}).two_step
+    assert from_dict({"steps": 2, "optimizer": {"stride_period_s": 1.4}}).two_step
     assert from_dict({}, ["walker.right.leg_length=0.97"]).two_step
 
 
+def test_steps_of_more_than_two_run_the_passive_stages_only():
+    """steps: 4 is the period-4 gait: passive stage and passive replay; the optimizer
+    (one step or a stride) and the replays of an optimized gait are refused."""
+    cfg = from_dict({"steps": 4, "optimizer": {"enabled": False}, "mujoco": {"modes": ["passive"]}})
+    assert cfg.n_steps == 4 and not cfg.two_step and cfg.steps_why() == "steps is 4"
+    assert "optimizer.enabled: the optimizer handles gaits of at most 2 steps" in error_of({"steps": 4})
+    assert "mujoco.modes: tracking replays an optimized gait, which needs at most 2 steps" in error_of(
+        {"steps": 8, "optimizer": {"enabled": False}, "mujoco": {"modes": ["passive", "tracking"]}})
+    assert "sweep: 4-step runs cannot be swept yet" in error_of(
+        {"steps": 4, "optimizer": {"enabled": False}, "sweep": {"axes": [{"key": "slope_deg", "values": [4.9]}]}})
+    # auto is today's meaning: 2 for unequal legs or a one-sided limit, else 1
+    assert from_dict({"steps": "auto"}).n_steps == 1
+    assert from_dict({"optimizer": {"constraints": {"left": {"swing_rate_limit_deg_s": 50}}}}).n_steps == 2
+
+
+@pytest.mark.parametrize(("value", "instead"), [(True, "steps: 2"), (False, "steps: 1"), ("auto", "steps: auto")])
+def test_the_removed_stride_key_says_which_steps_to_write(value, instead):
+    message = error_of({"optimizer": {"stride": value}})
+    assert message.startswith("optimizer.stride: removed; write the top-level key `" + instead + "` instead")
+    assert instead in error_of({}, [f"optimizer.stride={str(value).lower()}"])
+
+
 def test_min_strike_rate_is_a_two_step_key_and_reaches_the_optimizer():
-    from experiments.two_step import stride_options
+    from experiments.pipeline import stride_options
 
     assert "optimizer.min_strike_rate_rad_s: is for two-step runs" in error_of(
         {"optimizer": {"min_strike_rate_rad_s": 0.5}}

@@ -119,6 +119,7 @@ def test_expect_is_validated_like_every_key(overrides, message):
         ("validation: {required: false}\n", "expect.validation"),
         ("passive:\n  required: false\n", "expect.passive"),
         ("mujoco:\n  require_walking: [tracking]\n", "expect.mujoco"),
+        ("optimizer: {stride: true}\n", "`steps: 2`"),
     ],
 )
 def test_removed_keys_say_what_to_write_instead(capsys, tmp_path, text, instead):

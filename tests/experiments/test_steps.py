@@ -1,6 +1,7 @@
-"""Two-step (stride) runs end to end, small (12 intervals, 2 MuJoCo steps): asymmetric
-walkers, per-side limits, the passive homotopy, failures in metrics and exit codes,
-the figures and the recording."""
+"""Runs of n steps end to end. Two-step (stride) runs, small (12 intervals, 2 MuJoCo
+steps): asymmetric walkers, per-side limits, the passive homotopy, failures in
+metrics and exit codes, the figures and the recording. A period-4 passive gait
+(``steps: 4``): its per-step metrics against a forward simulation."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from rerun.chunk import RrdReader
 from experiments.cli import main
 from experiments.config import from_dict
 from experiments.pipeline import compute
+from walker import simulate
 
 REPO = Path(__file__).resolve().parent.parent.parent
 
@@ -111,3 +113,42 @@ def test_a_required_passive_stride_that_does_not_exist_fails_the_run(tmp_path):
     code, m, _ = _run(tmp_path, data)
     assert code == 1 and m["passive/stride/exists"] is False
     assert "no passive stride cycle at leg-length discrepancy 3.046%" in m["run/reason"]
+
+
+def test_a_period_four_run_reports_each_step_of_the_gait_a_simulation_walks():
+    """steps: 4 at 4.95 deg (inside the period-4 window 4.914-5.013 deg): the passive
+    stage climbs the cascade to the gait of least period 4. Its per-step metrics are
+    checked against an independent forward simulation (walker.simulate, event
+    location, rtol = atol = 1e-12) of 4 steps from step 0's reported state: each
+    simulated post-impact state and step period is step k's metric, and the 4th
+    strike returns to step 0. Tolerance 1e-6 deg (deg/s; s for the periods), i.e.
+    1.7e-8 rad: the gait is a Newton root to 1e-9 and each simulated step adds about
+    1e-11 of integration error (tolerance 1e-12 times the step's error growth),
+    amplified by the step maps (the 4-step map's Jacobian has entries below 2.3), so
+    the bound holds a factor of 10 above the worst of these. The structural zero
+    multiplier is the Jacobian's error (1e-12) times its condition (about 10): 1e-9."""
+    cfg = from_dict({"slope_deg": 4.95, "steps": 4, "passive": {"simulate_steps": 0},
+                     "optimizer": {"enabled": False}})
+    result = compute(cfg)
+    m = result.metrics
+    assert m["run/status"] == "ok" and m["run/steps"] == 4 and "run/two_step" not in m
+    assert m["passive/steps"] == 4 and m["passive/least_period"] == 4 and m["passive/stable"] is True
+    assert [m[f"passive/step_{k}/stance"] for k in range(4)] == ["left", "right", "left", "right"]
+    periods = [m[f"passive/step_{k}/step_period_s"] for k in range(4)]
+    # not a period-2 pattern: steps k and k + 2 differ by far more than the 1e-6 s checked below
+    assert max(abs(periods[0] - periods[2]), abs(periods[1] - periods[3])) > 1e-4
+    assert m["passive/period_s"] == pytest.approx(sum(periods), abs=1e-12)
+
+    def state(k: int) -> list[float]:
+        return [m[f"passive/step_{k}/theta_s_deg"], -m[f"passive/step_{k}/theta_s_deg"],
+                m[f"passive/step_{k}/rate_s_deg_s"], m[f"passive/step_{k}/rate_n_deg_s"]]
+
+    sim = simulate(result.params, cfg.slope_rad, [math.radians(v) for v in state(0)], 4)
+    assert sim.ok
+    for k in range(5):
+        assert [math.degrees(v) for v in sim.post_impact_states[k]] == pytest.approx(state(k % 4), abs=1e-6)
+    assert list(sim.step_periods) == pytest.approx(periods, abs=1e-6)
+    # the 4-step map's multipliers: the largest, and the structural zero of the section
+    assert m["passive/max_multiplier"] == pytest.approx(abs(complex(m["passive/multiplier_0_re"],
+                                                                    m["passive/multiplier_0_im"])))
+    assert m["passive/max_multiplier"] < 1.0 and abs(m["passive/multiplier_3_re"]) < 1e-9
