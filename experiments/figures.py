@@ -471,13 +471,16 @@ def homotopy(result, path: Path) -> Path | None:
     h = result.passive.homotopy if result.passive is not None else None
     if h is None or not len(h.cycles):
         return None
+    from walker.stride import StrideCycle
+
     d = 100.0 * h.discrepancies
     target = 100.0 * h.walker.leg_length_discrepancy
+    strides = [StrideCycle.of(cy) for cy in h.cycles]  # the per-side views of each two-step gait
     fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.4), sharex=True)
     for side in SIDES:
         c = C_SIDE[side]
-        axes[0].plot(d, [cy.step_period_of(side) for cy in h.cycles], "o-", color=c, ms=3, label=f"{side} step")
-        axes[1].plot(d, [cy.step_length_of(side) for cy in h.cycles], "o-", color=c, ms=3, label=f"{side} step")
+        axes[0].plot(d, [cy.step_period_of(side) for cy in strides], "o-", color=c, ms=3, label=f"{side} step")
+        axes[1].plot(d, [cy.step_length_of(side) for cy in strides], "o-", color=c, ms=3, label=f"{side} step")
     axes[2].plot(d, h.max_multipliers, "o-", color="k", ms=3)
     axes[2].axhline(1.0, color="k", lw=0.8, ls=":")
     for ax in axes:
