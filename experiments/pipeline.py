@@ -1,56 +1,42 @@
-"""The experiment pipeline: ``run(config, out_dir) -> metrics``, for gaits of any n steps.
+"""The experiment pipeline: ``run(config, out_dir) -> metrics``, for gaits of n steps.
 
-Stages, each as the config asks (DESIGN.md, "What the system is"):
+Stages, each as the config asks (DESIGN.md, "What the system is"), for the run's
+n = ``config.n_steps`` (``steps: auto|1|2|4|...``; auto: 2 for unequal legs or a
+left/right limit, else 1):
 
-1. passive    the passive gait of n = ``config.n_steps`` steps (walker.gait.find_gait:
-              Newton on the n-step return map, exact multipliers); for unequal legs
-              the leg homotopy from the mean walker (``follow_leg_homotopy``), which
-              also says where the gait stops existing; for equal legs and n a power
-              of two the gait of least period n where the period-doubling cascade
-              has reached it, else the lower-period gait repeated to n steps; and
-              the paper's 100-step simulation from (+15 deg, -15 deg, -60 deg/s, 0)
-              (paper Fig. 2);
-2. optimizer  space-time constraints optimization, one step (walker.spacetime) or a
-              stride (walker.spacetime_stride, per-leg limits), and with pathologic
-              constraints also the same gait without them (the compensation);
+1. passive    the passive n-step gait (walker.gait.find_gait, exact multipliers);
+              for unequal legs followed from the mean walker along a homotopy in
+              the legs, which says where it stops existing; for equal legs and n a
+              power of two, the gait of least period n where the period-doubling
+              cascade has reached it; and the paper's 100-step simulation from
+              (+15 deg, -15 deg, -60 deg/s, 0) (paper Fig. 2);
+2. optimizer  space-time constraints optimization: one step (walker.spacetime) or a
+              stride (walker.spacetime_stride, per-leg limits); with pathologic
+              constraints also the gait without them (the compensation);
 3. validation forward integration of the optimized gait in the analytic model;
 4. mujoco     replays in MuJoCo (walker.replay): passive, open_loop, tracking;
 5. sweep      the one-step stages above at every sweep point.
 
-n. A run has n = ``config.n_steps`` steps (``steps: auto|1|2|4|...``; auto is 2 for
-unequal legs or a left/right limit, else 1). n = 1 and n = 2 keep the metric names
-of the one-step and the two-step (stride) runs. The optimizer, the validation and
-the open-loop and tracking replays handle n <= 2 (experiments.config
-MAX_OPTIMIZER_STEPS); the functions of the "optimizer" and "validation" sections
-below are the only callers of walker.spacetime / walker.spacetime_stride, so that
-the n-step optimizer replaces just them.
+The optimizer handles n <= 2 (experiments.config.MAX_OPTIMIZER_STEPS); the
+"optimizer" and "validation" sections below are the only callers of the
+optimizers, so that the n-step optimizer replaces just them.
 
-Naming. "Left step" is the step on which the left leg swings and strikes (the right
-leg is the stance leg), as in gait analysis and walker.stride; metric names ending
-in ``_left``/``_right`` (before the unit) refer to that step or to that leg, as
-documented per metric in the README. Symmetry indices are 2 (L - R) / (L + R) [-].
-
-Metrics of an n-step passive gait, n > 2 (step k = 0 .. n-1 in dynamical order,
-step 0 on the left leg's stance):
-
-* ``run/steps`` n; ``passive/steps`` n; ``passive/least_period`` the smallest d
-  with the gait repeating after d steps (n for the period-n gait of the cascade,
-  1 for the period-one gait repeated) [steps]; ``passive/exists``;
-* ``passive/period_s`` sum of the step periods [s]; ``passive/speed_m_s`` sum of
-  the step lengths over the period [m/s];
-* ``passive/max_multiplier``, ``passive/stable``, ``passive/multiplier_<i>_re`` /
-  ``_im`` (the n-step return map's, i = 0..3 by decreasing modulus) [-];
-  ``passive/newton_iterations``;
-* per step, ``passive/step_<k>/stance`` ("left" or "right"), ``step_period_s``
-  [s] (the paper's stride period), ``step_length_m`` [m] (its stride length),
-  ``theta_s_deg`` [deg], ``rate_s_deg_s`` and ``rate_n_deg_s`` [deg/s]: the
-  post-impact state at the start of step k;
-* with unequal legs ``passive/homotopy_points``, ``passive/homotopy_fraction``,
-  and where the gait is lost ``passive/lost_*`` and ``passive/last/...`` as for
-  the stride (``passive/stride/...``);
-* ``mujoco/passive/...`` as for one step (the replay has no reference yet, so no
-  ``rms_error_deg``); the per-step pattern against the analytic cycle will come
-  from ``gait_pattern_metrics`` (a hook, below).
+Metrics. n = 1 and n = 2 keep the names of the one-step and the stride runs. For a
+stride, "left step" is the step on which the left leg swings and strikes, and names
+ending in ``_left``/``_right`` (before the unit) refer to that step or leg; symmetry
+indices are 2 (L - R) / (L + R) [-]. For n > 2 (step k = 0 .. n-1 in dynamical
+order, step 0 on the left stance): ``run/steps``, ``passive/steps`` n;
+``passive/least_period`` the smallest d after which the gait repeats [steps];
+``passive/exists``; ``passive/period_s`` [s] and ``passive/speed_m_s`` [m/s] over
+the n steps; ``passive/max_multiplier``, ``passive/stable`` and
+``passive/multiplier_<i>_re|_im`` of the n-step map; ``passive/newton_iterations``;
+per step ``passive/step_<k>/stance`` (left|right), ``step_period_s`` [s],
+``step_length_m`` [m] at the strike that ends step k, and ``theta_s_deg``,
+``rate_s_deg_s``, ``rate_n_deg_s`` [deg, deg/s] just after the strike that starts
+it; with unequal legs the homotopy's ``passive/homotopy_*``, ``passive/lost_*`` and
+``passive/last/...`` (as under ``passive/stride/`` for n = 2); ``mujoco/passive/...``
+as for one step, without ``rms_error_deg`` (no n-step reference yet), and the
+per-step pattern from ``gait_pattern_metrics`` (a hook).
 
 A failing stage records its status, outcome and reason in the metrics and the run
 goes on where that makes sense (no replay of a gait that was never found). The run
@@ -233,6 +219,13 @@ def _multiplier_metrics(z: np.ndarray, prefix: str) -> Metrics:
     return m
 
 
+def _orbit_metrics(gait: Gait, prefix: str) -> Metrics:
+    """Stability of a passive gait under ``prefix``: max |multiplier|, stable, the
+    multipliers [-], and the Newton iterations that found it."""
+    return {f"{prefix}/max_multiplier": gait.max_multiplier, f"{prefix}/stable": gait.stable,
+            f"{prefix}/newton_iterations": gait.newton_iterations, **_multiplier_metrics(gait.multipliers, prefix)}
+
+
 # ----------------------------------------------------------------------------- passive
 
 
@@ -245,12 +238,8 @@ def passive_metrics(cycle: LimitCycle) -> Metrics:
         "passive/rate_n_deg_s": _deg(cycle.state[3]),
         "passive/step_length_m": cycle.step_length,
         "passive/speed_m_s": cycle.speed,
-        "passive/max_multiplier": cycle.max_multiplier,
-        "passive/stable": cycle.stable,
-        "passive/newton_iterations": cycle.newton_iterations,
     }
-    m.update(_multiplier_metrics(cycle.multipliers, "passive"))
-    return m
+    return {**m, **_orbit_metrics(cycle, "passive")}
 
 
 def stride_cycle_metrics(cycle, prefix: str) -> Metrics:
@@ -262,16 +251,13 @@ def stride_cycle_metrics(cycle, prefix: str) -> Metrics:
         f"{prefix}/stride_period_s": cycle.stride_period,
         f"{prefix}/stride_length_m": cycle.stride_length,
         f"{prefix}/speed_m_s": cycle.speed,
-        f"{prefix}/max_multiplier": cycle.max_multiplier,
-        f"{prefix}/stable": cycle.stable,
-        f"{prefix}/newton_iterations": cycle.newton_iterations,
+        **_orbit_metrics(cycle, prefix),
     })
     for side in SIDES:  # the side's step starts with the other leg in stance
         x = cycle.states[cycle.stance.index(AsymmetricWalkerParams.other(side))]
         m[f"{prefix}/theta_s_{side}_deg"] = _deg(x[0])
         m[f"{prefix}/rate_s_{side}_deg_s"] = _deg(x[2])
         m[f"{prefix}/rate_n_{side}_deg_s"] = _deg(x[3])
-    m.update(_multiplier_metrics(cycle.multipliers, prefix))
     return m
 
 
@@ -283,9 +269,7 @@ def steps_gait_metrics(gait: Gait, prefix: str) -> Metrics:
         f"{prefix}/least_period": gait.least_period(),
         f"{prefix}/period_s": gait.period,
         f"{prefix}/speed_m_s": gait.speed,
-        f"{prefix}/max_multiplier": gait.max_multiplier,
-        f"{prefix}/stable": gait.stable,
-        f"{prefix}/newton_iterations": gait.newton_iterations,
+        **_orbit_metrics(gait, prefix),
     }
     for k in range(gait.steps):
         x, s = gait.states[k], f"{prefix}/step_{k}"
@@ -297,7 +281,6 @@ def steps_gait_metrics(gait: Gait, prefix: str) -> Metrics:
             f"{s}/rate_s_deg_s": _deg(x[2]),
             f"{s}/rate_n_deg_s": _deg(x[3]),
         })
-    m.update(_multiplier_metrics(gait.multipliers, prefix))
     return m
 
 
@@ -502,49 +485,22 @@ def limits_si(values: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def gait_options(cfg: ExperimentConfig, constrained: bool = True):
-    """walker.spacetime.GaitOptions (one step) from the config (degrees -> radians here)."""
-    st = _spacetime()
-    o, c = cfg.optimizer, cfg.optimizer.constraints
-    kwargs = dict(
-        transcription=o.transcription,
-        intervals=o.intervals,
-        objective=o.objective,
-        objective_form=o.objective_form,
-        seed=o.seed,
-        max_step_period=o.max_step_period_s,
-        step_period=o.step_period_s,
-        speed=o.speed_m_s,
-    )
-    if constrained:
-        kwargs.update(limits_si({k: getattr(c, k) for k in LIMIT_KEYS}))
-    return st.GaitOptions(**kwargs)
-
-
-def stride_options(cfg: ExperimentConfig, constrained: bool = True):
-    """walker.spacetime_stride.StrideOptions (two steps) from the config, with each
-    leg's SideLimits (its own limits, else the shared ones)."""
-    from walker.spacetime_stride import SideLimits, StrideOptions
-
-    o = cfg.optimizer
-    kwargs: dict[str, Any] = dict(
-        intervals=o.intervals,
-        objective=o.objective,
-        objective_form=o.objective_form,
-        seed=o.seed,
-        max_step_period=o.max_step_period_s,
-        speed=o.speed_m_s,
-        stride_period=o.stride_period_s,
-        min_strike_rate=o.min_strike_rate_rad_s,
-    )
-    for side in SIDES:
-        kwargs[side] = SideLimits(**limits_si(o.constraints.side(side))) if constrained else SideLimits()
-    return StrideOptions(**kwargs)
-
-
 def optimizer_options(cfg: ExperimentConfig, constrained: bool = True):
-    """The optimizer's options for the run's n steps (GaitOptions or StrideOptions)."""
-    return stride_options(cfg, constrained) if cfg.n_steps == 2 else gait_options(cfg, constrained)
+    """The optimizer's options from the config (degrees -> radians here): a
+    walker.spacetime.GaitOptions for one step, a walker.spacetime_stride.StrideOptions
+    for a stride, with each leg's SideLimits (its own limits, else the shared ones)."""
+    o = cfg.optimizer
+    kwargs: dict[str, Any] = dict(intervals=o.intervals, objective=o.objective, objective_form=o.objective_form,
+                                  seed=o.seed, max_step_period=o.max_step_period_s, speed=o.speed_m_s)
+    if cfg.n_steps == 2:
+        from walker.spacetime_stride import SideLimits, StrideOptions
+
+        for side in SIDES:
+            kwargs[side] = SideLimits(**limits_si(o.constraints.side(side))) if constrained else SideLimits()
+        return StrideOptions(**kwargs, stride_period=o.stride_period_s, min_strike_rate=o.min_strike_rate_rad_s)
+    if constrained:
+        kwargs.update(limits_si({k: getattr(o.constraints, k) for k in LIMIT_KEYS}))
+    return _spacetime().GaitOptions(**kwargs, transcription=o.transcription, step_period=o.step_period_s)
 
 
 def optimize(params, slope: float, options, initial=None):
@@ -677,17 +633,6 @@ def validation_metrics(val, prefix: str = "validate") -> Metrics:
     return m
 
 
-def _validate_step(cfg: ExperimentConfig, sol, metrics: Metrics):
-    val = _spacetime().validate(sol, multipliers=cfg.validation.multipliers)
-    metrics.update(validation_metrics(val))
-    if not val.ok:
-        return failed_stage("rejected", val.reason), val
-    if cfg.validation.require_stable and not val.stable:
-        why = f"optimized cycle is unstable: max |multiplier| = {val.max_multiplier:.3f}"
-        return failed_stage("unstable", why), val
-    return Stage("ok"), val
-
-
 @dataclass(frozen=True)
 class StrideValidation(PeriodicOrbit):
     """Forward-integration check of a StrideSolution.
@@ -750,7 +695,8 @@ def stride_validation_metrics(val: StrideValidation, sol) -> Metrics:
     return m
 
 
-def _validate_stride(cfg: ExperimentConfig, sol, metrics: Metrics) -> tuple[Stage, StrideValidation]:
+def _validate_stride(cfg: ExperimentConfig, sol, metrics: Metrics) -> tuple[StrideValidation, str]:
+    """validate_stride and the open-loop multipliers; (validation, why they are missing or "")."""
     from walker.spacetime_stride import validate_stride
 
     ok, errors, reason = validate_stride(sol)
@@ -764,19 +710,25 @@ def _validate_stride(cfg: ExperimentConfig, sol, metrics: Metrics) -> tuple[Stag
             metrics["validate/stride/multipliers_reason"] = note
     val = StrideValidation(ok=ok, reason=reason, errors=errors, multipliers=mults)
     metrics.update(stride_validation_metrics(val, sol))
-    if not ok:
-        return failed_stage("rejected", reason), val
-    if cfg.validation.require_stable and not (np.all(np.isfinite(mults)) and val.stable):
-        if not np.all(np.isfinite(mults)):
-            why = f"optimized stride is not shown stable: {note or 'multipliers not computed'}"
-            return failed_stage("no_multipliers", why), val
-        why = f"optimized stride is unstable: max |multiplier| = {val.max_multiplier:.3f}"
-        return failed_stage("unstable", why), val
-    return Stage("ok", note), val
+    return val, note
 
 
 def _run_validation(cfg: ExperimentConfig, sol, metrics: Metrics):
-    return (_validate_stride if cfg.n_steps == 2 else _validate_step)(cfg, sol, metrics)
+    if cfg.n_steps == 2:
+        val, note = _validate_stride(cfg, sol, metrics)
+    else:
+        val, note = _spacetime().validate(sol, multipliers=cfg.validation.multipliers), ""
+        metrics.update(validation_metrics(val))
+    if not val.ok:
+        return failed_stage("rejected", val.reason), val
+    what = "stride" if cfg.n_steps == 2 else "cycle"
+    if cfg.validation.require_stable and not np.all(np.isfinite(val.multipliers)):
+        why = f"optimized {what} is not shown stable: {note or 'multipliers not computed'}"
+        return failed_stage("no_multipliers", why), val
+    if cfg.validation.require_stable and not val.stable:
+        why = f"optimized {what} is unstable: max |multiplier| = {val.max_multiplier:.3f}"
+        return failed_stage("unstable", why), val
+    return Stage("ok", note), val
 
 
 # ----------------------------------------------------------------------------- mujoco
@@ -894,7 +846,7 @@ def _sweep_point(cfg: ExperimentConfig, stages: tuple[str, ...], previous: Limit
                 m["passive/reason"] = str(err)
     sol = None
     if "optimizer" in stages:
-        opts = gait_options(cfg)
+        opts = optimizer_options(cfg)
         if warm is not None and warm.params == params:
             sol = optimize(params, cfg.slope_rad, opts, initial=warm)
         if sol is None or not sol.success:

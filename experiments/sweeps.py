@@ -73,7 +73,7 @@ from experiments.config import ExperimentConfig, SweepSection, dump_yaml
 from experiments.pipeline import (
     SweepResult,
     _clean,
-    gait_options,
+    optimizer_options,
     params_of,
     passive_metrics,
     solution_metrics,
@@ -193,7 +193,7 @@ def compute_point(point: Point, stages: tuple[str, ...], warm: dict | None = Non
             from walker import spacetime as st
 
             cfg, params = point.config, params_of(point.config)
-            opts = gait_options(cfg)
+            opts = optimizer_options(cfg)
             if opt_warm is not None:
                 sol = st.optimize_gait(params, cfg.slope_rad, opts, initial=opt_warm)
             if sol is None or not sol.success:
@@ -250,7 +250,7 @@ def _opt_warm_of(rec: Record, point: Point, current):
     stored = rec.get("opt_warm")
     if stored is None:
         return current
-    opts = dataclasses.replace(gait_options(point.config), transcription=stored["transcription"])
+    opts = dataclasses.replace(optimizer_options(point.config), transcription=stored["transcription"])
     return StoredWarmStart(stored["intervals"], opts, {k: np.array(v, dtype=float) for k, v in stored["warm"].items()})
 
 

@@ -217,7 +217,7 @@ def test_the_removed_stride_key_says_which_steps_to_write(value, instead):
 
 
 def test_min_strike_rate_is_a_two_step_key_and_reaches_the_optimizer():
-    from experiments.pipeline import stride_options
+    from experiments.pipeline import optimizer_options
 
     assert "optimizer.min_strike_rate_rad_s: is for two-step runs" in error_of(
         {"optimizer": {"min_strike_rate_rad_s": 0.5}}
@@ -226,7 +226,7 @@ def test_min_strike_rate_is_a_two_step_key_and_reaches_the_optimizer():
         {"walker": {"right": {"leg_length": 0.97}}, "optimizer": {"min_strike_rate_rad_s": -1.0}}
     )
     cfg = from_dict({"walker": {"right": {"leg_length": 0.97}}, "optimizer": {"min_strike_rate_rad_s": 0.5}})
-    assert stride_options(cfg).min_strike_rate == 0.5
+    assert optimizer_options(cfg).min_strike_rate == 0.5
     # at its default the key is left out of the hash (older configs keep theirs)
     assert from_dict({}).config_hash() == from_dict({"optimizer": {"min_strike_rate_rad_s": 0.1}}).config_hash()
 
