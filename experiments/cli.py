@@ -213,7 +213,8 @@ def cmd_run(args) -> int:
     return EXIT_OK
 
 
-SUMMARY_KEYS = ("passive/step_period_s", "passive/max_multiplier", "passive/stride/exists",
+SUMMARY_KEYS = ("passive/step_period_s", "passive/least_period", "passive/period_s", "passive/max_multiplier",
+                "passive/stride/exists",
                 "passive/stride/lost_discrepancy_lo", "passive/sim/status", "opt/status", "opt/step_period_s",
                 "opt/step_length_m", "opt/stride/step_length_symmetry_index", "opt/stride/step_period_symmetry_index",
                 "validate/ok")
