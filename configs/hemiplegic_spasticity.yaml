@@ -1,6 +1,6 @@
 # Hemiplegic spasticity: the symmetric walker of spasticity.yaml, but only the right
 # leg's swing is limited to |theta_dot_N| <= 50 deg/s (paper Fig. 4 had both legs).
-# A per-side limit makes the run two-step (optimizer.stride: auto), so the optimizer
+# A per-side limit makes the run two-step (steps: auto), so the optimizer
 # may give the two steps different periods, lengths and torques: the compensation.
 # The same stride without the limit (the passive gait, torque-free) is solved too and
 # overlaid; the asymmetry metrics compare both. MuJoCo tracking must walk it.

@@ -390,11 +390,11 @@ def _simulate_from_initial_state(cfg: ExperimentConfig, params, gait: Gait | Non
     sim = simulate_walker(params, cfg.slope_rad, x0, cfg.passive.simulate_steps, first_stance="left")
     metrics["passive/sim/status"] = sim.status
     metrics["passive/sim/steps_completed"] = sim.steps_completed
-    if sim.status != "completed" and cfg.n_steps > 1:
+    if sim.status != "completed":
         metrics["passive/sim/reason"] = sim.reason
-    if gait is not None and (sim.steps_completed or gait.steps == 1):
+    if gait is not None and sim.steps_completed:
         metrics.update(_convergence_metrics(gait, sim, walker.symmetric))
-    if sim.steps_completed and cfg.n_steps != 2:
+    if sim.steps_completed:
         last = sim.post_impact_states[-1]
         metrics["passive/sim/final_theta_s_deg"] = _deg(last[0])
         metrics["passive/sim/final_rate_s_deg_s"] = _deg(last[2])
@@ -413,6 +413,7 @@ def _run_passive(cfg: ExperimentConfig, params, metrics: Metrics) -> tuple[Stage
     homotopy, gait, stage = None, None, Stage("ok")
     try:
         if walker.symmetric:
+            # one step keeps WalkerParams (LimitCycle.params); longer gaits are per leg, as strides were
             gait = equal_legs_gait(params if n == 1 else walker, slope, n, cfg.passive.gait)
         else:
             homotopy = follow_leg_homotopy(walker, slope, steps=n, max_step=HOMOTOPY_MAX_STEP)
