@@ -128,7 +128,7 @@ def test_a_period_four_run_reports_each_step_of_the_gait_a_simulation_walks():
     the bound holds a factor of 10 above the worst of these. The structural zero
     multiplier is the Jacobian's error (1e-12) times its condition (about 10): 1e-9."""
     cfg = from_dict({"slope_deg": 4.95, "steps": 4, "passive": {"simulate_steps": 0},
-                     "optimizer": {"enabled": False}})
+                     "optimizer": {"enabled": False}, "mujoco": {"modes": ["passive"], "steps": 4}})
     result = compute(cfg)
     m = result.metrics
     assert m["run/status"] == "ok" and m["run/steps"] == 4 and "run/two_step" not in m
@@ -152,3 +152,10 @@ def test_a_period_four_run_reports_each_step_of_the_gait_a_simulation_walks():
     assert m["passive/max_multiplier"] == pytest.approx(abs(complex(m["passive/multiplier_0_re"],
                                                                     m["passive/multiplier_0_im"])))
     assert m["passive/max_multiplier"] < 1.0 and abs(m["passive/multiplier_3_re"]) < 1e-9
+    # MuJoCo walks the 4 steps passively from step 0, on step 0's stance leg, within the
+    # issue's bars for the period-4 pattern (0.5 % in period, 0.2 deg in angle), here on
+    # the means over one period (the per-step comparison is gait_pattern_metrics' hook)
+    assert m["mujoco/passive/steps_completed"] == 4 and m["mujoco/passive/status"] == "completed"
+    assert m["mujoco/passive/step_period_s"] == pytest.approx(m["passive/period_s"] / 4, rel=5e-3)
+    mean_angle = sum(m[f"passive/step_{k}/theta_s_deg"] for k in range(4)) / 4
+    assert m["mujoco/passive/theta_s_deg"] == pytest.approx(mean_angle, abs=0.2)
