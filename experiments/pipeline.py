@@ -782,8 +782,10 @@ def gait_pattern_metrics(cfg: ExperimentConfig, passive: PassiveResult | None, r
     """HOOK (issue 13): the per-step pattern of a passive n-step replay (n > 2)
     against the analytic cycle, step periods within 0.5 % and strike angles within
     0.2 deg. A walker function (being written alongside) compares the MuJoCo strikes
-    j = k mod n with step k of ``passive.gait``; call it here and return its metrics
-    under ``mujoco/passive/step_<k>/...``. Until then: none."""
+    j = k mod n with step k of ``passive.gait``; call it here, return its metrics
+    under ``mujoco/passive/step_<k>/...``, and let replay_stage fail a replay that
+    misses the bars. Until then: none (``mujoco/passive/step_period_s`` and
+    ``theta_s_deg`` are the replay's means over all steps)."""
     return {}
 
 
