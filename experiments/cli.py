@@ -194,6 +194,7 @@ def cmd_run(args) -> int:
         _check_output("--runs-root", args.runs_root, new=False, run_name=False)
         out = default_run_dir(cfg.name, args.runs_root)
     from experiments import pipeline  # heavy imports only once the input is valid
+    from experiments.outcome import verdict
 
     argv = ["python", "-m", "experiments", "run", args.config]
     for o in args.overrides:
@@ -203,7 +204,7 @@ def cmd_run(args) -> int:
     if args.quiet:
         print(metrics["run/dir"])  # the one line a script needs
     else:
-        print(f"{cfg.name}: {pipeline.verdict(metrics)} in {metrics.get('run/wall_time_s', 0.0):.1f} s "
+        print(f"{cfg.name}: {verdict(metrics)} in {metrics.get('run/wall_time_s', 0.0):.1f} s "
               f"-> {metrics['run/dir']}")
         for line in summary_lines(metrics):
             print(f"  {line}")

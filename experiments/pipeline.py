@@ -66,6 +66,7 @@ from tqdm import tqdm
 
 from experiments import interrupts
 from experiments.config import LIMIT_KEYS, SIDES, ExperimentConfig, dump_yaml, with_value
+from experiments.outcome import Metrics, Stage, failed_stage, outcome_metrics
 from experiments.rundir import AtomicRunDir, provenance
 from walker import Gait, LimitCycle, NoLimitCycleError, SimulationResult, WalkerParams, continue_slope, find_limit_cycle
 from walker import simulate as simulate_walker
@@ -75,7 +76,6 @@ from walker.simulate import SimulationOptions
 
 log = logging.getLogger("experiments")
 
-Metrics = dict[str, Any]
 TIMING_SUFFIX = "_time_s"  # metrics that differ between identical runs
 HOMOTOPY_MAX_STEP = 0.025  # [-] largest homotopy step, dense enough to see where stability changes (~1 s more)
 EFFORT_FLOOR = 1e-9  # [rad^2/s^4] below this on both sides the effort symmetry index is noise (None)
@@ -87,29 +87,6 @@ def is_timing(name: str) -> bool:
 
 
 # ----------------------------------------------------------------------------- results
-
-
-@dataclass(frozen=True)
-class Stage:
-    """Outcome of one stage: status "ok" | "failed" | "skipped", and why.
-
-    ``outcome`` is the token of a failure that a config's ``expect`` section can
-    name (an IPOPT status, "fell", "unstable", ...; experiments.config.ExpectSection);
-    "exception" (a stage that raised) can never be expected.
-    """
-
-    status: str
-    reason: str = ""
-    outcome: str = ""
-
-    @property
-    def failed(self) -> bool:
-        return self.status == "failed"
-
-
-def failed_stage(outcome: str, reason: str) -> Stage:
-    """A failed stage; ``outcome`` is the token ``expect`` names, ``reason`` the text."""
-    return Stage("failed", reason, outcome)
 
 
 @dataclass(frozen=True)
@@ -906,65 +883,6 @@ def _run_sweep(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResul
     why = f"{failed} of {len(values)} sweep points failed"
     stage = failed_stage("points_failed", why) if failed else Stage("ok")
     return stage, result
-
-
-# ----------------------------------------------------------------------------- outcome
-
-
-def outcome_metrics(stages: dict[str, Stage], expected: dict[str, str]) -> Metrics:
-    """The run's verdict from its stages and the config's expected failures.
-
-    Args:
-        stages: stage name (passive, simulation, optimizer, validation, mujoco/<mode>,
-            sweep) -> Stage, of the stages that ran or were skipped.
-        expected: stage name -> expected outcome token (ExpectSection.entries()).
-
-    Returns:
-        ``run/status`` ("ok" or "failed"); ``run/failed_stages``, the comma-separated
-        names of the stages that failed unexpectedly or did not fail as expected
-        ("" when none); ``run/expected``, the expected failures that happened
-        ("optimizer Invalid_Step", comma-separated, "" when none); ``run/reason``,
-        the line printed after the status ("optimizer (Invalid_Step: ...), ...").
-    """
-    failures: list[tuple[str, str]] = []
-    met: list[str] = []
-    for name, stage in stages.items():
-        want = expected.get(name)
-        if stage.failed:
-            if want is not None and stage.outcome != "exception" and want in ("failed", stage.outcome):
-                met.append(f"{name} {stage.outcome}")
-            else:
-                why = stage.reason
-                if stage.outcome not in ("", "exception") and not why.startswith(stage.outcome):
-                    why = f"{stage.outcome}: {why}"  # the token an expect entry would name
-                if want is not None:
-                    why += f"; expected {want}"
-                failures.append((name, why))
-        elif want is not None:
-            how = "succeeded" if stage.status == "ok" else f"was skipped: {stage.reason}"
-            failures.append((name, f"expected {want}, but the stage {how}"))
-    for name, want in expected.items():
-        if name not in stages:
-            failures.append((name, f"expected {want}, but the stage is not enabled"))
-    m: Metrics = {
-        "run/status": "failed" if failures else "ok",
-        "run/failed_stages": ",".join(name for name, _ in failures),
-        "run/expected": ", ".join(met),
-    }
-    if failures:
-        m["run/reason"] = ", ".join(f"{name} ({why})" for name, why in failures)
-    return m
-
-
-def verdict(metrics: Metrics) -> str:
-    """The first word(s) of a run's summary line: "ok", "ok (expected: optimizer
-    Invalid_Step)", or "failed: optimizer (Invalid_Step: ...), mujoco/open_loop (...)"."""
-    status = str(metrics.get("run/status"))
-    if status == "ok":
-        expected = metrics.get("run/expected")
-        return f"ok (expected: {expected})" if expected else "ok"
-    reason = metrics.get("run/reason")
-    return f"{status}: {reason}" if reason else status
 
 
 # ----------------------------------------------------------------------------- compute

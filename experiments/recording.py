@@ -52,7 +52,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from experiments.kinematics import Walk, leg_angles, periodic_samples, simulation_walk, slope_line, stride_samples, walk
-from experiments.pipeline import verdict
+from experiments.outcome import verdict
 
 COLORS = {
     "analytic": (31, 119, 180),

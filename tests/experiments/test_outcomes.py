@@ -15,7 +15,7 @@ import pytest
 
 from experiments.cli import _parser, main, summary_lines
 from experiments.config import ConfigError, load
-from experiments.pipeline import Stage, failed_stage, outcome_metrics, verdict
+from experiments.outcome import Stage, failed_stage, outcome_metrics, verdict
 from experiments.rundir import is_complete
 
 REPO = Path(__file__).resolve().parent.parent.parent
