@@ -242,7 +242,8 @@ def summary_lines(metrics: dict) -> list[str]:
                 "validation skipped" if skipped else "validation.multipliers: false")
             lines.append(f"{prefix}/stable = unknown ({why})")
     for mode in MODES:
-        for key in (f"mujoco/{mode}/steps_completed", f"mujoco/{mode}/rms_error_deg"):
+        for key in (f"mujoco/{mode}/steps_completed", f"mujoco/{mode}/rms_error_deg",
+                    f"mujoco/{mode}/pattern/max_period_error", f"mujoco/{mode}/pattern/max_strike_angle_error_deg"):
             if key in metrics:
                 lines.append(fmt(key))
     return lines
