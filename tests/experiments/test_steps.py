@@ -128,7 +128,8 @@ def test_a_period_four_run_reports_each_step_of_the_gait_a_simulation_walks():
     the bound holds a factor of 10 above the worst of these. The structural zero
     multiplier is the Jacobian's error (1e-12) times its condition (about 10): 1e-9."""
     cfg = from_dict({"slope_deg": 4.95, "steps": 4, "passive": {"simulate_steps": 0},
-                     "optimizer": {"enabled": False}, "mujoco": {"modes": ["passive"], "steps": 4}})
+                     "optimizer": {"enabled": False}, "mujoco": {"modes": ["passive"], "steps": 8,
+                                                                         "timestep_s": 5e-5}})
     result = compute(cfg)
     m = result.metrics
     assert m["run/status"] == "ok" and m["run/steps"] == 4 and "run/two_step" not in m
@@ -152,10 +153,30 @@ def test_a_period_four_run_reports_each_step_of_the_gait_a_simulation_walks():
     assert m["passive/max_multiplier"] == pytest.approx(abs(complex(m["passive/multiplier_0_re"],
                                                                     m["passive/multiplier_0_im"])))
     assert m["passive/max_multiplier"] < 1.0 and abs(m["passive/multiplier_3_re"]) < 1e-9
-    # MuJoCo walks the 4 steps passively from step 0, on step 0's stance leg, within the
-    # issue's bars for the period-4 pattern (0.5 % in period, 0.2 deg in angle), here on
-    # the means over one period (the per-step comparison is gait_pattern_metrics' hook)
-    assert m["mujoco/passive/steps_completed"] == 4 and m["mujoco/passive/status"] == "completed"
-    assert m["mujoco/passive/step_period_s"] == pytest.approx(m["passive/period_s"] / 4, rel=5e-3)
-    mean_angle = sum(m[f"passive/step_{k}/theta_s_deg"] for k in range(4)) / 4
-    assert m["mujoco/passive/theta_s_deg"] == pytest.approx(mean_angle, abs=0.2)
+    # MuJoCo walks 8 steps passively from step 0, on step 0's stance leg, and the run
+    # checks each step against its pattern step (pipeline.gait_pattern_metrics) within
+    # the issue's bars, 0.5 % in period and 0.2 deg in strike angle (their reasoning:
+    # tests/test_replay_period_four.py, which walks 40 steps).
+    assert m["mujoco/passive/steps_completed"] == 8 and m["mujoco/passive/status"] == "completed"
+    assert m["mujoco/passive/pattern/first_step"] == 0 and m["mujoco/passive/pattern/within_bars"] is True
+    for k in range(4):
+        assert m[f"mujoco/passive/step_{k}/period_error"] <= 5e-3
+        assert m[f"mujoco/passive/step_{k}/strike_angle_error_deg"] <= 0.2
+
+
+def test_a_replay_off_its_pattern_fails_the_run_as_pattern(monkeypatch):
+    """With the bars tightened below MuJoCo's model error (1e-6 in period, a step of
+    the period-4 gait is off by about 1e-3, tests/test_replay_period_four.py), the
+    replay still walks but the run fails with outcome "pattern", and expecting that
+    outcome makes it ok."""
+    from experiments import pipeline
+
+    monkeypatch.setattr(pipeline, "PATTERN_PERIOD_RTOL", 1e-6)
+    raw = {"slope_deg": 4.95, "steps": 4, "passive": {"simulate_steps": 0}, "optimizer": {"enabled": False},
+           "mujoco": {"modes": ["passive"], "steps": 4}}
+    m = compute(from_dict(raw)).metrics
+    assert m["mujoco/passive/status"] == "completed" and m["mujoco/passive/pattern/within_bars"] is False
+    assert m["run/status"] == "failed" and m["run/failed_stages"] == "mujoco/passive"
+    assert "pattern" in m["run/reason"]
+    expected = compute(from_dict({**raw, "expect": {"mujoco": {"passive": "pattern"}}})).metrics
+    assert expected["run/status"] == "ok" and expected["run/expected"] == "mujoco/passive pattern"
