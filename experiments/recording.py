@@ -385,16 +385,20 @@ def _log_cascade(rec: rr.RecordingStream, res) -> None:
     milli = np.round(res.slopes_deg * 1000.0).astype(np.int64)
     times = np.concatenate([np.full(len(t), m) for m, t in zip(milli, res.theta_s_deg)]) if len(milli) else []
     values = np.concatenate(res.theta_s_deg) if len(res.theta_s_deg) else np.zeros(0)
-    rec.log("cascade/theta_s_deg", rr.SeriesPoints(colors=[(0, 0, 0)], marker_sizes=[1.0], names=["theta_S+"]),
+    rec.log("cascade/theta_s_deg", rr.SeriesPoints(colors=[(230, 230, 230)], marker_sizes=[1.0], names=["theta_S+"]),
             static=True)
     if len(values):
         rec.send_columns("cascade/theta_s_deg", indexes=[rr.TimeColumn("slope_x1000", sequence=times)],
                          columns=rr.Scalars.columns(scalars=values))
-    for name, vals, color in (("distinct", res.distinct, (31, 119, 180)), ("fell", res.fell, (214, 39, 40))):
+    fell = np.asarray(res.fell, bool)
+    # distinct values where it walked; a point at 1 only where it fell (a row of zeros hid the counts)
+    for name, at, vals, color in (("distinct", ~fell, np.asarray(res.distinct, float), (31, 119, 180)),
+                                  ("fell", fell, np.ones(len(fell)), (214, 39, 40))):
         rec.log(f"cascade/counts/{name}", rr.SeriesPoints(colors=[color], marker_sizes=[2.0], names=[name]),
                 static=True)
-        rec.send_columns(f"cascade/counts/{name}", indexes=[rr.TimeColumn("slope_x1000", sequence=milli)],
-                         columns=rr.Scalars.columns(scalars=np.asarray(vals, float)))
+        if np.any(at):
+            rec.send_columns(f"cascade/counts/{name}", indexes=[rr.TimeColumn("slope_x1000", sequence=milli[at])],
+                             columns=rr.Scalars.columns(scalars=vals[at]))
     lines = ["| doubling | slope [deg] |", "| --- | --- |"]
     for d in res.doublings:
         where = f"{np.degrees(d.slope):.9f}" if np.isfinite(d.slope) else f"not found: {d.reason}"
