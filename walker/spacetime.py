@@ -1,12 +1,22 @@
-"""Space-time constraints optimizer: the whole step and its torques solved together.
+"""Space-time constraints optimizer: the whole gait of n steps and its torques solved together.
 
 This is the paper's "Constrained Trajectory Search Model" (Witkin & Kass's
 space-time constraints applied to the compass gait), transcribed for CasADi + IPOPT
-with the one symbolic model of walker.model. One step is discretized on N equal
-intervals of a free time step dt (step period T = N dt); the decision variables are
-the states, the torques u = (tau_A, tau_H) and dt.
+with the one symbolic model of walker.model, for a gait of n steps (walker.gait's
+conventions): n = 1 is the symmetric one-step gait of the paper, n = 2 a stride
+(unequal legs, per-side limits, a period-2 gait), n = 4 a period-4 gait, ...
 
-Transcriptions (``GaitOptions.transcription``):
+Phases. Step k = 0 .. n-1 is a phase with the stance leg stance[k] (alternating
+from ``first_stance``, walker.gait.stances) and its own parameter vector
+p_k = walker.vector(slope, stance[k]). Each phase is discretized on N equal
+intervals of its own free time step dt_k (step period T_k = N dt_k); the decision
+variables are the states, the torques u = (tau_A, tau_H) and the dt_k. The phases
+are linked by the impact maps of their own legs (paper eq. 4, legs swapped, rates
+from angular momentum), periodic after n steps:
+
+    X_{k+1}[0] = Delta(X_k[N], p_k),    X_0[0] = Delta(X_{n-1}[N], p_{n-1}).
+
+Transcriptions (``GaitOptions.transcription``), each for every n:
 
 * ``"paper"``: angles at the N + 1 nodes only; rates and accelerations are central
   finite differences of the angles (what the paper's eqs. 11-12 intend; their
@@ -17,31 +27,61 @@ Transcriptions (``GaitOptions.transcription``):
 * ``"hermite_simpson"`` (default): separated Hermite-Simpson collocation with
   midpoint states and torques. Fourth order in the states.
 
-Boundary conditions: periodicity through the exact impact map, x_0 = Delta(x_N)
-(legs swapped, rates from angular momentum, paper eq. 4); foot strike at the last
-node (model.strike_function = 0 with the swing foot ahead: theta_N = -theta_S,
-theta_N > 0); joint angles within +-90 deg.
+Foot strike at the last node of each phase: model.strike_function = 0, the swing
+foot ahead by at least ``min_step_lead`` (default 0.01 L), and the foot descending,
+d strike_function / dt <= -``min_strike_rate`` (model.strike_rate; a tangential
+touchdown is cheap but not robust, and for a longer swing leg it is the foot
+emerging after the mid-swing scuff, not a strike). Joint angles within +-90 deg.
 
 Early strike (DESIGN.md, Known pitfalls). Constraining the strike only at the last
 node admits a zero-torque periodic orbit (T = 0.58 s at 3 deg) whose swing foot
 passes the stance foot below the ground and emerges ahead mid-step; by the strike
 rule that is a foot strike, so the orbit is not a step. The formulation therefore
 keeps the swing foot out of the ground once it is ahead, at every interior node and
-midpoint. For equal legs, with sigma = (theta_S + theta_N) / 2 and
-delta = (theta_N - theta_S) / 2, the foot is ahead when delta > 0 and then above the
-ground when sigma >= 0, so the row is sigma + (sqrt(delta^2 + eps^2) - delta) / 2 >= 0,
-a smooth form of "delta <= 0 or sigma >= 0" (behind the stance foot it allows the
-scuff). It is written in angles because the invalid orbit's penetration is only
-0.07 mm while its sigma is -0.6 deg.
-The solve is staged: first with the step period bounded below by the swing leg's
-pendulum half period (a long step ends after the swing leg has peaked), then with
-the user's bounds, warm-started. ``validate`` re-checks every solution by forward
-integration and rejects one that strikes before the last node.
+midpoint of every phase, with one of two rows:
 
-Objectives (torques normalized by M_H L^2, rad/s^2, as in the paper's note):
+* equal legs, no ``guard_margin`` and no ``swing_clearance``: in angles. With
+  sigma = (theta_S + theta_N) / 2 and delta = (theta_N - theta_S) / 2 the foot is
+  ahead when delta > 0 and then above the ground when sigma >= 0, so the row is
+  sigma + (sqrt(delta^2 + eps^2) - delta) / 2 >= 0, a smooth form of "delta <= 0 or
+  sigma >= 0" (behind the stance foot it allows the scuff). It is written in angles
+  because the invalid orbit's penetration is only 0.07 mm while its sigma is
+  -0.6 deg; the height form below costs IPOPT 10-20x the iterations there
+  (measured at 3 deg: 379 against 16-36).
+* otherwise: in the swing foot's lead a and height h (model.swing_foot_ahead,
+  model.guard) of the phase's own legs, h / L_N - need + (sqrt(d^2 + eps^2) - d) / 2
+  >= 0 with d = (a - margin) / L_N (once the foot is ahead by more than the margin,
+  a fraction ``guard_margin`` of L_N, it is not below the slope) and the required
+  mid-swing clearance need = c 4 s (1 - s) tanh(a / (0.05 L_N)) at phase fraction s
+  (c = ``swing_clearance``; zero at both strikes and while the foot is behind). For
+  equal legs h / L ~ 2 sigma delta and a / L ~ 2 delta: the angle row up to the margin.
+
+For a swing leg LONGER than the stance leg the foot is below the slope when it
+passes the stance foot (depth ~ (L_N - L_S) cos theta, 3 cm for a 3 % discrepancy)
+and stays below until well ahead (theta_N >~ acos(L_S cos theta_S / L_N), ~14 deg at
+3 %): the mid-swing scuff, which walker.simulate ignores. Either row would exclude
+every gait there, so the guard is OFF in such a phase; the strike-rate row keeps the
+last node a downward crossing, and ``validate`` (forward integration with
+walker.simulate's strike rule) rejects a solution that strikes early.
+
+The solve is staged (a homotopy on the step periods; the paper notes that a free dt
+makes the search nonlinear): every step period fixed at 1.2 swing half periods (near
+a long step's natural period), then bounded below by the half period (a long step
+ends after the swing leg has peaked), then released, each stage warm-started from
+the last one that converged. The same rule serves every n (measured on the test
+cases and the committed baselines, the report of issue 13); the stage with fixed
+step periods is skipped when the total period is fixed (the two could conflict).
+``validate`` re-checks every solution by forward integration and rejects one that
+strikes before (or well after) the last node of a phase.
+
+Objectives (torques normalized by M_H L^2 with the mean leg length, rad/s^2, as in
+the paper's note), summed over the phases:
 
 * ``"effort"``: paper eq. 13, sum of squared torques;
-* ``"effort_per_length"``: eq. 14, the same divided by the step length 2 L sin(theta_S+).
+* ``"effort_per_length"``: eq. 14, the same divided by the gait's length (the sum of
+  the swing foot's leads at the strikes; 2 L sin(theta_S+) per step for equal legs,
+  eq. 15). On level ground eq. 14 alone collapses to a zero-length step; give
+  ``speed`` or a fixed ``period``.
 
 With dt free, a sum over the torque samples (``objective_form="sum"``, the paper's
 eq. 13 as written, and the default) and a time integral (``"integral"``) are
@@ -49,7 +89,14 @@ different objectives: the integral also rewards short steps. Both use the
 transcription's quadrature weights (the sum is the integral divided by dt), so that
 the Hermite-Simpson midpoint torques are not favoured over the node torques.
 
-The default upper bound on the step period is 2 pi sqrt(L/g), one full swing of a
+Limits. The flat limits of GaitOptions act on every phase. Per-side limits
+(``GaitOptions.left`` / ``right``, SideLimits) act on the phase in which that leg
+plays the role: swing-rate, swing-angle, hip-angle (theta_N - theta_S) and
+hip-torque limits on the phase where the leg swings (tau_H drives the swing leg);
+stance-angle and ankle-torque limits on the phase where it is the stance leg. A
+side's limit is its SideLimits value if set, else the flat limit of the same name.
+
+The default upper bound on each step period is 2 pi sqrt(L/g), one full swing of a
 pendulum of the leg's length: the paper bounds dt so that "the total swing period
 [is] less than 2 pi" (in units of sqrt(L/g)), so the swing leg cannot swing back
 and forth several times within one step.
@@ -66,10 +113,11 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from walker.limit_cycle import NoLimitCycleError, _swing_half_period, find_limit_cycle
+from walker.gait import NoLimitCycleError, _mean_walker, _step_vectors, _swing_half_period, find_gait, stances
 from walker.model import model, numeric
-from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams
+from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
 from walker.simulate import PiecewiseTorque, SimulationOptions, check_slope, flow, raise_if_interrupt, simulate
+from walker.stride import TwoStepGait, symmetry_index
 
 TRANSCRIPTIONS = ("paper", "trapezoidal", "hermite_simpson")
 OBJECTIVES = ("effort", "effort_per_length")
@@ -80,6 +128,8 @@ SEEDS = ("paper_small", "paper_large", "passive")
 PATH_GROUPS = ("stance_angle", "swing_angle", "hip_angle", "swing_rate", "ankle_torque", "hip_torque")
 _EARLY_STRIKE_EPS = 1e-4  # [rad] smoothing of the early-strike guard where the feet pass
 _ANGLE_LIMIT = math.pi / 2  # +-90 deg joint-angle bounds (paper)
+_CLEARANCE_RAMP = 0.05  # [-] swing-foot lead / L_N over which the clearance ramps in
+MAX_STEPS = 16  # n beyond the period-8 gait of the cascade is refused (NLP size grows with n N)
 
 
 # ----------------------------------------------------------------------------- shared checks and interpolants
@@ -227,31 +277,90 @@ def simpson_samples(u: np.ndarray, u_mid: np.ndarray) -> tuple[np.ndarray, np.nd
     return w, samples
 
 
+_SIDE_FIELDS = (
+    "swing_rate_limit",
+    "swing_angle_limits",
+    "hip_angle_limits",
+    "stance_angle_limits",
+    "ankle_torque_limit",
+    "hip_torque_limit",
+)
+
+
+@dataclass(frozen=True)
+class SideLimits:
+    """Pathologic limits of one leg (None = the flat GaitOptions limit of the same
+    name). Angles [rad], rates [rad/s], torques [N m].
+
+    Attributes:
+        swing_rate_limit: |theta_dot_N| <= limit while this leg swings (spasticity).
+        swing_angle_limits: (lo, hi) of theta_N while this leg swings.
+        hip_angle_limits: (lo, hi) of theta_N - theta_S while this leg swings.
+        stance_angle_limits: (lo, hi) of theta_S while this leg is the stance leg.
+        ankle_torque_limit: |tau_A| <= limit while this leg is the stance leg.
+        hip_torque_limit: |tau_H| <= limit while this leg swings.
+    """
+
+    swing_rate_limit: float | None = None
+    swing_angle_limits: tuple[float, float] | None = None
+    hip_angle_limits: tuple[float, float] | None = None
+    stance_angle_limits: tuple[float, float] | None = None
+    ankle_torque_limit: float | None = None
+    hip_torque_limit: float | None = None
+
+    def __post_init__(self) -> None:
+        check_positive_or_none(self, ("swing_rate_limit", "ankle_torque_limit", "hip_torque_limit"))
+        check_ranges_or_none(self, ("swing_angle_limits", "hip_angle_limits", "stance_angle_limits"))
+
+
 @dataclass(frozen=True)
 class GaitOptions:
     """Options of ``optimize_gait``. Angles in rad, rates in rad/s, torques in N m.
 
     Attributes:
         transcription: "paper", "trapezoidal" or "hermite_simpson".
-        intervals: N, number of time intervals of the step (>= 4).
-        objective: "effort" (eq. 13) or "effort_per_length" (eq. 14).
+        intervals: N, number of time intervals of each step (>= 4).
+        objective: "effort" (eq. 13) or "effort_per_length" (eq. 14, per the gait's length).
         objective_form: "sum" over the torque samples (paper) or "integral" over time.
         seed: initial guess when ``initial`` is None: "paper_small" (linear from
-            +-1 deg with -+3 deg/s), "paper_large" (+-30 deg, -+90 deg/s) or
-            "passive" (the passive limit cycle at this slope; downhill only).
-        max_step_period: upper bound on T [s]; None = 2 pi sqrt(L/g).
-        min_step_period: lower bound on T [s]; None = 0.05 sqrt(L/g).
-        min_step_lead: the swing foot must be at least this far ahead at strike [m];
-            None = 0.01 L (rules out the trivial zero-length step).
+            +-1 deg with -+3 deg/s, every step), "paper_large" (+-30 deg, -+90 deg/s)
+            or "passive" (walker.gait.find_gait with n steps at this slope; for equal
+            legs that is the period-one gait repeated n times). Where a downhill slope
+            has no passive gait of n steps (unequal legs past the end of their leg
+            homotopy) "passive" falls back to "paper_small"; on a level or uphill
+            slope, where no passive gait can exist, it is a ValueError.
+        max_step_period: upper bound on each step period T_k [s]; None = 2 pi sqrt(L/g).
+        min_step_period: lower bound on each T_k [s]; None = 0.05 sqrt(L/g).
+        min_step_lead: the swing foot must be at least this far ahead at each strike
+            [m]; None = 0.01 L (rules out the trivial zero-length step).
         swing_rate_limit: |theta_dot_N| <= limit (hamstring spasticity), or None.
         stance_angle_limits, swing_angle_limits, hip_angle_limits: (lo, hi) ranges of
             theta_S, theta_N and theta_N - theta_S, or None.
         ankle_torque_limit, hip_torque_limit: |tau| <= limit, or None.
-        step_period: fixed T [s], or None (free).
-        speed: target mean speed step_length / T [m/s], or None.
+        step_period: fixed T_k of every step [s], or None (free).
+        period: fixed total period T_0 + .. + T_{n-1} [s] (for n = 2 the stride
+            period), or None (free).
+        speed: target mean speed, total length / total period [m/s], or None.
+        guard_margin: lead beyond which the swing foot must not be below the slope,
+            as a fraction of the swing leg's length [-], in [0, 1). 0 (default) is
+            the equal-leg guard in angles; a positive margin lets the foot graze the
+            slope just ahead of the stance foot, which ``validate`` then rejects
+            (measured: equal legs on level ground at 0.3 m/s).
+        swing_clearance: least height of the swing foot above the slope in
+            mid-swing, as a fraction of the swing leg's length [-], in [0, 0.1),
+            required as c 4 s (1 - s) tanh(lead / (0.05 L_N)) at phase fraction s.
+            0 = none. The cheap gaits of the compass walker skim the slope: with
+            equal legs at 0.3 m/s on level ground a 2 mm clearance raises eq. 14
+            from 0.32 to 38.
+        min_strike_rate: the strike function (model.strike_function) must be
+            falling at least this fast at each strike [rad/s], >= 0.
+        left, right: SideLimits of each leg, or None; a side's limit is its
+            SideLimits value where set, else the flat limit of the same name. With
+            an odd number of steps the two sides must resolve to the same limits
+            (a one-step gait is every step of both legs).
         early_strike_guard: keep the swing foot out of the ground once it is ahead
             (see the module docstring). Turn off only to reproduce the pitfall.
-        staged: solve first with T >= the swing half period, then release it.
+        staged: the homotopy on the step periods (module docstring).
         tol: IPOPT tolerance, in (0, 1]. max_iter: IPOPT iteration limit, in
             [0, 10000].
         max_solve_time: wall-time limit of each IPOPT call [s] (ipopt
@@ -279,6 +388,12 @@ class GaitOptions:
     hip_torque_limit: float | None = None
     step_period: float | None = None
     speed: float | None = None
+    period: float | None = None
+    guard_margin: float = 0.0
+    swing_clearance: float = 0.0
+    min_strike_rate: float = 0.1
+    left: SideLimits | None = None
+    right: SideLimits | None = None
     early_strike_guard: bool = True
     staged: bool = True
     tol: float = 1e-10
@@ -306,45 +421,105 @@ class GaitOptions:
                 "ankle_torque_limit",
                 "hip_torque_limit",
                 "step_period",
+                "period",
                 "speed",
                 "min_step_lead",
             ),
         )
         check_ranges_or_none(self, ("stance_angle_limits", "swing_angle_limits", "hip_angle_limits"))
+        if not (isinstance(self.min_strike_rate, (int, float)) and math.isfinite(self.min_strike_rate)):
+            raise ValueError(f"GaitOptions.min_strike_rate must be >= 0 [rad/s], got {self.min_strike_rate!r}")
+        if self.min_strike_rate < 0.0:
+            raise ValueError(f"GaitOptions.min_strike_rate must be >= 0 [rad/s], got {self.min_strike_rate!r}")
+        if not 0.0 <= self.swing_clearance < 0.1:
+            raise ValueError(f"GaitOptions.swing_clearance must be in [0, 0.1), got {self.swing_clearance!r}")
+        if not 0.0 <= self.guard_margin < 1.0:
+            raise ValueError(f"GaitOptions.guard_margin must be in [0, 1), got {self.guard_margin!r}")
+        for name in ("left", "right"):
+            v = getattr(self, name)
+            if v is not None and not isinstance(v, SideLimits):
+                raise ValueError(f"GaitOptions.{name} must be a SideLimits or None, got {type(v).__name__}")
+
+    def side(self, name: str) -> SideLimits:
+        """The limits that act on leg ``name`` ("left" or "right"): its SideLimits
+        value where set, else the flat limit of the same name."""
+        own = self.left if name == "left" else self.right
+        return SideLimits(
+            **{f: getattr(own, f) if own is not None and getattr(own, f) is not None else getattr(self, f)
+               for f in _SIDE_FIELDS}
+        )
+
+
+def _phase_limits(options: GaitOptions, stance: str) -> dict[str, tuple[float, float] | None]:
+    """(lo, hi) of each path group in a phase whose stance leg is ``stance``: the
+    stance leg's stance-angle and ankle-torque limits, the swing leg's swing-rate,
+    swing-angle, hip-angle and hip-torque limits (None = no limit)."""
+    st, sw = options.side(stance), options.side(AsymmetricWalkerParams.other(stance))
+    return {
+        "stance_angle": st.stance_angle_limits,
+        "swing_angle": sw.swing_angle_limits,
+        "hip_angle": sw.hip_angle_limits,
+        "swing_rate": _sym(sw.swing_rate_limit),
+        "ankle_torque": _sym(st.ankle_torque_limit),
+        "hip_torque": _sym(sw.hip_torque_limit),
+    }
+
+
+def _sym(limit: float | None) -> tuple[float, float] | None:
+    return None if limit is None else (-limit, limit)
 
 
 @dataclass(frozen=True)
-class GaitSolution:
-    """Result of ``optimize_gait``: arrays only, never solver objects.
+class GaitSolution(TwoStepGait):
+    """Result of ``optimize_gait``: arrays only, never solver objects. The leading
+    axis is the step k = 0 .. n-1 (the phase; its stance leg is stance[k]).
 
     Attributes:
-        params, slope [rad], options: the problem solved.
-        t: (N+1,) node times [s].
-        x: (N+1, 4) node states [rad, rad, rad/s, rad/s].
-        u: (N+1, 2) node torques (tau_A, tau_H) [N m].
-        x_mid, u_mid: (N, 4), (N, 2) interval midpoints (Hermite-Simpson), else empty.
-        dt: time step [s].
-        success: IPOPT converged to a point that satisfies every constraint.
-        status: IPOPT's return status. reason: readable explanation when not success.
+        params: the walker (WalkerParams for equal legs, else AsymmetricWalkerParams).
+        slope [rad], options: the problem solved.
+        stance: (n,) stance leg of each step, "left"/"right", alternating.
+        t: (n, N+1) node times since each step's strike [s].
+        x: (n, N+1, 4) node states [rad, rad, rad/s, rad/s] in each step's roles.
+        u: (n, N+1, 2) node torques (tau_A, tau_H) [N m].
+        x_mid, u_mid: (n, N, 4), (n, N, 2) interval midpoints (Hermite-Simpson),
+            else (n, 0, 4), (n, 0, 2).
+        dt: (n,) time steps [s]. step_periods: (n,) N dt [s] (the paper's "stride
+            period" for one step).
+        step_lengths: (n,) swing-foot lead at each strike [m] (2 L sin(theta_S+)
+            for equal legs, paper eq. 15, its "stride length").
+        effort: (n,) each step's normalized effort, its term of the objective
+            before the division by the length of eq. 14 [rad^2/s^4 per sample, or
+            rad^2/s^3 for the integral form].
+        torque_rms: (n, 2) RMS of (tau_A, tau_H) over each step [N m], by the
+            transcription's quadrature.
+        success: IPOPT converged to a point that satisfies every constraint, and
+            its forward integration is a valid gait.
+        status: IPOPT's return status (or "Invalid_Step"). reason: readable
+            explanation when not success.
         objective: objective value at the solution.
         iterations: IPOPT iterations (all stages). solve_time: wall time of the
             solves [s]. build_time: wall time spent building the NLP this call [s].
         violations: max violation per constraint group (dynamics, impact, strike,
             early_strike, bounds and each path group).
         active: for each pathologic / user constraint that was set, whether it is
-            active (at its bound) at the solution.
-        stages: description of the solve stages.
+            active (at its bound) in some step at the solution.
+        stages: the seed and the solve stages.
     """
 
-    params: WalkerParams
+    params: WalkerParams | AsymmetricWalkerParams
     slope: float
     options: GaitOptions
+    stance: tuple[str, ...]
     t: np.ndarray
     x: np.ndarray
     u: np.ndarray
     x_mid: np.ndarray
     u_mid: np.ndarray
-    dt: float
+    dt: np.ndarray
+    step_periods: np.ndarray
+    step_lengths: np.ndarray
+    effort: np.ndarray
+    torque_rms: np.ndarray
     success: bool
     status: str
     reason: str
@@ -358,258 +533,351 @@ class GaitSolution:
     warm: dict[str, np.ndarray] = field(repr=False, default_factory=dict)  # x, lam_x, lam_g for warm starts
 
     @property
+    def steps(self) -> int:
+        """n, the number of steps after which the gait repeats."""
+        return len(self.stance)
+
+    @property
     def intervals(self) -> int:
-        return len(self.t) - 1
+        """N, the intervals of each step."""
+        return self.t.shape[1] - 1
+
+    @property
+    def period(self) -> float:
+        """Total period, the sum of the step periods [s]."""
+        return float(np.sum(self.step_periods))
+
+    def _one(self, name: str) -> int:
+        if self.steps != 1:
+            raise ValueError(f"GaitSolution.{name} is for a one-step gait; this one has {self.steps} steps "
+                             f"(use the per-step arrays)")
+        return 0
 
     @property
     def step_period(self) -> float:
-        """T = N dt [s] (the paper's "stride period")."""
-        return self.intervals * self.dt
+        """T [s] of a one-step gait (the paper's "stride period"); ValueError for n > 1."""
+        return float(self.step_periods[self._one("step_period")])
 
     @property
     def step_length(self) -> float:
-        """2 L sin(theta_S+) [m] (paper eq. 15, its "stride length")."""
-        return 2.0 * self.params.leg_length * math.sin(self.x[0, 0])
-
-    @property
-    def speed(self) -> float:
-        """step_length / step_period [m/s]."""
-        return self.step_length / self.step_period
+        """Step length [m] of a one-step gait (paper eq. 15, its "stride length");
+        ValueError for n > 1."""
+        return float(self.step_lengths[self._one("step_length")])
 
     @property
     def u_normalized(self) -> np.ndarray:
-        """(N+1, 2) torques / (M_H L^2) [rad/s^2]."""
+        """(n, N+1, 2) torques / (M_H L^2) [rad/s^2]."""
         return self.u / self.params.torque_scale
 
     @property
     def torque_rms_normalized(self) -> np.ndarray:
-        """(2,) RMS over the step of (tau_A, tau_H) / (M_H L^2) [rad/s^2], by the
-        transcription's quadrature."""
-        w, samples = self._quadrature()
-        return np.sqrt(w @ (samples / self.params.torque_scale) ** 2 / w.sum())
-
-    @property
-    def torque_rms(self) -> np.ndarray:
-        """(2,) RMS of (tau_A, tau_H) over the step [N m]."""
-        return self.torque_rms_normalized * self.params.torque_scale
+        """(2,) RMS over the whole gait of (tau_A, tau_H) / (M_H L^2) [rad/s^2]:
+        each step's quadrature RMS, weighted by its duration."""
+        rms = self.torque_rms / self.params.torque_scale
+        return np.sqrt(self.step_periods @ rms**2 / self.period)
 
     @property
     def max_defect(self) -> float:
         """Largest dynamics or impact residual reported by the NLP."""
         return max(self.violations.get("dynamics", math.inf), self.violations.get("impact", math.inf))
 
-    def _quadrature(self) -> tuple[np.ndarray, np.ndarray]:
-        N = self.intervals
-        if self.options.transcription == "hermite_simpson":
-            return simpson_samples(self.u, self.u_mid)
-        w = np.ones(N + 1)
-        w[0] = w[-1] = 0.5
-        return w, self.u
+    @property
+    def strike_rates(self) -> np.ndarray:
+        """(n,) d strike_function / dt at each strike [rad/s] (< 0: the foot
+        descends; -options.min_strike_rate where that bound is active)."""
+        rate = numeric("strike_rate")
+        return np.array([float(np.ravel(rate(self.x[k, -1], self.u[k, -1], p))[0])
+                         for k, p in enumerate(self._vectors)])
 
-    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(x (4,), u (2,)) at phase time t [s] since the strike, interpolated as the
-        transcription implies: Hermite-Simpson, cubic states and quadratic torques
-        per interval; trapezoidal, quadratic states and linear torques; paper,
-        cubic Hermite states through the node angles and rates, linear torques.
-        Outside [0, T] the end values are held."""
-        N, h = self.intervals, self.dt
-        if self.options.transcription == "hermite_simpson":
-            return hermite_simpson_sample(self.x, self._node_rates, self.u, self.u_mid, h, t)
-        s = min(max(float(t), 0.0), N * h)
-        k = min(int(s // h), N - 1)
-        tau = (s - k * h) / h  # in [0, 1]
-        x0, x1 = self.x[k], self.x[k + 1]
-        f0, f1 = self._rates(k), self._rates(k + 1)
-        u = (1 - tau) * self.u[k] + tau * self.u[k + 1]
-        if self.options.transcription == "trapezoidal":
-            return x0 + h * (f0 * tau + 0.5 * (f1 - f0) * tau**2), u
-        # paper: cubic Hermite on [0, 1] with end slopes h f.
-        h00, h10 = 2 * tau**3 - 3 * tau**2 + 1, tau**3 - 2 * tau**2 + tau
-        h01, h11 = -2 * tau**3 + 3 * tau**2, tau**3 - tau**2
-        return h00 * x0 + h10 * h * f0 + h01 * x1 + h11 * h * f1, u
+    # ------------------------------------------------------------- per-side views (a stride, n = 2)
 
-    def torque_schedule(self) -> PiecewiseTorque:
-        """The torque profile as sample() interpolates it (quadratic pieces through
-        node, midpoint and node for Hermite-Simpson, linear otherwise)."""
-        if self.options.transcription == "hermite_simpson":
-            return hermite_simpson_torque(self.u, self.u_mid, self.dt)
-        h, u0, u1 = self.dt, self.u[:-1], self.u[1:]
-        return PiecewiseTorque(h=h, coeffs=np.stack([u0, (u1 - u0) / h], axis=1))
+    def stance_phase(self, side: str) -> int:
+        """Index of the first step in which leg ``side`` is the stance leg."""
+        return self.stance.index(side)
 
-    def _rates(self, k: int) -> np.ndarray:
-        """State derivative (4,) at node k under the node torque (for a paper
-        solution, whose states are angles plus finite-difference rates, the same
-        model derivative is used as the Hermite slope)."""
-        return self._node_rates[k]
+    def effort_of(self, side: str) -> float:
+        """Normalized effort of the (first) step on which leg ``side`` swings."""
+        return float(self.effort[self._step_of_swing(side)])
+
+    def torque_rms_of(self, side: str) -> dict[str, float]:
+        """RMS torques [N m] of leg ``side``: its ankle while it is the stance leg,
+        and the hip while it swings (the first such steps)."""
+        return {
+            "ankle": float(self.torque_rms[self.stance.index(side), 0]),
+            "hip": float(self.torque_rms[self._step_of_swing(side), 1]),
+        }
+
+    def asymmetry(self) -> dict[str, float]:
+        """Asymmetry metrics of a stride (n = 2): per-side step lengths [m], step
+        periods [s], efforts, RMS torques [N m] and symmetry indices 2 (L - R) /
+        (L + R) [-] (an index is NaN when both sides are zero)."""
+        if self.steps != 2:
+            raise ValueError(f"asymmetry() is for a stride of two steps; this gait has {self.steps}")
+
+        def si(a: float, b: float) -> float:
+            return symmetry_index(a, b) if a + b != 0.0 else math.nan
+
+        out: dict[str, float] = {}
+        for s in ("left", "right"):
+            out[f"step_length_{s}_m"] = self.step_length_of(s)
+            out[f"step_period_{s}_s"] = self.step_period_of(s)
+            out[f"effort_{s}"] = self.effort_of(s)
+            rms = self.torque_rms_of(s)
+            out[f"torque_rms_ankle_{s}_Nm"] = rms["ankle"]
+            out[f"torque_rms_hip_{s}_Nm"] = rms["hip"]
+        out["step_length_symmetry_index"] = si(self.step_length_of("left"), self.step_length_of("right"))
+        out["step_period_symmetry_index"] = si(self.step_period_of("left"), self.step_period_of("right"))
+        out["effort_symmetry_index"] = si(self.effort_of("left"), self.effort_of("right"))
+        return out
+
+    # ------------------------------------------------------------- interpolation
+
+    @cached_property
+    def _vectors(self) -> tuple[np.ndarray, ...]:
+        """Parameter vector (N_PARAMS,) of each step, its own stance leg."""
+        return _step_vectors(self.params, self.slope, self.stance)
 
     @cached_property
     def _node_rates(self) -> np.ndarray:
-        p = self.params.vector(self.slope)
+        """(n, N+1, 4) model state derivatives at the nodes under the node torques
+        (for a paper solution, whose states are angles plus finite-difference rates,
+        the same model derivative is the Hermite slope)."""
         dyn = numeric("dynamics")
-        return np.array([dyn(xk, uk, p) for xk, uk in zip(self.x, self.u)])
+        return np.array([[dyn(xi, ui, p) for xi, ui in zip(self.x[k], self.u[k])] for k, p in enumerate(self._vectors)])
+
+    def sample(self, k: int, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(x (4,) in step k's roles, u (2,) [N m]) at time t [s] since step k's
+        strike, interpolated as the transcription implies: Hermite-Simpson, cubic
+        states and quadratic torques per interval; trapezoidal, quadratic states and
+        linear torques; paper, cubic Hermite states through the node angles and
+        rates, linear torques. Outside [0, T_k] the end values are held."""
+        N, h = self.intervals, float(self.dt[k])
+        x, f, u = self.x[k], self._node_rates[k], self.u[k]
+        if self.options.transcription == "hermite_simpson":
+            return hermite_simpson_sample(x, f, u, self.u_mid[k], h, t)
+        s = min(max(float(t), 0.0), N * h)
+        j = min(int(s // h), N - 1)
+        tau = (s - j * h) / h  # in [0, 1]
+        us = (1 - tau) * u[j] + tau * u[j + 1]
+        if self.options.transcription == "trapezoidal":
+            return x[j] + h * (f[j] * tau + 0.5 * (f[j + 1] - f[j]) * tau**2), us
+        # paper: cubic Hermite on [0, 1] with end slopes h f.
+        h00, h10 = 2 * tau**3 - 3 * tau**2 + 1, tau**3 - 2 * tau**2 + tau
+        h01, h11 = -2 * tau**3 + 3 * tau**2, tau**3 - tau**2
+        return h00 * x[j] + h10 * h * f[j] + h01 * x[j + 1] + h11 * h * f[j + 1], us
+
+    def torque_schedule(self, k: int) -> PiecewiseTorque:
+        """Step k's torque profile as sample() interpolates it (quadratic pieces
+        through node, midpoint and node for Hermite-Simpson, linear otherwise)."""
+        h = float(self.dt[k])
+        if self.options.transcription == "hermite_simpson":
+            return hermite_simpson_torque(self.u[k], self.u_mid[k], h)
+        u0, u1 = self.u[k, :-1], self.u[k, 1:]
+        return PiecewiseTorque(h=h, coeffs=np.stack([u0, (u1 - u0) / h], axis=1))
 
     def metrics(self) -> dict[str, float | str | bool]:
-        """DESIGN.md metric names under opt/ (torques normalized, rad/s^2)."""
+        """DESIGN.md metric names under opt/ (torques normalized, rad/s^2). For
+        n > 1 step_period_s and step_length_m are the means over the steps, and
+        each step has its own under opt/step_<k>/."""
         rms = self.torque_rms_normalized
-        return {
+        n = self.steps
+        m: dict[str, float | str | bool] = {
             "opt/success": bool(self.success),
             "opt/status": self.status,
             "opt/iterations": int(self.iterations),
             "opt/solve_time_s": float(self.solve_time),
             "opt/objective": float(self.objective),
-            "opt/step_period_s": float(self.step_period),
-            "opt/step_length_m": float(self.step_length),
+            "opt/step_period_s": self.period / n,
+            "opt/step_length_m": float(np.mean(self.step_lengths)),
             "opt/speed_m_s": float(self.speed),
-            "opt/step_angle_deg": float(np.rad2deg(self.x[0, 0])),
+            "opt/step_angle_deg": float(np.rad2deg(self.x[0, 0, 0])),
             "opt/torque_rms_ankle": float(rms[0]),
             "opt/torque_rms_hip": float(rms[1]),
             "opt/max_defect": float(self.max_defect),
-            "opt/max_swing_rate_deg_s": float(np.rad2deg(np.max(np.abs(self.x[:, 3])))),
+            "opt/max_swing_rate_deg_s": float(np.rad2deg(np.max(np.abs(self.x[..., 3])))),
         }
+        if n > 1:
+            m["opt/steps"] = n
+            for k in range(n):
+                m[f"opt/step_{k}/step_period_s"] = float(self.step_periods[k])
+                m[f"opt/step_{k}/step_length_m"] = float(self.step_lengths[k])
+                m[f"opt/step_{k}/theta_s_deg"] = float(np.rad2deg(self.x[k, 0, 0]))
+        return m
 
 
 # ----------------------------------------------------------------------------- NLP
 
 
 @dataclass(frozen=True)
-class _Layout:
-    """Index ranges of the decision vector and constraint rows."""
+class _Phase:
+    """One step's part of the NLP: its symbols and expressions and, relative to the
+    phase's offset in w, the indices of its variables (-1 for the paper scheme's
+    derived rates)."""
 
-    n_w: int
-    X: np.ndarray  # (4, N+1) indices into w (paper: rows 0-1 only; rates derived)
-    U: np.ndarray  # (2, N+1)
-    Xc: np.ndarray  # (4, N) midpoint states (HS) or empty
-    Uc: np.ndarray  # (2, N)
-    dt: int
-    groups: dict[str, slice]  # constraint rows per group
-    n_g: int
+    w: ca.SX  # the phase's variables (without dt)
+    X: ca.SX  # (4, N+1) node states
+    U: ca.SX  # (2, N+1) node torques
+    Xc: ca.SX  # (4, N) midpoint states (Hermite-Simpson) or (4, 0)
+    Uc: ca.SX  # (2, N) or (2, 0)
+    dynamics: ca.SX  # the transcription's defect rows
+    quad: ca.SX  # quadrature of |u / torque_scale|^2 in units of dt
+    idx: dict[str, np.ndarray]  # X (N+1, 4), U (N+1, 2), Xc (N, 4) or (0, 4), Uc
+
+
+def _phase(transcription: str, N: int, p: ca.SX, dt: ca.SX, torque_scale: ca.SX, k: int) -> _Phase:
+    """The transcription of one step on N intervals of dt with parameter vector p."""
+    m = model()
+    no_mid = (ca.SX(4, 0), ca.SX(2, 0), np.zeros((0, 4), dtype=int), np.zeros((0, 2), dtype=int))
+    if transcription == "paper":
+        Q = ca.SX.sym(f"Q{k}", 2, N + 1)
+        U = ca.SX.sym(f"U{k}", 2, N + 1)
+        w = ca.vertcat(ca.vec(Q), ca.vec(U))
+        V = ca.SX.zeros(2, N + 1)
+        A = ca.SX.zeros(2, N + 1)
+        for j in range(1, N):
+            V[:, j] = (Q[:, j + 1] - Q[:, j - 1]) / (2 * dt)
+            A[:, j] = (Q[:, j + 1] - 2 * Q[:, j] + Q[:, j - 1]) / dt**2
+        V[:, 0] = (-3 * Q[:, 0] + 4 * Q[:, 1] - Q[:, 2]) / (2 * dt)
+        V[:, N] = (3 * Q[:, N] - 4 * Q[:, N - 1] + Q[:, N - 2]) / (2 * dt)
+        X = ca.vertcat(Q, V)
+        Xc, Uc, idx_Xc, idx_Uc = no_mid
+        B = m.input_map()["B"]
+        dynamics = ca.vertcat(
+            *[m.mass_matrix(Q[:, j], p) @ A[:, j] + m.bias(Q[:, j], V[:, j], p) - B @ U[:, j] for j in range(1, N)]
+        )
+        nq = 2 * (N + 1)
+        idx_X = np.full((N + 1, 4), -1)
+        idx_X[:, :2] = np.arange(nq).reshape(N + 1, 2)
+        idx_U = nq + np.arange(2 * (N + 1)).reshape(N + 1, 2)
+    else:
+        X = ca.SX.sym(f"X{k}", 4, N + 1)
+        U = ca.SX.sym(f"U{k}", 2, N + 1)
+        nx, nu = 4 * (N + 1), 2 * (N + 1)
+        idx_X = np.arange(nx).reshape(N + 1, 4)
+        idx_U = nx + np.arange(nu).reshape(N + 1, 2)
+        f = [m.dynamics(X[:, j], U[:, j], p) for j in range(N + 1)]
+        if transcription == "trapezoidal":
+            Xc, Uc, idx_Xc, idx_Uc = no_mid
+            w = ca.vertcat(ca.vec(X), ca.vec(U))
+            dynamics = ca.vertcat(*[X[:, j + 1] - X[:, j] - dt / 2 * (f[j] + f[j + 1]) for j in range(N)])
+        else:
+            Xc = ca.SX.sym(f"Xc{k}", 4, N)
+            Uc = ca.SX.sym(f"Uc{k}", 2, N)
+            w = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(Xc), ca.vec(Uc))
+            idx_Xc = nx + nu + np.arange(4 * N).reshape(N, 4)
+            idx_Uc = nx + nu + 4 * N + np.arange(2 * N).reshape(N, 2)
+            rows = []
+            for j in range(N):
+                fc = m.dynamics(Xc[:, j], Uc[:, j], p)
+                rows.append(X[:, j + 1] - X[:, j] - dt / 6 * (f[j] + 4 * fc + f[j + 1]))
+                rows.append(Xc[:, j] - (X[:, j] + X[:, j + 1]) / 2 - dt / 8 * (f[j] - f[j + 1]))
+            dynamics = ca.vertcat(*rows)
+    # The transcription's quadrature of |u|^2 in units of dt: Simpson weights
+    # (1, 4, 1) / 6 per interval for Hermite-Simpson, (1, 1) / 2 for the trapezoid,
+    # and equal node weights for the paper's scheme (its eq. 13). Weighting the
+    # midpoint torques as the dynamics do matters: with equal weights the midpoints
+    # are 4x as effective per unit of cost, and the torques zig-zag.
+    un = [U[:, j] / torque_scale for j in range(N + 1)]
+    if transcription == "hermite_simpson":
+        uc = [Uc[:, j] / torque_scale for j in range(N)]
+        quad = sum((ca.sumsqr(un[j]) + 4 * ca.sumsqr(uc[j]) + ca.sumsqr(un[j + 1])) / 6 for j in range(N))
+    elif transcription == "trapezoidal":
+        quad = sum((ca.sumsqr(un[j]) + ca.sumsqr(un[j + 1])) / 2 for j in range(N))
+    else:
+        quad = sum(ca.sumsqr(un[j]) for j in range(N + 1))
+    return _Phase(w, X, U, Xc, Uc, dynamics, quad, {"X": idx_X, "U": idx_U, "Xc": idx_Xc, "Uc": idx_Uc})
 
 
 class _Problem:
-    """A built NLP for one (transcription, N, objective, form); constraint values
-    and bounds are call-time inputs, so one build serves every slope and limit."""
+    """A built NLP for one (transcription, N, steps, objective, form); the walker,
+    slope and limits are call-time inputs, so one build serves every slope and
+    limit.
 
-    def __init__(self, transcription: str, N: int, objective: str, form: str) -> None:
+    Decision vector w = (phase 0's variables, .., phase n-1's, dt_0 .. dt_{n-1}).
+    Parameters P = (p_0 .. p_{n-1}, guard_on (n), equal_legs (n), speed_target,
+    torque_scale, guard_margin, swing_clearance): guard_on = 0 relaxes a phase's
+    early-strike rows (a longer swing leg, or the pitfall reproduction), equal_legs
+    = 1 selects the row in angles.
+    """
+
+    def __init__(self, transcription: str, N: int, steps: int, objective: str, form: str) -> None:
         t0 = time.perf_counter()
-        self.transcription, self.N = transcription, N
         m = model()
-        p = ca.SX.sym("p", N_PARAMS)
-        # Call-time parameters beyond the walker: clearance guard on/off (1/0),
-        # target speed (NaN-free: weight 0 disables).
-        guard_on = ca.SX.sym("guard_on")
-        speed_target = ca.SX.sym("speed_target")
-        P = ca.vertcat(p, guard_on, speed_target)
-        L, torque_scale = p[4], p[0] * p[4] ** 2  # stance leg length, M_H L^2
+        self.transcription, self.N, self.steps = transcription, N, steps
+        n = steps
+        ps = [ca.SX.sym(f"p{k}", N_PARAMS) for k in range(n)]
+        guard_on, equal_legs = ca.SX.sym("guard_on", n), ca.SX.sym("equal_legs", n)
+        speed_target, torque_scale = ca.SX.sym("speed_target"), ca.SX.sym("torque_scale")
+        margin, clearance = ca.SX.sym("guard_margin"), ca.SX.sym("swing_clearance")
+        P = ca.vertcat(*ps, guard_on, equal_legs, speed_target, torque_scale, margin, clearance)
+        dts = [ca.SX.sym(f"dt{k}") for k in range(n)]
+        phases = [_phase(transcription, N, ps[k], dts[k], torque_scale, k) for k in range(n)]
+        offset = 0
+        self.idx: list[dict[str, np.ndarray | int]] = []
+        n_phase_vars = sum(ph.w.numel() for ph in phases)
+        for k, ph in enumerate(phases):
+            shifted = {key: np.where(a >= 0, a + offset, -1) for key, a in ph.idx.items()}
+            self.idx.append({**shifted, "dt": n_phase_vars + k})
+            offset += ph.w.numel()
+        w = ca.vertcat(*[ph.w for ph in phases], *dts)
+        self.n_w = w.numel()
 
-        dt = ca.SX.sym("dt")
-        if transcription == "paper":
-            Q = ca.SX.sym("Q", 2, N + 1)
-            U = ca.SX.sym("U", 2, N + 1)
-            w = ca.vertcat(ca.vec(Q), ca.vec(U), dt)
-            V = ca.SX.zeros(2, N + 1)
-            A = ca.SX.zeros(2, N + 1)
-            for k in range(1, N):
-                V[:, k] = (Q[:, k + 1] - Q[:, k - 1]) / (2 * dt)
-                A[:, k] = (Q[:, k + 1] - 2 * Q[:, k] + Q[:, k - 1]) / dt**2
-            V[:, 0] = (-3 * Q[:, 0] + 4 * Q[:, 1] - Q[:, 2]) / (2 * dt)
-            V[:, N] = (3 * Q[:, N] - 4 * Q[:, N - 1] + Q[:, N - 2]) / (2 * dt)
-            X = ca.vertcat(Q, V)
-            Xc = ca.SX(4, 0)
-            Uc = ca.SX(2, 0)
-            defects = [
-                m.mass_matrix(Q[:, k], p) @ A[:, k] + m.bias(Q[:, k], V[:, k], p) - m.input_map()["B"] @ U[:, k]
-                for k in range(1, N)
-            ]
-            dynamics = ca.vertcat(*defects)
-            nq = 2 * (N + 1)
-            idx_X = np.full((4, N + 1), -1)
-            idx_X[:2] = np.arange(nq).reshape(N + 1, 2).T
-            idx_U = nq + np.arange(2 * (N + 1)).reshape(N + 1, 2).T
-            idx_Xc = np.zeros((4, 0), dtype=int)
-            idx_Uc = np.zeros((2, 0), dtype=int)
-        else:
-            X = ca.SX.sym("X", 4, N + 1)
-            U = ca.SX.sym("U", 2, N + 1)
-            nx = 4 * (N + 1)
-            nu = 2 * (N + 1)
-            idx_X = np.arange(nx).reshape(N + 1, 4).T
-            idx_U = nx + np.arange(nu).reshape(N + 1, 2).T
-            f = [m.dynamics(X[:, k], U[:, k], p) for k in range(N + 1)]
-            if transcription == "trapezoidal":
-                Xc = ca.SX(4, 0)
-                Uc = ca.SX(2, 0)
-                w = ca.vertcat(ca.vec(X), ca.vec(U), dt)
-                dynamics = ca.vertcat(*[X[:, k + 1] - X[:, k] - dt / 2 * (f[k] + f[k + 1]) for k in range(N)])
-                idx_Xc = np.zeros((4, 0), dtype=int)
-                idx_Uc = np.zeros((2, 0), dtype=int)
-            else:
-                Xc = ca.SX.sym("Xc", 4, N)
-                Uc = ca.SX.sym("Uc", 2, N)
-                w = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(Xc), ca.vec(Uc), dt)
-                idx_Xc = nx + nu + np.arange(4 * N).reshape(N, 4).T
-                idx_Uc = nx + nu + 4 * N + np.arange(2 * N).reshape(N, 2).T
-                rows = []
-                for k in range(N):
-                    fc = m.dynamics(Xc[:, k], Uc[:, k], p)
-                    rows.append(X[:, k + 1] - X[:, k] - dt / 6 * (f[k] + 4 * fc + f[k + 1]))
-                    rows.append(Xc[:, k] - (X[:, k] + X[:, k + 1]) / 2 - dt / 8 * (f[k] - f[k + 1]))
-                dynamics = ca.vertcat(*rows)
-        n_w = w.numel()
-
-        # Path samples: nodes and (HS) midpoints.
-        samples_x = [X[:, k] for k in range(N + 1)] + [Xc[:, k] for k in range(Xc.shape[1])]
-        samples_u = [U[:, k] for k in range(N + 1)] + [Uc[:, k] for k in range(Uc.shape[1])]
-        interior = [X[:, k] for k in range(1, N)] + [Xc[:, k] for k in range(Xc.shape[1])]
-
-        x_first, x_last = X[:, 0], X[:, N]
-        impact = x_first - m.impact(x_last, p)
-        strike = ca.vertcat(m.strike_function(x_last, p), m.swing_foot_ahead(x_last, p))
-        clearance = []
-        for xs in interior:
-            # guard_on = 0 relaxes the row to "sigma + 10 >= 0".
-            clearance.append(equal_leg_guard(xs) + (1 - guard_on) * 10.0)
-        early = ca.vertcat(*clearance)
-        path = {
-            "stance_angle": ca.vertcat(*[xs[0] for xs in samples_x]),
-            "swing_angle": ca.vertcat(*[xs[1] for xs in samples_x]),
-            "hip_angle": ca.vertcat(*[xs[1] - xs[0] for xs in samples_x]),
-            "swing_rate": ca.vertcat(*[xs[3] for xs in samples_x]),
-            "ankle_torque": ca.vertcat(*[us[0] for us in samples_u]),
-            "hip_torque": ca.vertcat(*[us[1] for us in samples_u]),
-        }
-        step_length = 2 * L * ca.sin(x_first[0])
-        T = N * dt
-        speed = step_length / T - speed_target
-
-        # Objective on normalized torques.
-        un = [us / torque_scale for us in samples_u]
-        # The transcription's quadrature of |u|^2 in units of dt: Simpson weights
-        # (1, 4, 1) / 6 per interval for Hermite-Simpson, (1, 1) / 2 for the
-        # trapezoid, and equal node weights for the paper's scheme (its eq. 13).
-        # "sum" is this quadrature; "integral" multiplies it by dt. Weighting the
-        # midpoint torques as the dynamics do matters: with equal weights the
-        # midpoints are 4x as effective per unit of cost, and the torques zig-zag.
-        if transcription == "hermite_simpson":
-            quad = sum((ca.sumsqr(un[k]) + 4 * ca.sumsqr(un[N + 1 + k]) + ca.sumsqr(un[k + 1])) / 6 for k in range(N))
-        elif transcription == "trapezoidal":
-            quad = sum((ca.sumsqr(un[k]) + ca.sumsqr(un[k + 1])) / 2 for k in range(N))
-        else:
-            quad = sum(ca.sumsqr(un[k]) for k in range(N + 1))
-        effort = quad if form == "sum" else dt * quad
-        J = effort / step_length if objective == "effort_per_length" else effort
-
-        parts = [("dynamics", dynamics), ("impact", impact), ("strike", strike), ("early_strike", early)]
-        parts += [(name, path[name]) for name in PATH_GROUPS]
-        parts += [("speed", speed)]
-        groups, start = {}, 0
+        dyn_rows, strike_rows, early_rows, impact_rows, efforts, leads = [], [], [], [], [], []
+        path: dict[str, list] = {name: [] for name in PATH_GROUPS}
+        for k, ph in enumerate(phases):
+            X, U, Xc, Uc, p = ph.X, ph.U, ph.Xc, ph.Uc, ps[k]
+            dyn_rows.append(ph.dynamics)
+            xN = X[:, N]
+            lead_N = m.swing_foot_ahead(xN, p)
+            strike_rows += [m.strike_function(xN, p), lead_N, m.strike_rate(xN, U[:, N], p)]
+            leads.append(lead_N)
+            impact_rows.append(phases[(k + 1) % n].X[:, 0] - m.impact(xN, p))
+            L_N = p[7]
+            n_mid = Xc.shape[1]
+            interior = [X[:, j] for j in range(1, N)] + [Xc[:, j] for j in range(n_mid)]
+            # Phase fraction of each interior sample, for the clearance profile 4 s (1 - s).
+            frac = [j / N for j in range(1, N)] + [(j + 0.5) / N for j in range(n_mid)]
+            for xs, s in zip(interior, frac):
+                lead = m.swing_foot_ahead(xs, p) / L_N
+                # Required clearance: zero at both strikes, ramped in with the lead
+                # (the equal-leg foot is at the slope as it passes the stance foot).
+                need = clearance * 4.0 * s * (1.0 - s) * ca.tanh(lead / _CLEARANCE_RAMP)
+                by_height = m.guard(xs, p) / L_N - need + smooth_behind(lead - margin)
+                row = equal_legs[k] * equal_leg_guard(xs) + (1 - equal_legs[k]) * by_height
+                # guard_on = 0 relaxes the row to "row + 10 >= 0".
+                early_rows.append(row + (1 - guard_on[k]) * 10.0)
+            samples_x = [X[:, j] for j in range(N + 1)] + [Xc[:, j] for j in range(n_mid)]
+            samples_u = [U[:, j] for j in range(N + 1)] + [Uc[:, j] for j in range(n_mid)]
+            path["stance_angle"] += [xs[0] for xs in samples_x]
+            path["swing_angle"] += [xs[1] for xs in samples_x]
+            path["hip_angle"] += [xs[1] - xs[0] for xs in samples_x]
+            path["swing_rate"] += [xs[3] for xs in samples_x]
+            path["ankle_torque"] += [us[0] for us in samples_u]
+            path["hip_torque"] += [us[1] for us in samples_u]
+            efforts.append(ph.quad if form == "sum" else dts[k] * ph.quad)
+        self.n_samples = N + 1 + phases[0].Xc.shape[1]  # path samples per phase
+        length = sum(leads)
+        total_T = N * sum(dts)
+        effort = sum(efforts)
+        J = effort / length if objective == "effort_per_length" else effort
+        parts = [
+            ("dynamics", ca.vertcat(*dyn_rows)),
+            ("impact", ca.vertcat(*impact_rows)),
+            ("strike", ca.vertcat(*strike_rows)),
+            ("early_strike", ca.vertcat(*early_rows)),
+        ]
+        parts += [(name, ca.vertcat(*path[name])) for name in PATH_GROUPS]
+        parts += [("speed", length / total_T - speed_target), ("period", total_T)]
+        self.groups: dict[str, slice] = {}
+        start = 0
         for name, expr in parts:
-            groups[name] = slice(start, start + expr.numel())
+            self.groups[name] = slice(start, start + expr.numel())
             start += expr.numel()
-        g = ca.vertcat(*[expr for _, expr in parts])
-        self.layout = _Layout(n_w, idx_X, idx_U, idx_Xc, idx_Uc, n_w - 1, groups, start)
-        self.nlp = {"x": w, "p": P, "f": J, "g": g}
+        self.n_g = start
+        self.nlp = {"x": w, "p": P, "f": J, "g": ca.vertcat(*[e for _, e in parts])}
+        self.aux = ca.Function("aux", [w, P], [ca.vertcat(*efforts), ca.vertcat(*leads)])
+        self.x_fn = ca.Function("states", [w], [ca.horzcat(*[ph.X for ph in phases])])
         self._solvers: dict[tuple, ca.Function] = {}
-        self.x_fn = ca.Function("states", [w], [X])
         self.build_time = time.perf_counter() - t0
 
     def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool, max_time: float) -> ca.Function:
@@ -621,12 +889,20 @@ class _Problem:
             self.build_time += time.perf_counter() - t0
         return self._solvers[key]
 
+    def states(self, w: np.ndarray) -> np.ndarray:
+        """(n, N+1, 4) node states of the decision vector w (paper: derived rates)."""
+        return np.array(self.x_fn(w)).T.reshape(self.steps, self.N + 1, 4)
+
+    def take(self, w: np.ndarray, key: str, width: int) -> np.ndarray:
+        """(n, rows, width) of the variables ``key`` ("U", "Xc", "Uc") of every phase."""
+        return np.stack([w[ix[key]].reshape(-1, width) for ix in self.idx])
+
 
 def ipopt_options(tol: float, max_iter: int, verbose: bool, warm: bool, max_time: float) -> dict:
-    """nlpsol options shared by the space-time problems: MUMPS, silent unless
-    verbose, no 'acceptable' early exit, a wall-time limit max_time [s] per call,
-    and the warm-start settings that roughly halve the iterations along a
-    continuation (LIBRARY-NOTES)."""
+    """nlpsol options of the space-time problems: MUMPS, silent unless verbose, no
+    'acceptable' early exit, a wall-time limit max_time [s] per call, and the
+    warm-start settings that roughly halve the iterations along a continuation
+    (LIBRARY-NOTES)."""
     opts = {
         "ipopt.max_wall_time": float(max_time),
         "print_time": verbose,
@@ -652,9 +928,9 @@ def ipopt_options(tol: float, max_iter: int, verbose: bool, warm: bool, max_time
 _PROBLEMS: dict[tuple, _Problem] = {}
 
 
-def _problem(options: GaitOptions) -> tuple[_Problem, float]:
-    """The cached NLP for these options and the build time spent now [s]."""
-    key = (options.transcription, options.intervals, options.objective, options.objective_form)
+def _problem(options: GaitOptions, steps: int) -> tuple[_Problem, float]:
+    """The cached NLP for these options and steps, and the build time spent now [s]."""
+    key = (options.transcription, options.intervals, steps, options.objective, options.objective_form)
     if key in _PROBLEMS:
         return _PROBLEMS[key], 0.0
     prob = _Problem(*key)
@@ -674,33 +950,53 @@ def _linear_seed(params: WalkerParams, N: int, angle: float, rate: float) -> tup
     return x, np.zeros((N + 1, 2)), T / N
 
 
-def _passive_seed(params: WalkerParams, slope: float, N: int) -> tuple[np.ndarray, np.ndarray, float]:
-    cycle = find_limit_cycle(params, slope)
-    return _states_on_grid(params, slope, cycle.state, cycle.step_period, N)
-
-
-def _states_on_grid(params, slope, x0, T, N) -> tuple[np.ndarray, np.ndarray, float]:
+def _passive_phase(walker, slope: float, x0: np.ndarray, T: float, N: int, stance: str) -> np.ndarray:
+    """Passive states (N+1, 4) on a phase's grid, from x0 for T [s] (walker.simulate)."""
     t = np.linspace(0.0, T, N + 1)
-    sim = simulate(params, slope, x0, 1, options=SimulationOptions(engine="scipy", max_step_time=1.5 * T))
-    x = np.column_stack([np.interp(t, sim.t, sim.x[:, j]) for j in range(4)])
-    return x, np.zeros((N + 1, 2)), T / N
+    sim = simulate(walker, slope, x0, 1, options=SimulationOptions(max_step_time=1.5 * T), first_stance=stance)
+    return np.column_stack([np.interp(t, sim.t, sim.x[:, j]) for j in range(4)])
 
 
-def _initial_vector(
-    prob: _Problem, params: WalkerParams, slope: float, x: np.ndarray, u: np.ndarray, dt: float
-) -> np.ndarray:
-    """Decision vector (n_w,) from node states (N+1, 4), torques (N+1, 2) and dt."""
-    lay = prob.layout
-    w = np.zeros(lay.n_w)
-    if prob.transcription == "paper":
-        w[lay.X[:2].T.ravel()] = x[:, :2].ravel()
-    else:
-        w[lay.X.T.ravel()] = x.ravel()
-    w[lay.U.T.ravel()] = u.ravel()
-    if lay.Xc.size:
-        w[lay.Xc.T.ravel()] = 0.5 * (x[:-1] + x[1:]).ravel()
-        w[lay.Uc.T.ravel()] = 0.5 * (u[:-1] + u[1:]).ravel()
-    w[lay.dt] = dt
+_PASSIVE_NAMES = {1: "passive limit cycle", 2: "passive stride cycle"}
+
+
+def _seed(walker, slope: float, opts: GaitOptions, stance: tuple[str, ...]) -> tuple[list[tuple], str]:
+    """[(x (N+1, 4), u (N+1, 2), dt [s])] of every phase, and the seed's name."""
+    N, n = opts.intervals, len(stance)
+    if opts.seed == "passive":
+        try:
+            gait = find_gait(walker, slope, steps=n, first_stance=stance[0])
+        except NoLimitCycleError as err:
+            if slope <= 0.0:
+                raise ValueError(
+                    f"seed='passive' needs a passive gait, and there is none here ({err}); "
+                    "use seed='paper_small' or 'paper_large'"
+                ) from err
+        else:
+            phases = []
+            for k in range(n):
+                T = float(gait.step_periods[k])
+                x = _passive_phase(walker, slope, gait.states[k], T, N, stance[k])
+                phases.append((x, np.zeros((N + 1, 2)), T / N))
+            return phases, _PASSIVE_NAMES.get(n, f"passive {n}-step gait")
+    angle, rate = (30.0, 90.0) if opts.seed == "paper_large" else (1.0, 3.0)
+    x, u, dt = _linear_seed(_mean_walker(as_asymmetric(walker)), N, math.radians(angle), math.radians(rate))
+    return [(x, u, dt)] * n, f"linear seed +-{angle:g} deg"
+
+
+def _vector(prob: _Problem, phases: Sequence[tuple]) -> np.ndarray:
+    """Decision vector (n_w,) from each phase's (x (N+1, 4), u (N+1, 2), dt[, x_mid
+    (N, 4), u_mid (N, 2)]); without midpoints they are the nodes' means."""
+    w = np.zeros(prob.n_w)
+    for ix, (x, u, dt, *mid) in zip(prob.idx, phases):
+        known = ix["X"] >= 0  # the paper scheme's rates are not variables
+        w[ix["X"][known]] = x[known]
+        w[ix["U"].ravel()] = u.ravel()
+        if ix["Xc"].size:
+            xm, um = mid if mid else (0.5 * (x[:-1] + x[1:]), 0.5 * (u[:-1] + u[1:]))
+            w[ix["Xc"].ravel()] = xm.ravel()
+            w[ix["Uc"].ravel()] = um.ravel()
+        w[ix["dt"]] = dt
     return w
 
 
@@ -708,38 +1004,34 @@ def _initial_vector(
 
 
 def _bounds(
-    prob: _Problem, params: WalkerParams, options: GaitOptions, T_lo: float, T_hi: float
+    prob: _Problem, walker, opts: GaitOptions, stance: tuple[str, ...], T_range: tuple[float, float]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    lay, N = prob.layout, prob.N
-    lbx, ubx = np.full(lay.n_w, -np.inf), np.full(lay.n_w, np.inf)
-    ang = lay.X[:2].ravel()
-    lbx[ang], ubx[ang] = -_ANGLE_LIMIT, _ANGLE_LIMIT
-    if lay.Xc.size:
-        lbx[lay.Xc[:2].ravel()], ubx[lay.Xc[:2].ravel()] = -_ANGLE_LIMIT, _ANGLE_LIMIT
-    lbx[lay.dt], ubx[lay.dt] = T_lo / N, T_hi / N
-    lbg, ubg = np.zeros(lay.n_g), np.zeros(lay.n_g)
-    G = lay.groups
-    lead = options.min_step_lead if options.min_step_lead is not None else 0.01 * params.leg_length
-    lbg[G["strike"].start + 1], ubg[G["strike"].start + 1] = lead, np.inf
+    N, G = prob.N, prob.groups
+    lbx, ubx = np.full(prob.n_w, -np.inf), np.full(prob.n_w, np.inf)
+    lbg, ubg = np.zeros(prob.n_g), np.zeros(prob.n_g)
+    lead = opts.min_step_lead if opts.min_step_lead is not None else 0.01 * walker.leg_length
+    ns = prob.n_samples
+    for k, side in enumerate(stance):
+        ix = prob.idx[k]
+        for key in ("X", "Xc"):
+            ang = ix[key][:, :2].ravel()
+            lbx[ang], ubx[ang] = -_ANGLE_LIMIT, _ANGLE_LIMIT
+        lbx[ix["dt"]], ubx[ix["dt"]] = T_range[0] / N, T_range[1] / N
+        s = G["strike"].start + 3 * k
+        lbg[s + 1], ubg[s + 1] = lead, np.inf
+        lbg[s + 2], ubg[s + 2] = -np.inf, -opts.min_strike_rate
+        for name, lim in _phase_limits(opts, side).items():
+            lo, hi = lim if lim is not None else (-np.inf, np.inf)
+            rows = slice(G[name].start + k * ns, G[name].start + (k + 1) * ns)
+            lbg[rows], ubg[rows] = lo, hi
     lbg[G["early_strike"]], ubg[G["early_strike"]] = 0.0, np.inf
-    limits = {
-        "stance_angle": options.stance_angle_limits,
-        "swing_angle": options.swing_angle_limits,
-        "hip_angle": options.hip_angle_limits,
-        "swing_rate": _sym(options.swing_rate_limit),
-        "ankle_torque": _sym(options.ankle_torque_limit),
-        "hip_torque": _sym(options.hip_torque_limit),
-    }
-    for name, lim in limits.items():
-        lo, hi = lim if lim is not None else (-np.inf, np.inf)
-        lbg[G[name]], ubg[G[name]] = lo, hi
-    if options.speed is None:
+    if opts.speed is None:
         lbg[G["speed"]], ubg[G["speed"]] = -np.inf, np.inf
+    if opts.period is None:
+        lbg[G["period"]], ubg[G["period"]] = -np.inf, np.inf
+    else:
+        lbg[G["period"]] = ubg[G["period"]] = opts.period
     return lbx, ubx, lbg, ubg
-
-
-def _sym(limit: float | None) -> tuple[float, float] | None:
-    return None if limit is None else (-limit, limit)
 
 
 def step_period_bounds(time_scale: float, lo: float | None, hi: float | None) -> tuple[float, float]:
@@ -752,29 +1044,31 @@ def step_period_bounds(time_scale: float, lo: float | None, hi: float | None) ->
     return lo, hi
 
 
-def _period_bounds(params: WalkerParams, options: GaitOptions) -> tuple[float, float]:
+def _period_bounds(walker, options: GaitOptions) -> tuple[float, float]:
     if options.step_period is not None:
         return options.step_period, options.step_period
-    return step_period_bounds(params.time_scale, options.min_step_period, options.max_step_period)
+    return step_period_bounds(walker.time_scale, options.min_step_period, options.max_step_period)
 
 
-def one_step_walker(params: WalkerParams | AsymmetricWalkerParams) -> WalkerParams:
-    """The WalkerParams of a walker with equal legs. AsymmetricWalkerParams with
-    two equal legs are converted (the same walker); unequal legs are a ValueError:
-    their periodic gait is a two-step stride, whose two steps differ, and a one-step
-    gait repeated with the legs swapped is not a gait of that walker (it fell on the
-    third step in the report of issue 12)."""
+def _gait_walker(params: WalkerParams | AsymmetricWalkerParams, steps: int) -> WalkerParams | AsymmetricWalkerParams:
+    """The walker as GaitSolution holds it: WalkerParams for equal legs (two equal
+    AsymmetricWalkerParams legs are converted: the same walker), else the
+    AsymmetricWalkerParams. Unequal legs need an even number of steps: a gait of
+    theirs repeats after a stride, and a one-step gait repeated with the legs
+    swapped is not a gait of that walker (it fell on the third step in the report
+    of issue 12)."""
     if isinstance(params, WalkerParams):
         return params
     if isinstance(params, AsymmetricWalkerParams):
-        if not params.symmetric:
+        if params.symmetric:
+            leg = params.left
+            return WalkerParams(leg.mass_ratio, leg.mass_distribution, leg.leg_length, params.hip_mass, params.gravity)
+        if steps % 2:
             raise ValueError(
-                f"params has unequal legs (left {params.left}, right {params.right}): optimize_gait solves one "
-                "step of a walker with equal legs; use walker.spacetime_stride.optimize_stride for a stride "
-                "of two different steps"
+                f"params has unequal legs (left {params.left}, right {params.right}): its gait repeats after an "
+                f"even number of steps, got steps={steps}; use steps=2 for a stride of two different steps"
             )
-        leg = params.left
-        return WalkerParams(leg.mass_ratio, leg.mass_distribution, leg.leg_length, params.hip_mass, params.gravity)
+        return params
     raise TypeError(f"params must be WalkerParams or AsymmetricWalkerParams, got {type(params).__name__}")
 
 
@@ -783,163 +1077,166 @@ def optimize_gait(
     slope: float,
     options: GaitOptions | None = None,
     initial: GaitSolution | None = None,
+    *,
+    steps: int = 1,
+    first_stance: str = "left",
 ) -> GaitSolution:
-    """Solve for one periodic step and its torques together.
+    """Solve for one periodic gait of n steps and its torques together.
 
     Args:
-        params: walker parameters. AsymmetricWalkerParams are accepted only with
-            two equal legs, and converted to the same WalkerParams (which is what
-            GaitSolution.params then holds); unequal legs are a ValueError that
-            points to walker.spacetime_stride.optimize_stride (one_step_walker).
+        params: the walker. AsymmetricWalkerParams with two equal legs are
+            converted to the same WalkerParams (which GaitSolution.params then
+            holds); unequal legs need an even ``steps``.
         slope: gamma [rad], > 0 downhill, < 0 uphill.
         options: GaitOptions (transcription, objective, constraints, seed, ...).
-        initial: a previous solution to warm-start from (states, torques and IPOPT
-            multipliers; same transcription and intervals), for continuation.
+        initial: a previous solution to start from, with the same transcription and
+            intervals: one of the same n steps (a warm start with its states,
+            torques and IPOPT multipliers, for continuation), or a one-step
+            solution, whose step seeds every phase (no multipliers).
+        steps: n >= 1, the steps after which the gait repeats.
+        first_stance: stance leg of step 0, "left" or "right"; the steps alternate.
 
     Returns:
         GaitSolution. A failed or infeasible solve returns success=False with the
         solver's status and a reason; it never raises for a solver failure (an
         IPOPT call that raises inside CasADi comes back as status "Solver_Error"
         with CasADi's message). A converged solve whose forward integration is not
-        a valid step comes back as status "Invalid_Step".
+        a valid gait comes back as status "Invalid_Step".
 
     Raises:
         ValueError: bad input, named in the message: a non-finite slope or one
-            beyond +-90 deg, unequal legs, an ``initial`` of another size,
-            seed="passive" where there is no passive gait, inconsistent bounds.
+            beyond +-90 deg, unequal legs with an odd ``steps``, per-side limits
+            that differ with an odd ``steps``, an ``initial`` of another size,
+            seed="passive" on a level or uphill slope, inconsistent bounds.
 
     Work bound: at most four IPOPT calls (two homotopy stages, the final solve
     and a cold retry), each limited to options.max_iter iterations and
-    options.max_solve_time seconds, on an NLP of at most 400 intervals.
+    options.max_solve_time seconds, on an NLP of at most MAX_STEPS x 400 intervals.
     """
     opts = options or GaitOptions()
     if not isinstance(opts, GaitOptions):
         raise TypeError(f"options must be a GaitOptions, got {type(opts).__name__}")
-    params = one_step_walker(params)
+    if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_STEPS:
+        raise ValueError(f"steps must be an integer in [1, {MAX_STEPS}], got {steps!r}")
+    stance = stances(first_stance, steps)
+    walker = _gait_walker(params, steps)
     slope = check_slope(slope)
-    prob, build_time = _problem(opts)
-    p = params.vector(slope)
-    guard = 1.0 if opts.early_strike_guard else 0.0
-    P = np.r_[p, guard, opts.speed if opts.speed is not None else 0.0]
-    T_lo, T_hi = _period_bounds(params, opts)
+    if steps % 2 and opts.side("left") != opts.side("right"):
+        raise ValueError(
+            f"GaitOptions.left and .right differ, but a gait of {steps} step(s) has each step played by both legs "
+            "in turn: use an even number of steps (steps=2) for per-side limits"
+        )
+    prob, build_time = _problem(opts, steps)
+    N = opts.intervals
+    ps = _step_vectors(walker, slope, stance)
+    # A longer swing leg is below the slope as it passes: no guard in that phase.
+    guard = [1.0 if opts.early_strike_guard and not p[7] > p[4] * (1 + 1e-12) else 0.0 for p in ps]
+    plain = opts.guard_margin == 0.0 and opts.swing_clearance == 0.0
+    equal = [1.0 if p[7] == p[4] and plain else 0.0 for p in ps]
+    P = np.r_[np.concatenate(ps), guard, equal, opts.speed or 0.0, walker.torque_scale, opts.guard_margin,
+              opts.swing_clearance]
+    T_lo, T_hi = _period_bounds(walker, opts)
     stages: list[str] = []
     iterations, solve_time = 0, 0.0
-
-    warm = None
+    lam_x0 = lam_g0 = None
     if initial is not None:
-        if initial.intervals != opts.intervals or initial.options.transcription != opts.transcription:
+        if initial.intervals != N or initial.options.transcription != opts.transcription:
             raise ValueError("initial must use the same transcription and number of intervals")
-        warm = initial.warm
-        w0 = warm["x"]
+        if len(initial.warm.get("x", ())) == prob.n_w:
+            w0, lam_x0, lam_g0 = initial.warm["x"], initial.warm["lam_x"], initial.warm["lam_g"]
+            stages.append(f"seed: warm start from a {steps}-step solution")
+        elif isinstance(initial, GaitSolution) and initial.steps == 1:
+            one = (initial.x[0], initial.u[0], float(initial.dt[0]), initial.x_mid[0], initial.u_mid[0])
+            w0 = _vector(prob, [one] * steps)
+            stages.append("seed: one-step solution repeated")
+        else:
+            raise ValueError(f"initial must be a solution of {steps} steps or of one step")
     else:
-        try:
-            if opts.seed == "passive":
-                x, u, dt = _passive_seed(params, slope, opts.intervals)
-            elif opts.seed == "paper_small":
-                x, u, dt = _linear_seed(params, opts.intervals, math.radians(1.0), math.radians(3.0))
-            else:
-                x, u, dt = _linear_seed(params, opts.intervals, math.radians(30.0), math.radians(90.0))
-        except NoLimitCycleError as err:
-            raise ValueError(
-                f"seed='passive' needs a passive gait, and there is none here ({err}); "
-                "use seed='paper_small' or 'paper_large'"
-            ) from err
-        w0 = _initial_vector(
-            prob, params, slope, x, u, float(np.clip(dt, T_lo / opts.intervals, T_hi / opts.intervals))
-        )
+        phases, name = _seed(walker, slope, opts, stance)
+        w0 = _vector(prob, [(x, u, float(np.clip(dt, T_lo / N, T_hi / N))) for x, u, dt in phases])
+        stages.append(f"seed: {name}")
 
     def run(w_init, lam_x, lam_g, T_range, label):
         nonlocal iterations, solve_time, build_time
-        lbx, ubx, lbg, ubg = _bounds(prob, params, opts, *T_range)
-        w_init = np.clip(w_init, lbx, ubx)
-        is_warm = lam_x is not None
+        lbx, ubx, lbg, ubg = _bounds(prob, walker, opts, stance, T_range)
         before = prob.build_time
-        solver = prob.solver(opts.tol, opts.max_iter, opts.verbose, is_warm, opts.max_solve_time)
+        solver = prob.solver(opts.tol, opts.max_iter, opts.verbose, lam_x is not None, opts.max_solve_time)
         build_time += prob.build_time - before
-        args = {"x0": w_init, "p": P, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
-        if is_warm:
+        args = {"x0": np.clip(w_init, lbx, ubx), "p": P, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+        if lam_x is not None:
             args.update({"lam_x0": lam_x, "lam_g0": lam_g})
         t0 = time.perf_counter()
         try:
             res = solver(**args)
             stats = solver.stats()
         except RuntimeError as err:  # e.g. an evaluation error CasADi raises instead of a status
-            res, stats = solver_error(err, w_init, prob.layout.n_g)
+            res, stats = solver_error(err, args["x0"], prob.n_g)
         solve_time += time.perf_counter() - t0
         iterations += int(stats.get("iter_count", 0))
-        stages.append(f"{label}: T in [{T_range[0]:.4g}, {T_range[1]:.4g}] s, {stats.get('return_status')}")
+        stages.append(f"{label}: T_k in [{T_range[0]:.4g}, {T_range[1]:.4g}] s, {stats.get('return_status')}")
         return res, stats, (lbx, ubx, lbg, ubg)
 
-    half = _swing_half_period(params)
-    lam_x0 = warm["lam_x"] if warm else None
-    lam_g0 = warm["lam_g"] if warm else None
-    if opts.staged and warm is None and T_lo < half < T_hi:
-        # Homotopy on the step period (the paper notes a free dt makes the search
-        # nonlinear): stage 0 fixes T near the long step's natural period, stage 1
-        # bounds it below by the swing half period (a long step ends after the
-        # swing leg has peaked), the final stage releases it. Each stage starts from
-        # the previous one's solution; a stage that fails is skipped.
+    half = _swing_half_period(_mean_walker(as_asymmetric(walker)))
+    if opts.staged and lam_x0 is None and T_lo < half < T_hi:
+        # The homotopy on the step periods (module docstring); a stage that fails is skipped.
         T_fix = min(1.2 * half, T_hi)
         for label, T_range in (
-            ("stage 0 (T fixed)", (T_fix, T_fix)),
-            ("stage 1 (T >= swing half period)", (half, T_hi)),
+            ("stage 0 (T_k fixed)", (T_fix, T_fix)),
+            ("stage 1 (T_k >= swing half period)", (half, T_hi)),
         ):
-            res, stats, bnds = run(w0, lam_x0, lam_g0, T_range, label)
+            if opts.period is not None and T_range[0] == T_range[1]:
+                continue  # fixed step periods and a fixed total period may conflict
+            res, stats, _ = run(w0, lam_x0, lam_g0, T_range, label)
             if stats.get("success"):
                 w0 = np.array(res["x"]).ravel()
                 lam_x0, lam_g0 = np.array(res["lam_x"]).ravel(), np.array(res["lam_g"]).ravel()
-                # The stage's bound on T is released: its multiplier must not carry over.
-                lam_x0[prob.layout.dt] = 0.0
+                # The stage's bounds on the T_k are released: their multipliers must not carry over.
+                for ix in prob.idx:
+                    lam_x0[ix["dt"]] = 0.0
     res, stats, bnds = run(w0, lam_x0, lam_g0, (T_lo, T_hi), "final")
     if not stats.get("success") and lam_x0 is not None:
         # A warm start that fails is retried cold from the same point.
         res, stats, bnds = run(w0, None, None, (T_lo, T_hi), "final, cold retry")
-    sol = _solution(prob, params, slope, opts, res, stats, bnds, iterations, solve_time, build_time, stages)
+    sol = _solution(prob, walker, slope, opts, stance, P, res, stats, bnds, iterations, solve_time, build_time,
+                    stages)
     if sol.success:
-        # A converged NLP is a gait only if forward integration reproduces the
+        # A converged NLP is a gait only if forward integration reproduces every
         # step: the pitfall orbits satisfy the constraints at the nodes and strike
         # between them.
         check = validate(sol, multipliers=False)
-        if not (math.isfinite(check.strike_time) and not check.early_strike):
-            sol = replace(
-                sol,
-                success=False,
-                status="Invalid_Step",
-                reason=f"IPOPT converged, but the step is not valid: {check.reason}",
-            )
+        if not check.ok:
+            sol = replace(sol, success=False, status="Invalid_Step",
+                          reason=f"IPOPT converged, but the gait is not valid: {check.reason}")
     return sol
 
 
-def _solution(prob, params, slope, opts, res, stats, bnds, iterations, solve_time, build_time, stages) -> GaitSolution:
-    lay, N = prob.layout, prob.N
+def _solution(prob, walker, slope, opts, stance, P, res, stats, bnds, iterations, solve_time, build_time,
+              stages) -> GaitSolution:
+    N, n = prob.N, prob.steps
     w = np.array(res["x"]).ravel()
     g = np.array(res["g"]).ravel()
     _, ubx, lbg, ubg = bnds
-    X = np.array(prob.x_fn(w)).T  # (N+1, 4)
-    U = w[lay.U.T.ravel()].reshape(N + 1, 2)
-    Xc = w[lay.Xc.T.ravel()].reshape(-1, 4) if lay.Xc.size else np.zeros((0, 4))
-    Uc = w[lay.Uc.T.ravel()].reshape(-1, 2) if lay.Uc.size else np.zeros((0, 2))
-    dt = float(w[lay.dt])
-    viol = constraint_violations(lay.groups, w, g, bnds)
+    x = prob.states(w)
+    u = prob.take(w, "U", 2)
+    xm, um = prob.take(w, "Xc", 4), prob.take(w, "Uc", 2)
+    dt = np.array([w[ix["dt"]] for ix in prob.idx])
+    effort, lengths = (np.array(v).ravel() for v in prob.aux(w, P))
+    rms = np.zeros((n, 2))
+    for k in range(n):
+        wq, samples = _quadrature(opts.transcription, u[k], um[k])
+        rms[k] = np.sqrt(wq @ samples**2 / wq.sum())
+    viol = constraint_violations(prob.groups, w, g, bnds)
     active = {}
-    set_limits = {
-        "swing_rate": opts.swing_rate_limit,
-        "stance_angle": opts.stance_angle_limits,
-        "swing_angle": opts.swing_angle_limits,
-        "hip_angle": opts.hip_angle_limits,
-        "ankle_torque": opts.ankle_torque_limit,
-        "hip_torque": opts.hip_torque_limit,
-    }
-    for name, lim in set_limits.items():
-        if lim is not None:
-            sl = lay.groups[name]
+    for name in PATH_GROUPS:
+        lims = [_phase_limits(opts, s)[name] for s in stance]
+        if any(lim is not None for lim in lims):
+            sl = prob.groups[name]
             margin = np.minimum(g[sl] - lbg[sl], ubg[sl] - g[sl])
-            active[name] = bool(
-                np.min(margin) < 1e-6 * max(1.0, np.max(np.abs(ubg[sl][np.isfinite(ubg[sl])]), initial=1.0))
-            )
+            scale = max(1.0, np.max(np.abs(ubg[sl][np.isfinite(ubg[sl])]), initial=1.0))
+            active[name] = bool(np.min(margin) < 1e-6 * scale)
     if opts.step_period is None:
-        T = N * dt
-        active["max_step_period"] = bool(abs(T - (ubx[lay.dt] * N)) < 1e-6 * T)
+        dt_hi = ubx[[ix["dt"] for ix in prob.idx]]
+        active["max_step_period"] = bool(np.any(np.abs(dt - dt_hi) < 1e-6 * dt))
     if opts.speed is not None:
         active["speed"] = True
     feasible = max(viol.values()) < 1e-6 and np.all(np.isfinite(w))
@@ -950,23 +1247,25 @@ def _solution(prob, params, slope, opts, res, stats, bnds, iterations, solve_tim
         reason = f"IPOPT: {status}: {stats['error']}"
     elif not success:
         worst = max(viol, key=viol.get)
-        reason = (
-            f"IPOPT: {status}; largest violation {viol[worst]:.3g} in '{worst}'"
-            if viol[worst] > 1e-6
-            else f"IPOPT: {status}"
-        )
+        reason = f"IPOPT: {status}" + (f"; largest violation {viol[worst]:.3g} in '{worst}'" if viol[worst] > 1e-6
+                                       else "")
         if status in ("Infeasible_Problem_Detected", "Restoration_Failed", "Local_Infeasibility"):
-            reason += " (the constraints admit no periodic step: relax them)"
+            reason += " (the constraints admit no periodic gait: relax them)"
     return GaitSolution(
-        params=params,
+        params=walker,
         slope=slope,
         options=opts,
-        t=dt * np.arange(N + 1),
-        x=X,
-        u=U,
-        x_mid=Xc,
-        u_mid=Uc,
+        stance=stance,
+        t=dt[:, None] * np.arange(N + 1)[None, :],
+        x=x,
+        u=u,
+        x_mid=xm,
+        u_mid=um,
         dt=dt,
+        step_periods=N * dt,
+        step_lengths=lengths,
+        effort=effort,
+        torque_rms=rms,
         success=success,
         status=status,
         reason=reason,
@@ -981,14 +1280,26 @@ def _solution(prob, params, slope, opts, res, stats, bnds, iterations, solve_tim
     )
 
 
+def _quadrature(transcription: str, u: np.ndarray, u_mid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(weights, samples (K, 2)) of one step's torques by the transcription's
+    quadrature: Simpson over nodes and midpoints, else the trapezoid over the nodes."""
+    if transcription == "hermite_simpson":
+        return simpson_samples(u, u_mid)
+    w = np.ones(len(u))
+    w[0] = w[-1] = 0.5
+    return w, u
+
+
 # ---------------------------------------------------------------- continuation
 
 
 def continue_gait(
-    params: WalkerParams,
+    params: WalkerParams | AsymmetricWalkerParams,
     slopes: Sequence[float],
     options: GaitOptions | None = None,
     values: Sequence[GaitOptions] | None = None,
+    *,
+    steps: int = 1,
 ) -> list[GaitSolution]:
     """Continuation along a list of slopes [rad] (or, with ``values``, along a list
     of options that differ in constraint values at one slope): each solve is
@@ -1003,9 +1314,9 @@ def continue_gait(
     out: list[GaitSolution] = []
     previous: GaitSolution | None = None
     for slope, o in runs:
-        sol = optimize_gait(params, slope, o, initial=previous)
+        sol = optimize_gait(params, slope, o, initial=previous, steps=steps)
         if not sol.success and previous is not None:
-            sol = optimize_gait(params, slope, o)
+            sol = optimize_gait(params, slope, o, steps=steps)
         out.append(sol)
         if sol.success:
             previous = sol
@@ -1017,30 +1328,39 @@ def continue_gait(
 
 @dataclass(frozen=True)
 class Validation:
-    """Forward-integration check of a GaitSolution (independent of the NLP).
+    """Forward-integration check of a GaitSolution (independent of the NLP), step by step.
 
     Attributes:
-        strike_time: first foot strike of the forward integration [s].
-        step_period_error: strike_time - T [s].
-        early_strike: the integration strikes before the last node (by more than
-            2% of T): the solution is not a valid step.
-        state_error: max |x_sim(T) - x_N|, the integrated state at the optimizer's
-            final time against its final node, pre-impact [rad and rad/s].
-        end_state_error: max |Delta(x_sim(strike)) - x_0|, the periodicity error
-            of the integrated step.
-        multipliers: (4,) eigenvalues of the stride map under the feedforward
-            torque profile (central differences), sorted by decreasing modulus.
+        strike_times: (n,) first foot strike of each step's forward integration
+            from its first node, under its own torque schedule [s] (NaN where the
+            integration did not strike).
+        step_period_errors: (n,) strike_times - T_k [s].
+        early_strike: some step strikes before its last node (by more than
+            ``tol`` T_k): the solution is not a valid gait.
+        late_strike: some step strikes after its last node by more than tol T_k.
+        state_errors: (n,) max |x_sim(T_k) - x_k[N]|, each step integrated without
+            events to the optimizer's final time against its final node,
+            pre-impact [rad and rad/s].
+        end_state_errors: (n,) max |Delta(x_sim(strike)) - x_{k+1}[0]|: the link
+            of each integrated step to the next step's first node.
+        impact_link: max |x_{k+1}[0] - Delta(x_k[N])| of the solution's own nodes,
+            with the compiled model.
+        multipliers: (4,) eigenvalues of the n-step return map under the
+            feedforward torque profiles (central differences), sorted by decreasing
+            modulus; NaN when not computed.
         max_multiplier, stable.
         max_defect: dynamics and impact residuals recomputed in numpy.
-        ok: not early_strike and max_defect < 1e-6.
+        ok: every step strikes, none early or late, and max_defect < 1e-6.
         reason: why not ok.
     """
 
-    strike_time: float
-    step_period_error: float
+    strike_times: np.ndarray
+    step_period_errors: np.ndarray
     early_strike: bool
-    state_error: float
-    end_state_error: float
+    late_strike: bool
+    state_errors: np.ndarray
+    end_state_errors: np.ndarray
+    impact_link: float
     multipliers: np.ndarray
     max_multiplier: float
     stable: bool
@@ -1048,13 +1368,45 @@ class Validation:
     ok: bool
     reason: str
 
+    @property
+    def strike_time(self) -> float:
+        """Strike time of the first step [s] (of the only one, for a one-step gait)."""
+        return float(self.strike_times[0])
+
+    @property
+    def step_period_error(self) -> float:
+        """The step period error of largest magnitude [s] (NaN if a step did not strike)."""
+        e = self.step_period_errors
+        return float(e[np.argmax(np.abs(e))]) if np.all(np.isfinite(e)) else math.nan
+
+    @property
+    def state_error(self) -> float:
+        """Largest of state_errors."""
+        return float(np.max(self.state_errors))
+
+    @property
+    def end_state_error(self) -> float:
+        """Largest of end_state_errors."""
+        return float(np.max(self.end_state_errors))
+
+    @property
+    def errors(self) -> dict[str, float]:
+        """Per step k: strike_time_error_k [s] and end_state_error_k [rad, rad/s];
+        and impact_link."""
+        out: dict[str, float] = {}
+        for k in range(len(self.strike_times)):
+            out[f"strike_time_error_{k}"] = float(self.step_period_errors[k])
+            out[f"end_state_error_{k}"] = float(self.end_state_errors[k])
+        out["impact_link"] = float(self.impact_link)
+        return out
+
     def metrics(self) -> dict[str, float | bool]:
         return {
             "validate/ok": bool(self.ok),
             "validate/early_strike": bool(self.early_strike),
-            "validate/state_error": float(self.state_error),
-            "validate/end_state_error": float(self.end_state_error),
-            "validate/step_period_error_s": float(self.step_period_error),
+            "validate/state_error": self.state_error,
+            "validate/end_state_error": self.end_state_error,
+            "validate/step_period_error_s": self.step_period_error,
             "validate/max_multiplier": float(self.max_multiplier),
             "validate/stable": bool(self.stable),
             "validate/max_defect": float(self.max_defect),
@@ -1064,58 +1416,77 @@ class Validation:
 def recompute_defects(sol: GaitSolution) -> float:
     """Max dynamics and impact residual of the solution recomputed in numpy from
     its arrays with the compiled model (not the NLP's expression graph)."""
-    p = sol.params.vector(sol.slope)
     dyn, impact = numeric("dynamics"), numeric("impact")
-    h, N = sol.dt, sol.intervals
-    x, u = sol.x, sol.u
-    worst = float(np.max(np.abs(x[0] - impact(x[-1], p))))
-    tr = sol.options.transcription
-    if tr == "paper":
-        M, bias = numeric("mass_matrix"), numeric("bias")
-        B = np.array([[1.0, -1.0], [0.0, 1.0]])
-        q = x[:, :2]
-        for k in range(1, N):
-            v = (q[k + 1] - q[k - 1]) / (2 * h)
-            a = (q[k + 1] - 2 * q[k] + q[k - 1]) / h**2
-            worst = max(worst, float(np.max(np.abs(M(q[k], p) @ a + bias(q[k], v, p) - B @ u[k]))))
-        return worst
-    f = [dyn(x[k], u[k], p) for k in range(N + 1)]
-    for k in range(N):
-        if tr == "trapezoidal":
-            r = x[k + 1] - x[k] - h / 2 * (f[k] + f[k + 1])
-        else:
-            fc = dyn(sol.x_mid[k], sol.u_mid[k], p)
-            r = np.r_[
-                x[k + 1] - x[k] - h / 6 * (f[k] + 4 * fc + f[k + 1]),
-                sol.x_mid[k] - (x[k] + x[k + 1]) / 2 - h / 8 * (f[k] - f[k + 1]),
-            ]
-        worst = max(worst, float(np.max(np.abs(r))))
+    N, n, tr = sol.intervals, sol.steps, sol.options.transcription
+    M, bias = numeric("mass_matrix"), numeric("bias")
+    B = np.array([[1.0, -1.0], [0.0, 1.0]])
+    worst = 0.0
+    for k, p in enumerate(sol._vectors):
+        h, x, u = float(sol.dt[k]), sol.x[k], sol.u[k]
+        worst = max(worst, float(np.max(np.abs(sol.x[(k + 1) % n, 0] - impact(x[-1], p)))))
+        if tr == "paper":
+            q = x[:, :2]
+            for j in range(1, N):
+                v = (q[j + 1] - q[j - 1]) / (2 * h)
+                a = (q[j + 1] - 2 * q[j] + q[j - 1]) / h**2
+                worst = max(worst, float(np.max(np.abs(M(q[j], p) @ a + bias(q[j], v, p) - B @ u[j]))))
+            continue
+        f = [dyn(x[j], u[j], p) for j in range(N + 1)]
+        for j in range(N):
+            if tr == "trapezoidal":
+                r = x[j + 1] - x[j] - h / 2 * (f[j] + f[j + 1])
+            else:
+                fc = dyn(sol.x_mid[k, j], sol.u_mid[k, j], p)
+                r = np.r_[
+                    x[j + 1] - x[j] - h / 6 * (f[j] + 4 * fc + f[j + 1]),
+                    sol.x_mid[k, j] - (x[j] + x[j + 1]) / 2 - h / 8 * (f[j] - f[j + 1]),
+                ]
+            worst = max(worst, float(np.max(np.abs(r))))
     return worst
 
 
-def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5) -> Validation:
-    """Forward-integrate the optimized step in the analytic model.
+def _open_loop_map(sol: GaitSolution, x0: np.ndarray) -> np.ndarray | None:
+    """Post-impact state (4,) after the n steps of ``sol`` from x0, each step under
+    its own feedforward torque schedule and stance leg; None if a step does not strike."""
+    x = np.asarray(x0, dtype=float)
+    for k, side in enumerate(sol.stance):
+        opts = SimulationOptions(max_step_time=3.0 * float(sol.step_periods[k]))
+        sim = simulate(sol.params, sol.slope, x, 1, torque=sol.torque_schedule(k), options=opts, first_stance=side)
+        if not sim.ok:
+            return None
+        x = sim.post_impact_states[1]
+    return x
 
-    The initial state is sol.x[0] and the torque is sol.sample(t)[1], the
-    interpolation the transcription implies, repeated every step. Reports the
-    strike time, the state error, the multipliers of the stride map under that
-    feedforward torque (for a torque-free downhill solution, the passive
-    multipliers) and recomputed defects.
+
+def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5, tol: float = 0.02) -> Validation:
+    """Forward-integrate every optimized step in the analytic model.
+
+    Step k starts at sol.x[k, 0] with its own stance leg, under the torque
+    sol.sample(k, t)[1] (the interpolation the transcription implies, held after
+    T_k). Reports each step's strike time against its last node (early or late by
+    more than tol T_k is not a valid gait), its state error, the link of its
+    post-impact state to the next step's first node, the multipliers of the n-step
+    return map under those feedforward torques (central differences with step
+    fd_step; for a torque-free downhill solution, the passive multipliers) and
+    recomputed defects.
 
     Never raises for a bad solution: non-finite arrays, a step period beyond the
     forward integration's bound, or an integrator failure give ok=False with a
-    reason. Work bound: 1 + 8 (multipliers) one-step integrations of at most 3 T.
+    reason. Work bound: n (1 + 8 for multipliers) one-step integrations of at most
+    3 T_k each.
     """
-    params, slope = sol.params, sol.slope
-    T = sol.step_period
+    n = sol.steps
+    nan_n = np.full(n, math.nan)
 
     def failed(reason: str, defect: float = math.inf) -> Validation:
         return Validation(
-            strike_time=math.nan,
-            step_period_error=math.nan,
+            strike_times=nan_n,
+            step_period_errors=nan_n,
             early_strike=False,
-            state_error=math.inf,
-            end_state_error=math.inf,
+            late_strike=False,
+            state_errors=np.full(n, math.inf),
+            end_state_errors=np.full(n, math.inf),
+            impact_link=math.nan,
             multipliers=np.full(4, np.nan + 0j),
             max_multiplier=math.inf,
             stable=False,
@@ -1124,58 +1495,72 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5)
             reason=reason,
         )
 
-    arrays = (sol.x, sol.u, sol.x_mid, sol.u_mid, np.array([sol.dt]))
-    if not (all(np.all(np.isfinite(a)) for a in arrays) and T > 0.0):
+    arrays = (sol.x, sol.u, sol.x_mid, sol.u_mid, sol.dt)
+    if not (all(np.all(np.isfinite(a)) for a in arrays) and np.all(sol.step_periods > 0.0)):
         return failed("the solution is not finite (a failed solve's iterate): nothing to integrate")
-    torque = sol.torque_schedule()
-    try:
-        opts = SimulationOptions(max_step_time=3.0 * T)
-        sim = simulate(params, slope, sol.x[0], 1, torque=torque, options=opts)
-    except ValueError as err:  # 3 T beyond simulate's bound on the step time
-        return failed(f"forward integration refused: {err}")
     defect = recompute_defects(sol)
     if not np.isfinite(defect):
         defect = math.inf
-    if not sim.ok:
-        return failed(f"forward integration: {sim.status}: {sim.reason}", defect)
-    t_strike = float(sim.strike_times[0])
-    early = t_strike < T - 0.02 * T
-    # State at the optimizer's final time T, integrated without events.
-    try:
-        state_error = float(np.max(np.abs(flow(params, slope, sol.x[0], T, torque) - sol.x[-1])))
-    except RuntimeError as err:  # CVODES gave up past the strike
-        raise_if_interrupt(err)
-        state_error = math.inf
-    end_error = float(np.max(np.abs(sim.post_impact_states[1] - sol.x[0])))
+    impact = numeric("impact")
+    link = float(max(np.max(np.abs(sol.x[(k + 1) % n, 0] - impact(sol.x[k, -1], p))) for k, p in
+                     enumerate(sol._vectors)))
+    strikes, state_err, end_err = nan_n.copy(), np.full(n, math.inf), np.full(n, math.inf)
+    reasons: list[str] = []
+    early = late = False
+    for k, side in enumerate(sol.stance):
+        T = float(sol.step_periods[k])
+        which = f"step {k} ({side} stance) " if n > 1 else ""
+        torque = sol.torque_schedule(k)
+        try:
+            opts = SimulationOptions(max_step_time=3.0 * T)
+            sim = simulate(sol.params, sol.slope, sol.x[k, 0], 1, torque=torque, options=opts, first_stance=side)
+        except ValueError as err:  # 3 T beyond simulate's bound on the step time
+            reasons.append(f"{which}forward integration refused: {err}")
+            continue
+        if not sim.ok:
+            reasons.append(f"{which}forward integration: {sim.status}: {sim.reason}")
+            continue
+        strikes[k] = t_strike = float(sim.strike_times[0])
+        end_err[k] = float(np.max(np.abs(sim.post_impact_states[1] - sol.x[(k + 1) % n, 0])))
+        # State at the optimizer's final time T, integrated without events.
+        try:
+            state_err[k] = float(np.max(np.abs(flow(sol.params, sol.slope, sol.x[k, 0], T, torque, stance=side)
+                                               - sol.x[k, -1])))
+        except RuntimeError as err:  # CVODES gave up past the strike
+            raise_if_interrupt(err)
+        if t_strike < T - tol * T:
+            early = True
+            reasons.append(f"{which}the forward integration strikes at {t_strike:.4f} s, before the last node at "
+                           f"{T:.4f} s: not a valid step")
+        elif t_strike > T + tol * T:
+            late = True
+            reasons.append(f"{which}the forward integration strikes at {t_strike:.4f} s, after the last node at "
+                           f"{T:.4f} s")
     mult = np.full(4, np.nan + 0j)
-    if multipliers and not early:
+    if multipliers and not reasons:
         J = np.zeros((4, 4))
         for j in range(4):
             e = np.zeros(4)
             e[j] = fd_step
-            xp = simulate(params, slope, sol.x[0] + e, 1, torque=torque, options=opts)
-            xm = simulate(params, slope, sol.x[0] - e, 1, torque=torque, options=opts)
-            if not (xp.ok and xm.ok):
+            xp, xm = _open_loop_map(sol, sol.x[0, 0] + e), _open_loop_map(sol, sol.x[0, 0] - e)
+            if xp is None or xm is None:
                 J[:] = np.nan
                 break
-            J[:, j] = (xp.post_impact_states[1] - xm.post_impact_states[1]) / (2 * fd_step)
+            J[:, j] = (xp - xm) / (2 * fd_step)
         if np.all(np.isfinite(J)):
             ev = np.linalg.eigvals(J)
-            mult = ev[np.argsort(-np.abs(ev))]
+            mult = ev[np.argsort(-np.abs(ev), kind="stable")]
     max_mult = float(np.max(np.abs(mult))) if np.all(np.isfinite(mult)) else math.inf
-    reasons = []
-    if early:
-        reasons.append(
-            f"the forward integration strikes at {t_strike:.4f} s, before the last node at {T:.4f} s: not a valid step"
-        )
     if defect > 1e-6:
         reasons.append(f"recomputed defect {defect:.3g}")
     return Validation(
-        strike_time=t_strike,
-        step_period_error=t_strike - T,
+        strike_times=strikes,
+        step_period_errors=strikes - sol.step_periods,
         early_strike=early,
-        state_error=state_error,
-        end_state_error=end_error,
+        late_strike=late,
+        state_errors=state_err,
+        end_state_errors=end_err,
+        impact_link=link,
         multipliers=mult,
         max_multiplier=max_mult,
         stable=max_mult < 1.0,
