@@ -7,9 +7,9 @@ Each row is measured against a baseline in the same run (the machines are noisy)
 * find_stride_cycle for a 0.1% shorter right leg at 3 deg (leg homotopy from the
   mean walker + exact multipliers) against find_limit_cycle of the mean walker;
 * follow_leg_homotopy to where a 3% LLD walker's gait is lost (bracket 1e-6);
-* optimize_stride (Hermite-Simpson, N = 40 per phase, eq. 13, staged) for the
+* optimize_gait(steps=2) (Hermite-Simpson, N = 40 per phase, eq. 13, staged) for the
   equal-leg walker at 3 deg, against optimize_gait (N = 40, same objective);
-* optimize_stride for the 3% LLD walker on level ground at 0.7 m/s (eq. 14).
+* optimize_gait(steps=2) for the 3% LLD walker on level ground at 0.7 m/s (eq. 14).
 
 Medians of N repeats; the NLP build time (once per size) is reported apart.
 """
@@ -26,7 +26,6 @@ from walker import WalkerParams
 from walker.limit_cycle import find_limit_cycle
 from walker.params import AsymmetricWalkerParams, LegParams
 from walker.spacetime import GaitOptions, optimize_gait
-from walker.spacetime_stride import StrideOptions, optimize_stride
 from walker.stride import _mean_walker, find_stride_cycle, follow_leg_homotopy
 
 SLOPE = float(np.deg2rad(3.0))
@@ -53,7 +52,7 @@ def main() -> None:
     optimize_gait(WalkerParams(), SLOPE, GaitOptions(seed="paper_large"))
     gait_build = time.perf_counter() - t0
     t0 = time.perf_counter()
-    optimize_stride(WalkerParams(), SLOPE, StrideOptions(seed="paper_large"))
+    optimize_gait(WalkerParams(), SLOPE, GaitOptions(seed="paper_large"), steps=2)
     stride_build = time.perf_counter() - t0
     rows = []
     t, c = _median(lambda: find_stride_cycle(LLD01, SLOPE), n)
@@ -65,12 +64,12 @@ def main() -> None:
     rows.append(
         ("follow_leg_homotopy, 3% LLD, 3 deg", t, "-", float("nan"), f"lost at {100 * h.lost_discrepancy[1]:.4f}%")
     )
-    t, s = _median(lambda: optimize_stride(WalkerParams(), SLOPE, StrideOptions(seed="paper_large")), n)
+    t, s = _median(lambda: optimize_gait(WalkerParams(), SLOPE, GaitOptions(seed="paper_large"), steps=2), n)
     tb, g = _median(lambda: optimize_gait(WalkerParams(), SLOPE, GaitOptions(seed="paper_large")), n)
-    rows.append(("optimize_stride, equal legs, 3 deg", t, "optimize_gait, N = 40", tb, f"ok {s.success and g.success}"))
-    opts = StrideOptions(objective="effort_per_length", seed="paper_small", speed=0.7)
-    t, s = _median(lambda: optimize_stride(LLD3, 0.0, opts), n)
-    rows.append(("optimize_stride, 3% LLD, level 0.7 m/s", t, "-", float("nan"), f"ok {s.success}, {s.iterations} it"))
+    rows.append(("2 steps, equal legs, 3 deg", t, "optimize_gait, N = 40", tb, f"ok {s.success and g.success}"))
+    opts = GaitOptions(objective="effort_per_length", seed="paper_small", speed=0.7)
+    t, s = _median(lambda: optimize_gait(LLD3, 0.0, opts, steps=2), n)
+    rows.append(("2 steps, 3% LLD, level 0.7 m/s", t, "-", float("nan"), f"ok {s.success}, {s.iterations} it"))
     print(f"NLP build (first solve incl. build): one-step {gait_build:.2f} s, stride {stride_build:.2f} s\n")
     print("| task | median [s] | baseline (same run) | median [s] | ratio | note |")
     print("|---|---|---|---|---|---|")

@@ -1,6 +1,6 @@
 # Leg-length discrepancy (LLD) on level ground: the right leg is 3% shorter than the
 # left one (L = 1.00 m and 0.97 m; (L_left - L_right) / mean L = 3.05%), so the gait
-# is a stride of two different steps (walker.spacetime_stride; optimizer.stride: auto
+# is a stride of two different steps (walker.spacetime, steps=2; optimizer.stride: auto
 # turns it on because the legs differ). There is no passive gait on level ground. Eq. 14
 # (effort per stride length) from the paper's small seed needs a target speed, as for
 # the symmetric walker (configs/level.yaml). Measured here: at 0.3 m/s, the speed of

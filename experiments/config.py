@@ -217,7 +217,7 @@ class OptimizerSection:
     speed_m_s: float | None = _key(None, "target mean speed (null: free)", "m/s", 0.0, None, lo_open=True)
     stride: Literal["auto"] | bool = _key(
         "auto", "two-step formulation (a left and a right step: walker.stride passive cycle, "
-        "walker.spacetime_stride optimizer); auto: when the legs differ or a left/right limit is set; "
+        "walker.spacetime optimizer with steps=2); auto: when the legs differ or a left/right limit is set; "
         "false: one symmetric step"
     )
     stride_period_s: float | None = _key(

@@ -503,7 +503,7 @@ def homotopy(result, path: Path) -> Path | None:
 
 
 def _reference_leg_angles(ref, n_steps: int):
-    """(t, angles (K, 2) [deg]) of a two-step reference (StrideSolution-like) over
+    """(t, angles (K, 2) [deg]) of a two-step reference (a two-step GaitSolution or StrideReference) over
     n_steps steps, or None for a reference without per-phase samples."""
     if not (hasattr(ref, "step_periods") and hasattr(ref, "stance") and hasattr(ref, "sample")):
         return None

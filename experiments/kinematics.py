@@ -105,13 +105,16 @@ def _samples_per_step(T: float, rate_hz: float) -> int:
 def periodic_samples(sol, n_steps: int, rate_hz: float = 200.0) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                                           np.ndarray]:
     """(t, x, u, step_index) of a one-step gait (anything with .step_period and
-    .sample(t) -> (x, u)) repeated n_steps times, sampled at rate_hz; the last
-    sample of each step is the pre-impact state. A step has 8 to MAX_STEP_SAMPLES
-    samples, so that a walker with a huge time scale (L = 1e6 m) costs no more."""
+    .sample(t) -> (x, u), or a one-step walker.spacetime.GaitSolution, whose
+    .sample(k, t) takes the step k = 0) repeated n_steps times, sampled at rate_hz;
+    the last sample of each step is the pre-impact state. A step has 8 to
+    MAX_STEP_SAMPLES samples, so that a walker with a huge time scale (L = 1e6 m)
+    costs no more."""
     T = float(sol.step_period)
     n = _samples_per_step(T, rate_hz)
     phase = np.linspace(0.0, T, n + 1)
-    xs, us = zip(*(sol.sample(tau) for tau in phase))
+    one_step = (lambda tau: sol.sample(0, tau)) if hasattr(sol, "step_periods") else sol.sample
+    xs, us = zip(*(one_step(tau) for tau in phase))
     xs, us = np.array(xs), np.array(us)
     t = np.concatenate([k * T + phase for k in range(n_steps)])
     x = np.tile(xs, (n_steps, 1))
@@ -122,14 +125,16 @@ def periodic_samples(sol, n_steps: int, rate_hz: float = 200.0) -> tuple[np.ndar
 
 def stride_samples(sol, n_strides: int, rate_hz: float = 200.0) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                                         np.ndarray, np.ndarray]:
-    """(t, x, u, step_index, stance_leg) of a two-step gait (a
-    walker.spacetime_stride.StrideSolution: .step_periods (2,), .stance and
-    .sample(k, t)) repeated n_strides times at rate_hz (8 to MAX_STEP_SAMPLES a step); stance_leg is 0 for the
-    left leg and 1 for the right one, x is in each step's stance/swing roles."""
+    """(t, x, u, step_index, stance_leg) of an n-step gait (a
+    walker.spacetime.GaitSolution: .step_periods (n,), .stance and .sample(k, t);
+    a two-step stride here) repeated n_strides times at rate_hz (8 to
+    MAX_STEP_SAMPLES a step); stance_leg is 0 for the left leg and 1 for the right
+    one, x is in each step's stance/swing roles."""
     ts, xs, us, steps, legs = [], [], [], [], []
     offset = 0.0
+    n_steps = len(sol.step_periods)
     for j in range(n_strides):
-        for k in range(2):
+        for k in range(n_steps):
             T = float(sol.step_periods[k])
             n = _samples_per_step(T, rate_hz)
             phase = np.linspace(0.0, T, n + 1)
@@ -137,7 +142,7 @@ def stride_samples(sol, n_strides: int, rate_hz: float = 200.0) -> tuple[np.ndar
             ts.append(offset + phase)
             xs.append(np.array(x))
             us.append(np.array(u))
-            steps.append(np.full(n + 1, 2 * j + k))
+            steps.append(np.full(n + 1, n_steps * j + k))
             legs.append(np.full(n + 1, LEGS.index(sol.stance[k])))
             offset += T
     return np.concatenate(ts), np.concatenate(xs), np.concatenate(us), np.concatenate(steps), np.concatenate(legs)

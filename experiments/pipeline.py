@@ -91,7 +91,7 @@ class PassiveResult:
 
 @dataclass(frozen=True)
 class OptimizationResult:
-    solution: Any  # walker.spacetime.GaitSolution, or a StrideSolution in two-step runs
+    solution: Any  # walker.spacetime.GaitSolution (two steps in two-step runs)
     unconstrained: Any | None  # the same problem without pathologic constraints, or None
 
 
@@ -283,13 +283,13 @@ def solution_metrics(sol, prefix: str = "opt") -> Metrics:
     m[f"{prefix}/build_time_s"] = float(sol.build_time)
     if not sol.success:
         m[f"{prefix}/reason"] = sol.reason
-    x = np.asarray(sol.x)
+    x = np.asarray(sol.x[0])
     m.update({
         f"{prefix}/theta_s_deg": _deg(x[0, 0]),
         f"{prefix}/rate_s_deg_s": _deg(x[0, 2]),
         f"{prefix}/rate_n_deg_s": _deg(x[0, 3]),
-        f"{prefix}/max_abs_torque_ankle_nm": float(np.max(np.abs(sol.u[:, 0]))),
-        f"{prefix}/max_abs_torque_hip_nm": float(np.max(np.abs(sol.u[:, 1]))),
+        f"{prefix}/max_abs_torque_ankle_nm": float(np.max(np.abs(sol.u[..., 0]))),
+        f"{prefix}/max_abs_torque_hip_nm": float(np.max(np.abs(sol.u[..., 1]))),
     })
     for name, v in sorted(getattr(sol, "violations", {}).items()):
         m[f"{prefix}/violation/{name}"] = float(v)
@@ -371,7 +371,7 @@ def _run_replay(cfg: ExperimentConfig, params: WalkerParams, mode: str, passive:
         if opt is None or not opt.solution.success:
             return Stage("skipped", "no optimized gait to replay"), None, None
         reference = opt.solution
-        x0 = np.asarray(opt.solution.x[0])
+        x0 = np.asarray(opt.solution.x[0, 0])
     with tqdm(total=options.n_steps, desc=f"mujoco {mode}", unit="step", disable=not progress, leave=False) as bar:
         res = rp.replay(params, cfg.slope_rad, mode, x0=x0, reference=reference, options=options,
                         on_step=lambda n: bar.update(n - bar.n))
@@ -685,12 +685,13 @@ def _save_trajectories(result: RunResult, out: Path) -> None:
         solutions = [(tag, sol) for tag, sol in (("opt", opt.solution), ("opt_unconstrained", opt.unconstrained))
                      if sol is not None]
         for tag, sol in solutions:
-            arrays[f"{tag}_t"], arrays[f"{tag}_x"], arrays[f"{tag}_u"] = sol.t, sol.x, sol.u
+            one = slice(None) if two_step else 0  # one-step runs keep their (N+1, ...) arrays
+            arrays[f"{tag}_t"], arrays[f"{tag}_x"], arrays[f"{tag}_u"] = sol.t[one], sol.x[one], sol.u[one]
             if two_step:  # (2, N+1, ...) per phase; phase k has stance leg sol.stance[k]
                 arrays[f"{tag}_u_normalized"] = sol.u / sol.params.torque_scale
                 arrays[f"{tag}_x_mid"], arrays[f"{tag}_u_mid"] = sol.x_mid, sol.u_mid
             else:
-                arrays[f"{tag}_u_normalized"] = sol.u_normalized
+                arrays[f"{tag}_u_normalized"] = sol.u_normalized[0]
     for mode, res in result.replays.items():
         for name in ("t", "x", "stance_leg", "u_ff", "u_fb", "hip_pos", "foot_pos", "strike_times"):
             if hasattr(res, name):
@@ -714,7 +715,7 @@ def _save_trajectories(result: RunResult, out: Path) -> None:
                         w.writerow([k, stance, swing, f"{t:.9g}", *(f"{v:.12g}" for v in (*x, *u, *(u / scale)))])
                 continue
             w.writerow(columns)
-            for t, x, u, un in zip(sol.t, sol.x, sol.u, sol.u_normalized):
+            for t, x, u, un in zip(sol.t[0], sol.x[0], sol.u[0], sol.u_normalized[0]):
                 w.writerow([f"{t:.9g}", *(f"{v:.12g}" for v in (*x, *u, *un))])
     if result.sweep is not None:
         names = sorted({k for m in result.sweep.metrics for k in m})

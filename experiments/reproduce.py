@@ -297,7 +297,7 @@ def convergence_orders(params, slope_deg: float = 3.0, intervals=(10, 20, 40),
         for N in intervals:
             sol = optimize_gait(params, lc.slope, GaitOptions(transcription=tr, intervals=N, objective="effort",
                                                               seed="passive"))
-            errs.append(float(np.max(np.abs(sol.x[0] - lc.state))) if sol.success else math.nan)
+            errs.append(float(np.max(np.abs(sol.x[0, 0] - lc.state))) if sol.success else math.nan)
             terr.append(abs(sol.step_period - lc.step_period) if sol.success else math.nan)
         e = np.array(errs)
         orders = np.log2(e[:-1] / e[1:])

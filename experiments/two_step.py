@@ -8,9 +8,9 @@ experiments.pipeline:
               homotopy from the mean walker (``follow_leg_homotopy``), which also
               says where the cycle stops existing; the forward simulation from
               ``passive.initial_state``;
-2. optimizer  ``walker.spacetime_stride.optimize_stride`` (per-leg SideLimits), and
+2. optimizer  ``walker.spacetime.optimize_gait(steps=2)`` (per-leg SideLimits), and
               with limits also the same stride without them (the compensation);
-3. validation ``validate_stride`` (forward integration of each step) and the
+3. validation ``walker.spacetime.validate`` (forward integration of each step) and the
               open-loop stride multipliers by central differences;
 4. mujoco     the replay of the stride (walker.replay), through ``replay_stride``.
 
@@ -55,16 +55,16 @@ EFFORT_FLOOR = 1e-9  # [rad^2/s^4] below this on both sides the effort symmetry 
 
 
 def side_limits(cfg: ExperimentConfig, side: str):
-    """walker.spacetime_stride.SideLimits of leg ``side`` (degrees -> radians here)."""
-    from walker.spacetime_stride import SideLimits
+    """walker.spacetime.SideLimits of leg ``side`` (degrees -> radians here)."""
+    from walker.spacetime import SideLimits
 
     return SideLimits(**limits_si(cfg.optimizer.constraints.side(side)))
 
 
 def stride_options(cfg: ExperimentConfig, constrained: bool = True):
-    """walker.spacetime_stride.StrideOptions from the config: the one mapping from
-    config keys to the two-step optimizer (extend it here when StrideOptions grows)."""
-    from walker.spacetime_stride import SideLimits, StrideOptions
+    """walker.spacetime.GaitOptions of a two-step run from the config: the one mapping
+    from config keys to the two-step optimizer (extend it here when GaitOptions grows)."""
+    from walker.spacetime import GaitOptions, SideLimits
 
     o = cfg.optimizer
     kwargs: dict[str, Any] = dict(
@@ -74,14 +74,14 @@ def stride_options(cfg: ExperimentConfig, constrained: bool = True):
         seed=o.seed,
         max_step_period=o.max_step_period_s,
         speed=o.speed_m_s,
-        stride_period=o.stride_period_s,
+        period=o.stride_period_s,
         min_strike_rate=o.min_strike_rate_rad_s,
     )
     if constrained:
         kwargs.update(left=side_limits(cfg, "left"), right=side_limits(cfg, "right"))
     else:
         kwargs.update(left=SideLimits(), right=SideLimits())
-    return StrideOptions(**kwargs)
+    return GaitOptions(**kwargs)
 
 
 def has_limits(cfg: ExperimentConfig) -> bool:
@@ -245,13 +245,13 @@ def stride_solution_metrics(sol, prefix: str = "opt") -> Metrics:
 
 
 def run_optimizer(cfg: ExperimentConfig, params, metrics: Metrics) -> tuple[Stage, OptimizationResult]:
-    from walker.spacetime_stride import optimize_stride
+    from walker.spacetime import optimize_gait
 
-    sol = optimize_stride(params, cfg.slope_rad, stride_options(cfg))
+    sol = optimize_gait(params, cfg.slope_rad, stride_options(cfg), steps=2)
     metrics.update(stride_solution_metrics(sol, "opt"))
     unconstrained = None
     if has_limits(cfg) and cfg.optimizer.compare_unconstrained:
-        unconstrained = optimize_stride(params, cfg.slope_rad, stride_options(cfg, constrained=False))
+        unconstrained = optimize_gait(params, cfg.slope_rad, stride_options(cfg, constrained=False), steps=2)
         metrics.update(stride_solution_metrics(unconstrained, "opt_unconstrained"))
     return optimizer_stage(sol, unconstrained), OptimizationResult(sol, unconstrained)
 
@@ -264,8 +264,8 @@ class StrideValidation(PeriodicOrbit):
     """Forward-integration check of a StrideSolution.
 
     Attributes:
-        ok, reason: walker.spacetime_stride.validate_stride (each step strikes at its
-            last node, not early).
+        ok, reason: walker.spacetime.validate (each step strikes at its last node,
+            not early).
         errors: its per-phase errors (strike_time_error_k [s], end_state_error_k
             [rad, rad/s], impact_link).
         multipliers: (4,) complex eigenvalues of the stride map under the
@@ -324,9 +324,10 @@ def validation_metrics(val: StrideValidation, sol) -> Metrics:
 
 
 def run_validation(cfg: ExperimentConfig, sol, metrics: Metrics) -> tuple[Stage, StrideValidation]:
-    from walker.spacetime_stride import validate_stride
+    from walker.spacetime import validate
 
-    ok, errors, reason = validate_stride(sol)
+    check = validate(sol, multipliers=False)
+    ok, errors, reason = check.ok, check.errors, check.reason
     mults = np.full(4, np.nan + 0j)
     note = ""
     if ok and cfg.validation.multipliers:
@@ -353,7 +354,7 @@ def run_validation(cfg: ExperimentConfig, sol, metrics: Metrics) -> tuple[Stage,
 
 def replay_stride(params, slope: float, mode: str, x0, reference, options, first_stance: str, on_step=None):
     """The one call into walker.replay for a two-step gait: an asymmetric walker and a
-    StrideReference (a StrideSolution, or ``passive_stride_reference`` of a StrideCycle)."""
+    StrideReference (a two-step GaitSolution, or ``passive_stride_reference`` of a StrideCycle)."""
     from walker import replay as rp
 
     return rp.replay(params, slope, mode, x0=x0, reference=reference, options=options, on_step=on_step,

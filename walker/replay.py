@@ -34,7 +34,7 @@ Frames and signs (checked in tests/test_replay.py against walker.model):
 Reference and phase: the reference is indexed by the time since the last foot strike
 (clamped to [0, step_period]: a late step holds the reference's pre-impact sample).
 A one-step ``GaitReference`` serves every step (the legs swap roles at each strike);
-a two-step ``StrideReference`` (``walker.spacetime_stride.StrideSolution``, or
+a two-step ``StrideReference`` (a two-step ``walker.spacetime.GaitSolution``, or
 ``passive_stride_reference`` of a ``walker.stride.StrideCycle``) has one phase per
 stance leg, and the step on stance leg ``side`` replays phase
 ``reference.stance.index(side)`` with that phase's step period.
@@ -217,8 +217,9 @@ def passive_reference(params: WalkerParams, slope: float, cycle: LimitCycle) -> 
 
 @runtime_checkable
 class StrideReference(Protocol):
-    """A two-step gait to replay, one phase per stance leg (walker.spacetime_stride's
-    StrideSolution is one; ``passive_stride_reference`` makes one from a StrideCycle).
+    """A two-step gait to replay, one phase per stance leg (a two-step
+    walker.spacetime.GaitSolution is one; ``passive_stride_reference`` makes one
+    from a StrideCycle).
 
     Attributes:
         stance: stance side of phase 0 and phase 1, ("left", "right") or ("right", "left").
@@ -292,7 +293,7 @@ class _Phases:
 
     def __init__(self, reference: GaitReference | StrideReference | None) -> None:
         self.reference = reference
-        self.stride = reference is not None and _is_stride(reference)
+        self.stride = reference is not None and _is_stride(reference) and len(reference.stance) != 1
         if reference is None:
             self.periods = (math.inf, math.inf)
         elif self.stride:
@@ -315,6 +316,8 @@ class _Phases:
             return np.full(4, np.nan), np.zeros(2)
         if self.stride:
             return self.reference.sample(self.k[leg], t)
+        if _is_stride(self.reference):  # a one-step walker.spacetime.GaitSolution: its step 0
+            return self.reference.sample(0, t)
         return self.reference.sample(t)
 
 

@@ -353,7 +353,12 @@ class GaitOptions:
             equal legs at 0.3 m/s on level ground a 2 mm clearance raises eq. 14
             from 0.32 to 38.
         min_strike_rate: the strike function (model.strike_function) must be
-            falling at least this fast at each strike [rad/s], >= 0.
+            falling at least this fast at each strike [rad/s], >= 0, or None: 0.1
+            for n >= 2, 0 (the foot must not be rising) for one step. The one-step
+            default keeps the paper's one-step results as they were: with 0.1, eq.
+            14 on level ground from either paper seed is no longer the shuffle that
+            strikes early (Invalid_Step) but a valid 1.09 deg shuffle with eq. 14
+            = 2.5e-5 (measured, December 2026).
         left, right: SideLimits of each leg, or None; a side's limit is its
             SideLimits value where set, else the flat limit of the same name. With
             an odd number of steps the two sides must resolve to the same limits
@@ -391,7 +396,7 @@ class GaitOptions:
     period: float | None = None
     guard_margin: float = 0.0
     swing_clearance: float = 0.0
-    min_strike_rate: float = 0.1
+    min_strike_rate: float | None = None
     left: SideLimits | None = None
     right: SideLimits | None = None
     early_strike_guard: bool = True
@@ -427,10 +432,9 @@ class GaitOptions:
             ),
         )
         check_ranges_or_none(self, ("stance_angle_limits", "swing_angle_limits", "hip_angle_limits"))
-        if not (isinstance(self.min_strike_rate, (int, float)) and math.isfinite(self.min_strike_rate)):
-            raise ValueError(f"GaitOptions.min_strike_rate must be >= 0 [rad/s], got {self.min_strike_rate!r}")
-        if self.min_strike_rate < 0.0:
-            raise ValueError(f"GaitOptions.min_strike_rate must be >= 0 [rad/s], got {self.min_strike_rate!r}")
+        r = self.min_strike_rate
+        if r is not None and not (isinstance(r, (int, float)) and math.isfinite(r) and r >= 0.0):
+            raise ValueError(f"GaitOptions.min_strike_rate must be >= 0 [rad/s] or None, got {r!r}")
         if not 0.0 <= self.swing_clearance < 0.1:
             raise ValueError(f"GaitOptions.swing_clearance must be in [0, 0.1), got {self.swing_clearance!r}")
         if not 0.0 <= self.guard_margin < 1.0:
@@ -584,7 +588,7 @@ class GaitSolution(TwoStepGait):
     @property
     def strike_rates(self) -> np.ndarray:
         """(n,) d strike_function / dt at each strike [rad/s] (< 0: the foot
-        descends; -options.min_strike_rate where that bound is active)."""
+        descends; -min_strike_rate(options, n) where that bound is active)."""
         rate = numeric("strike_rate")
         return np.array([float(np.ravel(rate(self.x[k, -1], self.u[k, -1], p))[0])
                          for k, p in enumerate(self._vectors)])
@@ -1011,6 +1015,7 @@ def _bounds(
     lbg, ubg = np.zeros(prob.n_g), np.zeros(prob.n_g)
     lead = opts.min_step_lead if opts.min_step_lead is not None else 0.01 * walker.leg_length
     ns = prob.n_samples
+    strike_rate = min_strike_rate(opts, len(stance))
     for k, side in enumerate(stance):
         ix = prob.idx[k]
         for key in ("X", "Xc"):
@@ -1019,7 +1024,7 @@ def _bounds(
         lbx[ix["dt"]], ubx[ix["dt"]] = T_range[0] / N, T_range[1] / N
         s = G["strike"].start + 3 * k
         lbg[s + 1], ubg[s + 1] = lead, np.inf
-        lbg[s + 2], ubg[s + 2] = -np.inf, -opts.min_strike_rate
+        lbg[s + 2], ubg[s + 2] = -np.inf, -strike_rate
         for name, lim in _phase_limits(opts, side).items():
             lo, hi = lim if lim is not None else (-np.inf, np.inf)
             rows = slice(G[name].start + k * ns, G[name].start + (k + 1) * ns)
@@ -1032,6 +1037,14 @@ def _bounds(
     else:
         lbg[G["period"]] = ubg[G["period"]] = opts.period
     return lbx, ubx, lbg, ubg
+
+
+def min_strike_rate(options: GaitOptions, steps: int) -> float:
+    """The least fall rate of the strike function at a strike [rad/s]: the option,
+    or its default for ``steps`` (GaitOptions.min_strike_rate)."""
+    if options.min_strike_rate is not None:
+        return float(options.min_strike_rate)
+    return 0.1 if steps > 1 else 0.0
 
 
 def step_period_bounds(time_scale: float, lo: float | None, hi: float | None) -> tuple[float, float]:

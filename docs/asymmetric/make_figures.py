@@ -8,7 +8,7 @@
    leg-length discrepancy, and the discrepancy at which the gait stops existing.
 2. hemiplegic.png: per-side step periods, step lengths and RMS torques of the 3 deg
    gait with no limit, a 50 deg/s swing-rate limit on the right leg only, and on
-   both legs (walker.spacetime_stride.optimize_stride, eq. 13).
+   both legs (walker.spacetime.optimize_gait with steps=2, eq. 13).
 3. lld_level.png: the level-ground gait of a walker with a 3% shorter right leg at
    0.7 m/s (eq. 14): angles and torques of the two steps.
 """
@@ -27,7 +27,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from walker.params import AsymmetricWalkerParams, LegParams, WalkerParams
-from walker.spacetime_stride import STANCE, SideLimits, StrideOptions, optimize_stride
+from walker.spacetime import GaitOptions, SideLimits, optimize_gait
 from walker.stride import follow_leg_homotopy
 
 DEG = math.pi / 180
@@ -59,13 +59,13 @@ def hemiplegic(out: Path) -> None:
     params = WalkerParams()
     limit = SideLimits(swing_rate_limit=50 * DEG)
     cases = {
-        "no limit": StrideOptions(),
-        "right leg 50 deg/s": StrideOptions(right=limit),
-        "both legs 50 deg/s": StrideOptions(left=limit, right=limit),
+        "no limit": GaitOptions(),
+        "right leg 50 deg/s": GaitOptions(right=limit),
+        "both legs 50 deg/s": GaitOptions(left=limit, right=limit),
     }
     rows = {}
     for name, opts in cases.items():
-        sol = optimize_stride(params, 3 * DEG, opts)
+        sol = optimize_gait(params, 3 * DEG, opts, steps=2)
         assert sol.success, (name, sol.reason)
         rows[name] = sol.asymmetry() | {"objective": sol.objective}
     keys = [
@@ -94,7 +94,7 @@ def hemiplegic(out: Path) -> None:
 
 
 def lld_level(out: Path) -> None:
-    sol = optimize_stride(SHORT3, 0.0, StrideOptions(objective="effort_per_length", seed="paper_small", speed=0.7))
+    sol = optimize_gait(SHORT3, 0.0, GaitOptions(objective="effort_per_length", seed="paper_small", speed=0.7), steps=2)
     assert sol.success, sol.reason
     a = sol.asymmetry()
     print("\n3% shorter right leg, level ground, 0.7 m/s, eq. 14:")
@@ -103,7 +103,7 @@ def lld_level(out: Path) -> None:
     print(f"  strike rates [rad/s]: {np.round(sol.strike_rates, 4)}")
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     t0 = 0.0
-    for k, stance in enumerate(STANCE):
+    for k, stance in enumerate(sol.stance):
         t = t0 + sol.t[k]
         swing = AsymmetricWalkerParams.other(stance)
         axes[0].plot(t, np.rad2deg(sol.x[k, :, 0]), label=f"stance ({stance})")
