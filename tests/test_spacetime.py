@@ -1,13 +1,23 @@
-"""The space-time optimizer against the passive limit cycle, its own refinement,
-forward integration, and the paper's qualitative claims."""
+"""The n-step space-time optimizer: one step against the passive limit cycle, its
+own refinement, forward integration and the paper's qualitative claims; two steps
+(the stride): symmetric reduction, the unequal-leg guard against the passive stride
+cycle, per-side limits and a powered level gait with a 3 % shorter right leg checked
+by forward integration; four steps: the period-4 gait of the cascade."""
 
 from __future__ import annotations
+
+import dataclasses
+import math
 
 import numpy as np
 import pytest
 
 from walker import WalkerParams, find_limit_cycle
-from walker.spacetime import GaitOptions, continue_gait, optimize_gait, recompute_defects, validate
+from walker.gait import find_gait, section_state
+from walker.params import AsymmetricWalkerParams, LegParams
+from walker.simulate import SimulationOptions, flow, simulate
+from walker.spacetime import GaitOptions, SideLimits, continue_gait, optimize_gait, recompute_defects, validate
+from walker.stride import find_stride_cycle
 
 DEG = np.pi / 180
 
@@ -24,7 +34,7 @@ def test_downhill_rediscovers_passive_walking(params, slope, cycle, seed):
     sol = optimize_gait(params, slope, GaitOptions(seed=seed))
     assert sol.success, sol.reason
     assert np.all(sol.torque_rms_normalized < 1e-3)
-    err = np.abs(sol.x[0] - cycle.state)
+    err = np.abs(sol.x[0, 0] - cycle.state)
     assert np.all(err[:2] < 0.01 * DEG) and np.all(err[2:] < 0.05 * DEG)
     assert abs(sol.step_period - cycle.step_period) < 1e-3
     val = validate(sol)
@@ -41,8 +51,8 @@ def test_paper_transcription_downhill(params, slope, cycle, seed):
     bar needs about 200 intervals; see the convergence test)."""
     sol = optimize_gait(params, slope, GaitOptions(transcription="paper", seed=seed))
     assert sol.success, sol.reason
-    assert np.max(np.abs(sol.x[0] - cycle.state)) < 0.2 * DEG * 10  # rates are the looser part
-    assert np.max(np.abs(sol.x[0, :2] - cycle.state[:2])) < 0.2 * DEG
+    assert np.max(np.abs(sol.x[0, 0] - cycle.state)) < 0.2 * DEG * 10  # rates are the looser part
+    assert np.max(np.abs(sol.x[0, 0, :2] - cycle.state[:2])) < 0.2 * DEG
     assert validate(sol, multipliers=False).ok
 
 
@@ -69,7 +79,7 @@ def test_convergence_order(params, slope, cycle):
         for N in (10, 20, 40):
             sol = optimize_gait(params, slope, GaitOptions(transcription=transcription, intervals=N))
             assert sol.success
-            errors.append(max(np.max(np.abs(sol.x[0] - cycle.state)), abs(sol.step_period - cycle.step_period)))
+            errors.append(max(np.max(np.abs(sol.x[0, 0] - cycle.state)), abs(sol.step_period - cycle.step_period)))
         rates = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
         assert np.all(np.abs(rates - order) < 0.35), (transcription, rates)
 
@@ -82,7 +92,7 @@ def test_eq14_downhill_is_passive_walking(params):
         sol = optimize_gait(params, slope_deg * DEG, GaitOptions(objective="effort_per_length", seed="paper_large"))
         assert sol.success
         assert np.all(sol.torque_rms_normalized < 1e-3)
-        assert sol.x[0, 0] == pytest.approx(lc.state[0], abs=0.01 * DEG)
+        assert sol.x[0, 0, 0] == pytest.approx(lc.state[0], abs=0.01 * DEG)
 
 
 def test_uphill_powered_gait(params, uphill):
@@ -115,8 +125,8 @@ def test_spasticity_limit_is_active_and_costs_effort(params, slope_deg):
     limited = optimize_gait(params, slope_deg * DEG, GaitOptions(**{**base.__dict__, "swing_rate_limit": 50 * DEG}))
     assert free.success and limited.success, limited.reason
     assert limited.active["swing_rate"]
-    assert np.max(np.abs(limited.x[:, 3])) == pytest.approx(50 * DEG, rel=1e-6)
-    assert np.max(np.abs(free.x[:, 3])) > 50 * DEG
+    assert np.max(np.abs(limited.x[0, :, 3])) == pytest.approx(50 * DEG, rel=1e-6)
+    assert np.max(np.abs(free.x[0, :, 3])) > 50 * DEG
     assert limited.objective > free.objective
     assert validate(limited, multipliers=False).ok
     if slope_deg > 0:
@@ -145,15 +155,15 @@ def test_end_state_error_shrinks_with_refinement(params, uphill):
 
 def test_sample_and_schedule_are_consistent(uphill):
     for k in (0, 7, uphill.intervals):
-        x, u = uphill.sample(uphill.t[k])
-        np.testing.assert_allclose(x, uphill.x[k], atol=1e-12)
-        np.testing.assert_allclose(u, uphill.u[k], atol=1e-12)
-    schedule = uphill.torque_schedule()
+        x, u = uphill.sample(0, uphill.t[0, k])
+        np.testing.assert_allclose(x, uphill.x[0, k], atol=1e-12)
+        np.testing.assert_allclose(u, uphill.u[0, k], atol=1e-12)
+    schedule = uphill.torque_schedule(0)
     for t in np.linspace(0, uphill.step_period, 17):
-        np.testing.assert_allclose(schedule(t), uphill.sample(t)[1], atol=1e-10)
+        np.testing.assert_allclose(schedule(t), uphill.sample(0, t)[1], atol=1e-10)
     # Hermite-Simpson midpoints: the quadratic torque passes through them.
-    t_mid = 0.5 * (uphill.t[3] + uphill.t[4])
-    np.testing.assert_allclose(uphill.sample(t_mid)[1], uphill.u_mid[3], atol=1e-10)
+    t_mid = 0.5 * (uphill.t[0, 3] + uphill.t[0, 4])
+    np.testing.assert_allclose(uphill.sample(0, t_mid)[1], uphill.u_mid[0, 3], atol=1e-10)
 
 
 def test_warm_started_continuation_reuses_the_solver(params):
@@ -178,3 +188,225 @@ def test_bad_options_are_refused():
         GaitOptions(swing_rate_limit=-1.0)
     with pytest.raises(ValueError, match="seed='passive' needs a passive gait"):
         optimize_gait(WalkerParams(), -2 * DEG, GaitOptions(seed="passive"))
+    with pytest.raises(ValueError, match="min_strike_rate must be >= 0"):
+        GaitOptions(min_strike_rate=-0.1)
+    with pytest.raises(ValueError, match="guard_margin must be in"):
+        GaitOptions(guard_margin=1.0)
+    with pytest.raises(ValueError, match=r"steps must be an integer in \[1, 16\]"):
+        optimize_gait(WalkerParams(), 3 * DEG, steps=0)
+    # A one-step gait is every step of both legs: per-side limits need two steps.
+    with pytest.raises(ValueError, match="use an even number of steps"):
+        optimize_gait(WalkerParams(), 3 * DEG, GaitOptions(right=SideLimits(swing_rate_limit=1.0)))
+    with pytest.raises(ValueError, match="even number of steps, got steps=1"):
+        optimize_gait(AsymmetricWalkerParams(left=LegParams(), right=LegParams(leg_length=0.97)), 3 * DEG)
+
+
+def test_side_limits_fall_back_to_the_flat_ones():
+    """A side's limit is its SideLimits value where set, else the flat limit of the
+    same name; equal sides with an odd number of steps are allowed."""
+    opts = GaitOptions(swing_rate_limit=1.0, hip_torque_limit=2.0, right=SideLimits(swing_rate_limit=0.5))
+    assert opts.side("right") == SideLimits(swing_rate_limit=0.5, hip_torque_limit=2.0)
+    assert opts.side("left") == SideLimits(swing_rate_limit=1.0, hip_torque_limit=2.0)
+    same = GaitOptions(swing_rate_limit=1.0, left=SideLimits(swing_rate_limit=1.0))
+    assert same.side("left") == same.side("right")
+
+
+# ----------------------------------------------------------------------------- two steps (a stride)
+
+
+def test_symmetric_reduction(params: WalkerParams) -> None:
+    """Equal legs at 3 deg: both steps of the two-step optimum equal the one-step
+    optimum (zero torque). N = 30, the NLP of the other two-step tests (one build)."""
+    gait = optimize_gait(params, 3 * DEG, GaitOptions(intervals=30))
+    stride = optimize_gait(params, 3 * DEG, GaitOptions(intervals=30), steps=2)
+    assert gait.success and stride.success, stride.reason
+    assert stride.stance == ("left", "right")
+    for k in range(2):
+        assert np.max(np.abs(stride.x[k] - gait.x[0])) < 1e-6
+        assert abs(stride.step_periods[k] - gait.step_period) < 1e-6
+    assert np.max(np.abs(stride.u)) < 1e-6 * params.torque_scale
+    asym = stride.asymmetry()
+    assert abs(asym["step_length_symmetry_index"]) < 1e-8
+    assert abs(asym["step_period_symmetry_index"]) < 1e-8
+
+
+def test_the_paper_transcription_serves_two_steps(params: WalkerParams) -> None:
+    """The paper's scheme (angles only, finite-difference rates) with two steps: for
+    equal legs at 3 deg both steps are the one-step optimum of the same scheme and N
+    (the same discrete problem twice over), to the solver tolerance (IPOPT tol
+    1e-10; 1e-6 leaves room for the conditioning of the 1 / dt^2 differences). The
+    trapezoid shares the collocation code of Hermite-Simpson, tested with two steps
+    below."""
+    opts = GaitOptions(transcription="paper", intervals=12)
+    gait = optimize_gait(params, 3 * DEG, opts)
+    stride = optimize_gait(params, 3 * DEG, opts, steps=2)
+    assert gait.success and stride.success, stride.reason
+    for k in range(2):
+        assert np.max(np.abs(stride.x[k] - gait.x[0])) < 1e-6
+        assert abs(stride.step_periods[k] - gait.step_period) < 1e-6
+    assert validate(stride, multipliers=False).ok
+
+
+def test_guard_keeps_the_passive_stride_cycle() -> None:
+    """1 % shorter right leg at 3 deg (a passive stride cycle exists; the 3 % walker
+    has none there): with the unequal-leg guard on, the optimum is that cycle."""
+    walker = AsymmetricWalkerParams(left=LegParams(), right=LegParams(leg_length=0.99))
+    cycle = find_stride_cycle(walker, 3 * DEG, first_stance="left")
+    sol = optimize_gait(walker, 3 * DEG, GaitOptions(intervals=30), steps=2)
+    assert sol.success, sol.reason
+    assert sol.violations["early_strike"] == 0.0
+    assert np.max(np.abs(sol.u)) < 1e-6 * walker.torque_scale
+    assert np.allclose(sol.step_periods, cycle.step_periods, atol=1e-5)
+    assert np.allclose(sol.step_lengths, cycle.step_lengths, atol=1e-5)
+
+
+def test_symmetric_reduction_on_level_ground(params: WalkerParams) -> None:
+    """Equal legs, level ground, eq. 14 at 0.3 m/s: both steps are the one-step
+    powered gait (same torques, same period), within the solver tolerance."""
+    opts = GaitOptions(intervals=30, objective="effort_per_length", seed="paper_small", speed=0.3)
+    gait = optimize_gait(params, 0.0, opts)
+    stride = optimize_gait(params, 0.0, opts, steps=2)
+    assert gait.success and stride.success, stride.reason
+    # The bars of the 3 deg test; measured 5e-11 s, 3e-10 rad(/s), 3e-11 M_H L^2.
+    for k in range(2):
+        assert abs(stride.step_periods[k] - gait.step_period) < 1e-6
+        assert np.max(np.abs(stride.x[k] - gait.x[0])) < 1e-6
+        assert np.max(np.abs(stride.u[k] - gait.u[0])) < 1e-6 * params.torque_scale
+    assert stride.objective == pytest.approx(gait.objective, rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def level_llD():
+    """3 % shorter right leg on level ground at 0.7 m/s (about the 3 deg passive
+    walker's speed). At 0.3 m/s the long-stance step sits on the 2 pi sqrt(L/g)
+    period bound (an ill-posed optimum: the short swing foot reaches the floor only
+    with the long stance leg >= 14 deg from the normal, so that stride is long)."""
+    walker = AsymmetricWalkerParams(left=LegParams(), right=LegParams(leg_length=0.97))
+    # N = 60: at N = 40 the end-state discretization error is 1.1e-4 rad/s (HS, 4th order).
+    opts = GaitOptions(intervals=60, objective="effort_per_length", seed="paper_small", speed=0.7)
+    return walker, optimize_gait(walker, 0.0, opts, steps=2)
+
+
+def test_leg_length_discrepancy_level_ground(level_llD) -> None:
+    walker, sol = level_llD
+    assert sol.success, sol.reason
+    assert sol.speed == pytest.approx(0.7, abs=1e-6)
+    # A well-posed optimum: no step period on its bound.
+    lo, hi = 0.05 * walker.time_scale, 2 * math.pi * walker.time_scale
+    assert np.all((sol.step_periods > 1.01 * lo) & (sol.step_periods < 0.99 * hi)), sol.step_periods
+    asym = sol.asymmetry()
+    for name in ("step_length_symmetry_index", "step_period_symmetry_index", "effort_symmetry_index"):
+        assert math.isfinite(asym[name]) and abs(asym[name]) > 1e-3, (name, asym[name])
+    assert np.all(sol.torque_rms > 1e-3)
+    assert min(sol.step_lengths) > 0.1 * walker.leg_length
+
+
+def test_leg_length_discrepancy_forward_integration(level_llD) -> None:
+    """Two steps with walker.simulate, step by step (each step's own torque profile
+    and stance leg): from each step's first node the strike is at the last node and
+    the post-impact state is the next step's first node; chained from the simulated
+    post-impact state the stride still closes (the powered gait is open-loop
+    unstable, so the chained errors are larger)."""
+    walker, sol = level_llD
+    opts = [SimulationOptions(max_step_time=3 * float(T)) for T in sol.step_periods]
+
+    def step(k: int, x0: np.ndarray):
+        sim = simulate(walker, 0.0, x0, 1, torque=sol.torque_schedule(k), options=opts[k], first_stance=sol.stance[k])
+        assert sim.ok, sim.reason
+        return float(sim.strike_times[0]), float(sim.step_lengths[0]), sim.post_impact_states[1]
+
+    for k in range(2):
+        t_strike, length, x_plus = step(k, sol.x[k, 0])
+        assert abs(t_strike - sol.step_periods[k]) < 1e-4
+        assert abs(length - sol.step_lengths[k]) < 1e-4
+        assert np.max(np.abs(x_plus - sol.x[1 - k, 0])) < 1e-4
+    x = sol.x[0, 0].copy()
+    for k in range(2):
+        t_strike, _, x = step(k, x)
+        assert abs(t_strike - sol.step_periods[k]) < 1e-2 * sol.step_periods[k]
+    assert np.max(np.abs(x - sol.x[0, 0])) < 1e-2
+    # validate() integrates the same steps: each strike at its node, the links closed.
+    val = validate(sol, multipliers=False)
+    assert val.ok and np.all(np.abs(val.step_period_errors) < 1e-4) and np.all(val.end_state_errors < 1e-4)
+
+
+def test_one_sided_swing_rate_limit() -> None:
+    """A swing-rate limit on the right leg binds only in step 0 (the right leg swings)."""
+    walker = AsymmetricWalkerParams(left=LegParams(), right=LegParams(leg_length=0.99))
+    limit = 50 * DEG
+    sol = optimize_gait(walker, 3 * DEG, GaitOptions(intervals=30, right=SideLimits(swing_rate_limit=limit)), steps=2)
+    assert sol.success, sol.reason
+    assert np.max(np.abs(sol.x[0, :, 3])) == pytest.approx(limit, rel=1e-6)
+    assert np.max(np.abs(sol.x[1, :, 3])) > 1.5 * limit
+
+
+def test_hemiplegic_spasticity_nests_between_free_and_bilateral(params: WalkerParams) -> None:
+    """Equal legs at 3 deg, |theta_dot_N| <= 50 deg/s while the right leg swings:
+    the limit binds in step 0 only, the gait is asymmetric, and the optimum nests
+    (each problem is the previous one with more constraints): free <= one-sided <=
+    both-sided objective. The flat limit is the both-sided one."""
+    limit = 50 * DEG
+    base = {"intervals": 30, "objective": "effort"}
+    free = optimize_gait(params, 3 * DEG, GaitOptions(**base), steps=2)
+    hemi = optimize_gait(params, 3 * DEG, GaitOptions(**base, right=SideLimits(swing_rate_limit=limit)), steps=2)
+    both = optimize_gait(params, 3 * DEG, GaitOptions(**base, swing_rate_limit=limit), steps=2)
+    assert free.success and hemi.success and both.success, (hemi.reason, both.reason)
+    assert np.max(np.abs(hemi.x[0, :, 3])) == pytest.approx(limit, rel=1e-6)
+    assert np.max(np.abs(hemi.x[1, :, 3])) > 1.5 * limit
+    assert free.objective <= hemi.objective <= both.objective
+    asym = hemi.asymmetry()
+    assert abs(asym["step_period_symmetry_index"]) > 0.01 and abs(asym["step_length_symmetry_index"]) > 0.01
+    # The bilateral limit is the symmetric problem: both steps alike.
+    assert abs(both.asymmetry()["step_period_symmetry_index"]) < 1e-6
+
+
+# ----------------------------------------------------------------------------- four steps: the period-4 gait
+
+PERIOD_4_SLOPE = 4.95 * DEG  # inside the period-4 window (4.9141, 5.0125) deg (tests/test_gait.py)
+
+
+@pytest.mark.slow
+def test_four_steps_from_the_period_one_gait_reach_the_period_four_gait(params: WalkerParams) -> None:
+    """Eq. 13 with steps=4 at 4.95 deg, where the period-1 gait (multiplier -1.50)
+    and the period-2 gait (-1.17) are flip-unstable and the period-4 gait is stable.
+    All three are torque-free, so all three are global minima of eq. 13 (effort 0).
+
+    * Seeded with the period-1 gait repeated 4 times, the optimizer returns the
+      period-1 gait: the seed and the NLP are invariant under the shift of the steps
+      by one (equal legs), so IPOPT's iterates stay in the shift-invariant subspace,
+      which holds only the period-1 gait; and its optimum is a strict local minimum,
+      whatever the orbit's dynamic stability (eq. 13 does not see it).
+    * Seeded with the passive steps that follow a displacement of the period-1 state
+      by 0.03 along its flip eigenvector (scaled to a largest component of 1: 0.44
+      deg in theta_S, 0.03 rad/s in rate_N; 0.01 still returns the period-1 gait),
+      it returns the period-4 gait: torques below 1e-6 rad/s^2 RMS, and node states
+      within 0.01 deg of the passive period-4 gait integrated by walker.simulate at
+      the optimizer's node times.
+    """
+    g1 = find_gait(params, PERIOD_4_SLOPE, 1)
+    g4 = find_gait(params, PERIOD_4_SLOPE, 4, least_period=True)
+    opts = GaitOptions(intervals=20)  # Hermite-Simpson at N = 20: node errors ~1e-3 deg (4th order)
+    one = optimize_gait(params, PERIOD_4_SLOPE, opts, initial=g1, steps=4)
+    assert one.success, one.reason
+    # Shift-invariant up to round-off (MUMPS' pivoting is not), which the strict
+    # minimum damps: 1e-8 is far above round-off and far below a period-2 split.
+    assert np.max(np.abs(one.x - one.x[0])) < 1e-8 and np.ptp(one.step_periods) < 1e-8
+    assert abs(one.step_periods[0] - g1.step_periods[0]) < 1e-5  # the period-1 gait (HS N = 20: ~1e-6 s)
+
+    ev, vecs = np.linalg.eig(g1.jacobian)
+    flip = vecs[:, np.argmin(ev.real)].real
+    flip /= np.max(np.abs(flip))
+    x0, _ = section_state(*(g1.state + 0.03 * flip)[[0, 2, 3]], params.vector(PERIOD_4_SLOPE))
+    sim = simulate(params, PERIOD_4_SLOPE, x0, 4)
+    seed = dataclasses.replace(g4, states=sim.post_impact_states[:4], step_periods=np.asarray(sim.step_periods[:4]))
+    sol = optimize_gait(params, PERIOD_4_SLOPE, opts, initial=seed, steps=4)
+    assert sol.success, sol.reason
+    # IPOPT tol 1e-10 on a quadratic effort leaves ~1e-10; 1e-6 is the bar of issue 13.
+    assert np.all(sol.torque_rms_normalized < 1e-6)
+    # The optimizer's step 0 is one of the four steps of the cycle: match by the periods.
+    shift = min(range(4), key=lambda r: np.max(np.abs(sol.step_periods - np.roll(g4.step_periods, -r))))
+    for k in range(4):
+        cycle_state = g4.states[(k + shift) % 4]
+        exact = np.array([flow(params, PERIOD_4_SLOPE, cycle_state, float(t)) for t in sol.t[k]])
+        # 0.01 deg (and deg/s), issue 13; measured 9e-4 at N = 20, the HS discretization error.
+        assert np.max(np.abs(exact - sol.x[k])) < 0.01 * DEG, k

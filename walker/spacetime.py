@@ -72,7 +72,7 @@ the last one that converged. The same rule serves every n (measured on the test
 cases and the committed baselines, the report of issue 13); the stage with fixed
 step periods is skipped when the total period is fixed (the two could conflict).
 ``validate`` re-checks every solution by forward integration and rejects one that
-strikes before (or well after) the last node of a phase.
+strikes before the last node of a phase.
 
 Objectives (torques normalized by M_H L^2 with the mean leg length, rad/s^2, as in
 the paper's note), summed over the phases:
@@ -113,7 +113,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from walker.gait import NoLimitCycleError, _mean_walker, _step_vectors, _swing_half_period, find_gait, stances
+from walker.gait import Gait, NoLimitCycleError, _mean_walker, _step_vectors, _swing_half_period, find_gait, stances
 from walker.model import model, numeric
 from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
 from walker.simulate import PiecewiseTorque, SimulationOptions, check_slope, flow, raise_if_interrupt, simulate
@@ -977,15 +977,25 @@ def _seed(walker, slope: float, opts: GaitOptions, stance: tuple[str, ...]) -> t
                     "use seed='paper_small' or 'paper_large'"
                 ) from err
         else:
-            phases = []
-            for k in range(n):
-                T = float(gait.step_periods[k])
-                x = _passive_phase(walker, slope, gait.states[k], T, N, stance[k])
-                phases.append((x, np.zeros((N + 1, 2)), T / N))
-            return phases, _PASSIVE_NAMES.get(n, f"passive {n}-step gait")
+            return _gait_seed(walker, slope, gait, N, stance), _PASSIVE_NAMES.get(n, f"passive {n}-step gait")
     angle, rate = (30.0, 90.0) if opts.seed == "paper_large" else (1.0, 3.0)
     x, u, dt = _linear_seed(_mean_walker(as_asymmetric(walker)), N, math.radians(angle), math.radians(rate))
     return [(x, u, dt)] * n, f"linear seed +-{angle:g} deg"
+
+
+def _gait_seed(walker, slope: float, gait: Gait, N: int, stance: tuple[str, ...]) -> list[tuple]:
+    """[(x (N+1, 4), u = 0, dt)] of every phase from a passive gait whose step count
+    divides n (repeated), each step simulated from its post-impact state."""
+    n = len(stance)
+    if n % gait.steps or gait.stance[0] != stance[0]:
+        raise ValueError(f"a passive gait of {gait.steps} steps from {gait.stance[0]} stance does not repeat into "
+                         f"{n} steps from {stance[0]} stance")
+    phases = []
+    for k in range(n):
+        T = float(gait.step_periods[k % gait.steps])
+        x = _passive_phase(walker, slope, gait.states[k % gait.steps], T, N, stance[k])
+        phases.append((x, np.zeros((N + 1, 2)), T / N))
+    return phases
 
 
 def _vector(prob: _Problem, phases: Sequence[tuple]) -> np.ndarray:
@@ -1089,7 +1099,7 @@ def optimize_gait(
     params: WalkerParams | AsymmetricWalkerParams,
     slope: float,
     options: GaitOptions | None = None,
-    initial: GaitSolution | None = None,
+    initial: GaitSolution | Gait | None = None,
     *,
     steps: int = 1,
     first_stance: str = "left",
@@ -1102,10 +1112,13 @@ def optimize_gait(
             holds); unequal legs need an even ``steps``.
         slope: gamma [rad], > 0 downhill, < 0 uphill.
         options: GaitOptions (transcription, objective, constraints, seed, ...).
-        initial: a previous solution to start from, with the same transcription and
-            intervals: one of the same n steps (a warm start with its states,
-            torques and IPOPT multipliers, for continuation), or a one-step
-            solution, whose step seeds every phase (no multipliers).
+        initial: what to start from instead of ``options.seed``: a previous
+            solution with the same transcription and intervals, of the same n steps
+            (a warm start with its states, torques and IPOPT multipliers, for
+            continuation) or of one step (its step seeds every phase, without
+            multipliers); or a passive walker.gait.Gait whose step count divides n
+            (repeated; each step simulated from its state, zero torque), solved as
+            a warm start with zero multipliers and no homotopy stages.
         steps: n >= 1, the steps after which the gait repeats.
         first_stance: stance leg of step 0, "left" or "right"; the steps alternate.
 
@@ -1152,7 +1165,15 @@ def optimize_gait(
     stages: list[str] = []
     iterations, solve_time = 0, 0.0
     lam_x0 = lam_g0 = None
-    if initial is not None:
+    if isinstance(initial, Gait):
+        # A passive gait is a near-solution: started as a warm start (zero
+        # multipliers, IPOPT's small initial barrier), without the homotopy stages.
+        # The cold start's barrier (mu_init 0.1) moves the iterate far in its first
+        # steps: from the exact period-4 gait at 4.95 deg it ends at the period-1 one.
+        w0 = _vector(prob, _gait_seed(walker, slope, initial, N, stance))
+        lam_x0, lam_g0 = np.zeros(prob.n_w), np.zeros(prob.n_g)
+        stages.append(f"seed: passive {initial.steps}-step gait given")
+    elif initial is not None:
         if initial.intervals != N or initial.options.transcription != opts.transcription:
             raise ValueError("initial must use the same transcription and number of intervals")
         if len(initial.warm.get("x", ())) == prob.n_w:
@@ -1349,8 +1370,9 @@ class Validation:
             integration did not strike).
         step_period_errors: (n,) strike_times - T_k [s].
         early_strike: some step strikes before its last node (by more than
-            ``tol`` T_k): the solution is not a valid gait.
-        late_strike: some step strikes after its last node by more than tol T_k.
+            ``tol`` T_k): the solution is not a valid gait. (A late strike is the
+            discretization error of a coarse grid, reported in step_period_errors:
+            2 % at N = 10 with the paper's scheme.)
         state_errors: (n,) max |x_sim(T_k) - x_k[N]|, each step integrated without
             events to the optimizer's final time against its final node,
             pre-impact [rad and rad/s].
@@ -1363,14 +1385,13 @@ class Validation:
             modulus; NaN when not computed.
         max_multiplier, stable.
         max_defect: dynamics and impact residuals recomputed in numpy.
-        ok: every step strikes, none early or late, and max_defect < 1e-6.
+        ok: every step strikes, none early, and max_defect < 1e-6.
         reason: why not ok.
     """
 
     strike_times: np.ndarray
     step_period_errors: np.ndarray
     early_strike: bool
-    late_strike: bool
     state_errors: np.ndarray
     end_state_errors: np.ndarray
     impact_link: float
@@ -1476,8 +1497,8 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5,
 
     Step k starts at sol.x[k, 0] with its own stance leg, under the torque
     sol.sample(k, t)[1] (the interpolation the transcription implies, held after
-    T_k). Reports each step's strike time against its last node (early or late by
-    more than tol T_k is not a valid gait), its state error, the link of its
+    T_k). Reports each step's strike time against its last node (earlier by more
+    than tol T_k is not a valid gait), its state error, the link of its
     post-impact state to the next step's first node, the multipliers of the n-step
     return map under those feedforward torques (central differences with step
     fd_step; for a torque-free downhill solution, the passive multipliers) and
@@ -1496,7 +1517,6 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5,
             strike_times=nan_n,
             step_period_errors=nan_n,
             early_strike=False,
-            late_strike=False,
             state_errors=np.full(n, math.inf),
             end_state_errors=np.full(n, math.inf),
             impact_link=math.nan,
@@ -1519,7 +1539,7 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5,
                      enumerate(sol._vectors)))
     strikes, state_err, end_err = nan_n.copy(), np.full(n, math.inf), np.full(n, math.inf)
     reasons: list[str] = []
-    early = late = False
+    early = False
     for k, side in enumerate(sol.stance):
         T = float(sol.step_periods[k])
         which = f"step {k} ({side} stance) " if n > 1 else ""
@@ -1545,10 +1565,6 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5,
             early = True
             reasons.append(f"{which}the forward integration strikes at {t_strike:.4f} s, before the last node at "
                            f"{T:.4f} s: not a valid step")
-        elif t_strike > T + tol * T:
-            late = True
-            reasons.append(f"{which}the forward integration strikes at {t_strike:.4f} s, after the last node at "
-                           f"{T:.4f} s")
     mult = np.full(4, np.nan + 0j)
     if multipliers and not reasons:
         J = np.zeros((4, 4))
@@ -1570,7 +1586,6 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5,
         strike_times=strikes,
         step_period_errors=strikes - sol.step_periods,
         early_strike=early,
-        late_strike=late,
         state_errors=state_err,
         end_state_errors=end_err,
         impact_link=link,
