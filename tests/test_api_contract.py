@@ -1,7 +1,7 @@
 """The public API never returns a silent wrong success (issue 12, item 6).
 
 Every hostile input to an entry point (simulate, find_limit_cycle,
-find_stride_cycle, optimize_gait, optimize_stride, validate, validate_stride,
+find_stride_cycle, optimize_gait (one step and two), validate,
 replay, the params and options classes) either raises a ValueError whose message
 names the argument, or returns a result that says it failed (status and reason);
 never a raw RuntimeError from CVODES or IPOPT or a LinAlgError, and never a hang.
@@ -23,8 +23,7 @@ import pytest
 
 from walker import AsymmetricWalkerParams, LegParams, SimulationOptions, WalkerParams, find_limit_cycle, simulate
 from walker.replay import ReplayOptions, replay
-from walker.spacetime import GaitOptions, one_step_walker, optimize_gait, validate
-from walker.spacetime_stride import StrideOptions, optimize_stride, validate_stride
+from walker.spacetime import GaitOptions, optimize_gait, validate
 from walker.stride import find_stride_cycle
 
 DEG = math.pi / 180
@@ -87,15 +86,14 @@ REFUSED: list[tuple[str, Callable[[], object], str]] = [
     ("find_stride_cycle nan guess", lambda: find_stride_cycle(P, S3, guess=NAN4), "guess"),
     # optimizers: IPOPT options and work bounds checked at construction
     ("optimize_gait nan slope", lambda: optimize_gait(P, math.nan), "slope"),
-    ("optimize_gait unequal legs", lambda: optimize_gait(UNEQUAL, S3), "optimize_stride"),
+    ("optimize_gait unequal legs", lambda: optimize_gait(UNEQUAL, S3), "steps=2"),
     ("GaitOptions tol=0", lambda: GaitOptions(tol=0), "tol"),
     ("GaitOptions tol=nan", lambda: GaitOptions(tol=math.nan), "tol"),
     ("GaitOptions intervals=2000", lambda: GaitOptions(intervals=2000), "intervals"),
     ("GaitOptions max_iter=-1", lambda: GaitOptions(max_iter=-1), "max_iter"),
     ("GaitOptions max_solve_time=inf", lambda: GaitOptions(max_solve_time=math.inf), "max_solve_time"),
-    ("optimize_stride nan slope", lambda: optimize_stride(P, math.nan), "slope"),
-    ("StrideOptions tol=0", lambda: StrideOptions(tol=0), "tol"),
-    ("StrideOptions intervals=2000", lambda: StrideOptions(intervals=2000), "intervals"),
+    ("optimize_gait steps=2 nan slope", lambda: optimize_gait(P, math.nan, steps=2), "slope"),
+    ("optimize_gait steps=1.5", lambda: optimize_gait(P, S3, steps=1.5), "steps"),
     # replay: work bounds and options that would be ignored
     ("ReplayOptions timestep=1e-8", lambda: ReplayOptions(timestep=1e-8), "timestep"),
     ("ReplayOptions max_step_time=inf", lambda: ReplayOptions(max_step_time=math.inf), "max_step_time"),
@@ -172,22 +170,21 @@ def test_validate_of_a_non_finite_solution_is_a_failure(small_gait):
     assert not val.stable and math.isinf(val.max_multiplier)
 
 
-def test_validate_stride_of_a_non_finite_solution_is_a_failure():
+def test_validate_of_a_non_finite_stride_is_a_failure():
     # max_iter=0: the seed itself, no iterations; only the arrays matter here.
     with deadline(60.0):
-        sol = optimize_stride(P, S3, StrideOptions(intervals=4, max_iter=0, staged=False))
+        sol = optimize_gait(P, S3, GaitOptions(intervals=4, max_iter=0, staged=False), steps=2)
     assert not sol.success and sol.reason
-    ok, errors, reason = validate_stride(_nan_solution(sol))
-    assert not ok and "not finite" in reason
-    assert all(math.isnan(v) for v in errors.values())
+    val = validate(_nan_solution(sol))
+    assert not val.ok and "not finite" in val.reason
+    assert not any(math.isfinite(v) for v in val.errors.values())  # NaN or inf: nothing was integrated
 
 
 def test_one_step_optimizer_refuses_unequal_legs_and_converts_equal_ones(small_gait):
-    with pytest.raises(ValueError, match=r"walker\.spacetime_stride\.optimize_stride"):
+    with pytest.raises(ValueError, match="use steps=2 for a stride of two different steps"):
         optimize_gait(UNEQUAL, S3, GaitOptions(intervals=12))
     # Equal legs are the same walker: converted, and the solve is the same one.
     same = AsymmetricWalkerParams.from_symmetric(P)
-    assert one_step_walker(same) == P
     sol = optimize_gait(same, S3, GaitOptions(intervals=12))
     assert sol.success and isinstance(sol.params, WalkerParams)
     np.testing.assert_array_equal(sol.x, small_gait.x)

@@ -2,7 +2,7 @@
 
 MJCF leg_0 is the left leg and leg_1 the right one. The model is checked leg by leg,
 then the passive stride cycles of walker.stride and the optimized 3% leg-length
-discrepancy (LLD) stride gait of walker.spacetime_stride are replayed, each step
+discrepancy (LLD) stride gait of walker.spacetime (steps=2) are replayed, each step
 with the reference phase and the parameter vector of its own stance leg.
 
 Findings these tests pin down (measured here, timestep 1e-4):
@@ -37,7 +37,7 @@ from walker.replay import (
     replay,
     verify_model,
 )
-from walker.spacetime_stride import StrideOptions, optimize_stride
+from walker.spacetime import GaitOptions, optimize_gait
 from walker.stride import find_stride_cycle
 
 DEG = np.pi / 180
@@ -67,7 +67,7 @@ def lld3() -> AsymmetricWalkerParams:
 
 @pytest.fixture(scope="module")
 def gait3(lld3):
-    sol = optimize_stride(lld3, 0.0, StrideOptions(objective="effort_per_length", seed="paper_small", speed=0.7))
+    sol = optimize_gait(lld3, 0.0, GaitOptions(objective="effort_per_length", seed="paper_small", speed=0.7), steps=2)
     assert sol.success, sol.reason
     return sol
 
@@ -82,7 +82,7 @@ def _side(leg: int) -> str:
 
 
 def _check_against_cycle(res: ReplayResult, cycle, n: int, period_rtol: float = 0.005, angle_deg: float = 0.2):
-    """The first n steps of res against a StrideCycle (or StrideSolution-like
+    """The first n steps of res against a StrideCycle (or a two-step GaitSolution-like
     step_period_of / states): per-side mean step periods, post-impact stance angles
     of the step's own phase, post-impact rates against the impact map."""
     assert res.steps_completed >= n, res.reason

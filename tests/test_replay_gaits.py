@@ -62,7 +62,7 @@ class _Flipped:
         self.sol, self.step_period = sol, sol.step_period
 
     def sample(self, t: float):
-        x, u = self.sol.sample(t)
+        x, u = self.sol.sample(0, t)
         return x, -u
 
 
