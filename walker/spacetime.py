@@ -354,11 +354,13 @@ class GaitOptions:
             from 0.32 to 38.
         min_strike_rate: the strike function (model.strike_function) must be
             falling at least this fast at each strike [rad/s], >= 0, or None: 0.1
-            for n >= 2, 0 (the foot must not be rising) for one step. The one-step
-            default keeps the paper's one-step results as they were: with 0.1, eq.
-            14 on level ground from either paper seed is no longer the shuffle that
-            strikes early (Invalid_Step) but a valid 1.09 deg shuffle with eq. 14
-            = 2.5e-5 (measured, December 2026).
+            for n >= 2, no bound for one step. The one-step default keeps the
+            paper's one-step problem and results as they were (measured, December
+            2026): with 0.1, eq. 14 on level ground from either paper seed is no
+            longer the shuffle that strikes early (Invalid_Step) but a valid 1.09
+            deg shuffle with eq. 14 = 2.5e-5; even with 0, IPOPT needs 832
+            iterations instead of 43 to detect an infeasible request (T = 0.1 s,
+            torques <= 0.01 N m at 3 deg).
         left, right: SideLimits of each leg, or None; a side's limit is its
             SideLimits value where set, else the flat limit of the same name. With
             an odd number of steps the two sides must resolve to the same limits
@@ -1051,10 +1053,10 @@ def _bounds(
 
 def min_strike_rate(options: GaitOptions, steps: int) -> float:
     """The least fall rate of the strike function at a strike [rad/s]: the option,
-    or its default for ``steps`` (GaitOptions.min_strike_rate)."""
+    or its default for ``steps`` (GaitOptions.min_strike_rate; -inf: no bound)."""
     if options.min_strike_rate is not None:
         return float(options.min_strike_rate)
-    return 0.1 if steps > 1 else 0.0
+    return 0.1 if steps > 1 else -math.inf
 
 
 def step_period_bounds(time_scale: float, lo: float | None, hi: float | None) -> tuple[float, float]:

@@ -48,7 +48,7 @@ def symmetry_index(left: float, right: float) -> float:
 class TwoStepGait:
     """Per-side views of a two-step gait. Needs ``stance`` (stance leg of step k),
     ``step_periods`` (2,) [s] and ``step_lengths`` (2,) [m]; shared by StrideCycle
-    and walker.spacetime_stride.StrideSolution."""
+    and walker.spacetime.GaitSolution (its per-side views hold for two steps)."""
 
     stance: tuple[str, ...]
     step_periods: np.ndarray
