@@ -1242,7 +1242,7 @@ def optimize_gait(
         check = validate(sol, multipliers=False)
         if not check.ok:
             sol = replace(sol, success=False, status="Invalid_Step",
-                          reason=f"IPOPT converged, but the gait is not valid: {check.reason}")
+                          reason=f"IPOPT converged, but the step is not valid: {check.reason}")
     return sol
 
 
@@ -1286,7 +1286,7 @@ def _solution(prob, walker, slope, opts, stance, P, res, stats, bnds, iterations
         reason = f"IPOPT: {status}" + (f"; largest violation {viol[worst]:.3g} in '{worst}'" if viol[worst] > 1e-6
                                        else "")
         if status in ("Infeasible_Problem_Detected", "Restoration_Failed", "Local_Infeasibility"):
-            reason += " (the constraints admit no periodic gait: relax them)"
+            reason += " (the constraints admit no periodic step: relax them)"
     return GaitSolution(
         params=walker,
         slope=slope,
