@@ -376,12 +376,14 @@ def test_four_steps_from_the_period_one_gait_reach_the_period_four_gait(params: 
       by one (equal legs), so IPOPT's iterates stay in the shift-invariant subspace,
       which holds only the period-1 gait; and its optimum is a strict local minimum,
       whatever the orbit's dynamic stability (eq. 13 does not see it).
-    * Seeded with the passive steps that follow a displacement of the period-1 state
-      by 0.03 along its flip eigenvector (scaled to a largest component of 1: 0.44
-      deg in theta_S, 0.03 rad/s in rate_N; 0.01 still returns the period-1 gait),
-      it returns the period-4 gait: torques below 1e-6 rad/s^2 RMS, and node states
-      within 0.01 deg of the passive period-4 gait integrated by walker.simulate at
-      the optimizer's node times.
+    * Seeded with the four passive steps that follow a displacement of the period-1
+      state by 0.05 along its flip eigenvector (scaled to a largest component of 1:
+      0.74 deg in theta_S, 0.05 rad/s in rate_N), it returns the period-4 gait:
+      torques below 1e-6 rad/s^2 RMS, and node states within 0.01 deg of the
+      passive period-4 gait integrated by walker.simulate at the optimizer's node
+      times. The basins interleave (measured at N = 20): +0.03, +0.05, +0.07 and
+      -0.02 to -0.04 give the period-4 gait, +0.025 and -0.01 the period-1 gait,
+      -0.05 the period-2 gait; 0.05 sits inside a period-4 stretch.
     """
     g1 = find_gait(params, PERIOD_4_SLOPE, 1)
     g4 = find_gait(params, PERIOD_4_SLOPE, 4, least_period=True)
@@ -396,7 +398,7 @@ def test_four_steps_from_the_period_one_gait_reach_the_period_four_gait(params: 
     ev, vecs = np.linalg.eig(g1.jacobian)
     flip = vecs[:, np.argmin(ev.real)].real
     flip /= np.max(np.abs(flip))
-    x0, _ = section_state(*(g1.state + 0.03 * flip)[[0, 2, 3]], params.vector(PERIOD_4_SLOPE))
+    x0, _ = section_state(*(g1.state + 0.05 * flip)[[0, 2, 3]], params.vector(PERIOD_4_SLOPE))
     sim = simulate(params, PERIOD_4_SLOPE, x0, 4)
     seed = dataclasses.replace(g4, states=sim.post_impact_states[:4], step_periods=np.asarray(sim.step_periods[:4]))
     sol = optimize_gait(params, PERIOD_4_SLOPE, opts, initial=seed, steps=4)

@@ -78,10 +78,11 @@ Objectives (torques normalized by M_H L^2 with the mean leg length, rad/s^2, as 
 the paper's note), summed over the phases:
 
 * ``"effort"``: paper eq. 13, sum of squared torques;
-* ``"effort_per_length"``: eq. 14, the same divided by the gait's length (the sum of
-  the swing foot's leads at the strikes; 2 L sin(theta_S+) per step for equal legs,
-  eq. 15). On level ground eq. 14 alone collapses to a zero-length step; give
-  ``speed`` or a fixed ``period``.
+* ``"effort_per_length"``: eq. 14, the same divided by the gait's length, the sum
+  of its step lengths: 2 L sin(theta_S+) of each step for equal legs (eq. 15), else
+  the swing foot's lead at the strike (the two agree on the feasible set). On level
+  ground eq. 14 alone collapses to a zero-length step; give ``speed`` or a fixed
+  ``period``.
 
 With dt free, a sum over the torque samples (``objective_form="sum"``, the paper's
 eq. 13 as written, and the default) and a time integral (``"integral"``) are
@@ -828,7 +829,7 @@ class _Problem:
         w = ca.vertcat(*[ph.w for ph in phases], *dts)
         self.n_w = w.numel()
 
-        dyn_rows, strike_rows, early_rows, impact_rows, efforts, leads = [], [], [], [], [], []
+        dyn_rows, strike_rows, early_rows, impact_rows, efforts, leads, lengths = [], [], [], [], [], [], []
         path: dict[str, list] = {name: [] for name in PATH_GROUPS}
         for k, ph in enumerate(phases):
             X, U, Xc, Uc, p = ph.X, ph.U, ph.Xc, ph.Uc, ps[k]
@@ -836,6 +837,11 @@ class _Problem:
             xN = X[:, N]
             lead_N = m.swing_foot_ahead(xN, p)
             strike_rows += [m.strike_function(xN, p), lead_N, m.strike_rate(xN, U[:, N], p)]
+            # The step's length for eq. 14 and the speed: for equal legs 2 L sin(theta_S+)
+            # of the step's first node (eq. 15; the lead at the strike equals it on the
+            # feasible set, but IPOPT's path and result differ by ~1e-10, which moves
+            # the fall step of an open-loop replay of an unstable gait), else the lead.
+            lengths.append(equal_legs[k] * 2 * p[4] * ca.sin(X[0, 0]) + (1 - equal_legs[k]) * lead_N)
             leads.append(lead_N)
             impact_rows.append(phases[(k + 1) % n].X[:, 0] - m.impact(xN, p))
             L_N = p[7]
@@ -862,7 +868,7 @@ class _Problem:
             path["hip_torque"] += [us[1] for us in samples_u]
             efforts.append(ph.quad if form == "sum" else dts[k] * ph.quad)
         self.n_samples = N + 1 + phases[0].Xc.shape[1]  # path samples per phase
-        length = sum(leads)
+        length = sum(lengths)
         total_T = N * sum(dts)
         effort = sum(efforts)
         J = effort / length if objective == "effort_per_length" else effort
