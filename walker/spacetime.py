@@ -795,28 +795,51 @@ def _phase(transcription: str, N: int, p: ca.SX, dt: ca.SX, torque_scale: ca.SX,
     return _Phase(w, X, U, Xc, Uc, dynamics, quad, {"X": idx_X, "U": idx_U, "Xc": idx_Xc, "Uc": idx_Uc})
 
 
-class _Problem:
-    """A built NLP for one (transcription, N, steps, objective, form); the walker,
-    slope and limits are call-time inputs, so one build serves every slope and
-    limit.
+@dataclass(frozen=True)
+class _Key:
+    """What fixes an NLP's structure: the slope and the limits are call-time inputs,
+    so one build serves every slope and limit. Rows whose bounds would be infinite
+    are left out (a free row still changes IPOPT's linear algebra: the strike-rate
+    row, free, slowed an infeasibility detection from 43 to 832 iterations).
 
-    Decision vector w = (phase 0's variables, .., phase n-1's, dt_0 .. dt_{n-1}).
-    Parameters P = (p_0 .. p_{n-1}, guard_on (n), equal_legs (n), speed_target,
-    torque_scale, guard_margin, swing_clearance): guard_on = 0 relaxes a phase's
-    early-strike rows (a longer swing leg, or the pitfall reproduction), equal_legs
-    = 1 selects the row in angles.
+    equal: per step, the walker's legs are equal (the step length for eq. 14 is then
+    2 L sin(theta_S+), eq. 15, else the swing foot's lead at the strike). angle: per
+    step, the early-strike row in angles (equal legs, no margin, no clearance), else
+    in the foot's height. strike_rate: the strike-rate rows are there. period: the
+    total-period row is there.
     """
 
-    def __init__(self, transcription: str, N: int, steps: int, objective: str, form: str) -> None:
+    transcription: str
+    intervals: int
+    steps: int
+    objective: str
+    form: str
+    equal: tuple[bool, ...]
+    angle: tuple[bool, ...]
+    strike_rate: bool
+    period: bool
+
+
+class _Problem:
+    """A built NLP for one _Key.
+
+    Decision vector w = (phase 0's variables, .., phase n-1's, dt_0 .. dt_{n-1}).
+    Parameters P = (p_0 .. p_{n-1}, guard_on (n), speed_target, torque_scale,
+    guard_margin, swing_clearance): guard_on = 0 relaxes a phase's early-strike rows
+    (a longer swing leg, or the pitfall reproduction).
+    """
+
+    def __init__(self, key: _Key) -> None:
         t0 = time.perf_counter()
         m = model()
-        self.transcription, self.N, self.steps = transcription, N, steps
-        n = steps
+        transcription, N, n, objective, form = key.transcription, key.intervals, key.steps, key.objective, key.form
+        self.transcription, self.N, self.steps = transcription, N, n
+        self.strike_rows = 3 if key.strike_rate else 2  # strike function, lead[, strike rate] per step
         ps = [ca.SX.sym(f"p{k}", N_PARAMS) for k in range(n)]
-        guard_on, equal_legs = ca.SX.sym("guard_on", n), ca.SX.sym("equal_legs", n)
+        guard_on = ca.SX.sym("guard_on", n)
         speed_target, torque_scale = ca.SX.sym("speed_target"), ca.SX.sym("torque_scale")
         margin, clearance = ca.SX.sym("guard_margin"), ca.SX.sym("swing_clearance")
-        P = ca.vertcat(*ps, guard_on, equal_legs, speed_target, torque_scale, margin, clearance)
+        P = ca.vertcat(*ps, guard_on, speed_target, torque_scale, margin, clearance)
         dts = [ca.SX.sym(f"dt{k}") for k in range(n)]
         phases = [_phase(transcription, N, ps[k], dts[k], torque_scale, k) for k in range(n)]
         offset = 0
@@ -836,12 +859,15 @@ class _Problem:
             dyn_rows.append(ph.dynamics)
             xN = X[:, N]
             lead_N = m.swing_foot_ahead(xN, p)
-            strike_rows += [m.strike_function(xN, p), lead_N, m.strike_rate(xN, U[:, N], p)]
-            # The step's length for eq. 14 and the speed: for equal legs 2 L sin(theta_S+)
-            # of the step's first node (eq. 15; the lead at the strike equals it on the
-            # feasible set, but IPOPT's path and result differ by ~1e-10, which moves
-            # the fall step of an open-loop replay of an unstable gait), else the lead.
-            lengths.append(equal_legs[k] * 2 * p[4] * ca.sin(X[0, 0]) + (1 - equal_legs[k]) * lead_N)
+            strike_rows += [m.strike_function(xN, p), lead_N]
+            if key.strike_rate:
+                strike_rows.append(m.strike_rate(xN, U[:, N], p))
+            # The step's length for eq. 14 and the speed. The two forms agree on the
+            # feasible set; the equal-leg one keeps the one-step problem of the paper
+            # as it was to the last bit (with the lead, IPOPT's result moves by 1e-10,
+            # and 1e-15 in the torques moves the fall step of an open-loop MuJoCo
+            # replay of the unstable uphill gait from 21 to 17).
+            lengths.append(2 * p[4] * ca.sin(X[0, 0]) if key.equal[k] else lead_N)
             leads.append(lead_N)
             impact_rows.append(phases[(k + 1) % n].X[:, 0] - m.impact(xN, p))
             L_N = p[7]
@@ -850,12 +876,14 @@ class _Problem:
             # Phase fraction of each interior sample, for the clearance profile 4 s (1 - s).
             frac = [j / N for j in range(1, N)] + [(j + 0.5) / N for j in range(n_mid)]
             for xs, s in zip(interior, frac):
-                lead = m.swing_foot_ahead(xs, p) / L_N
-                # Required clearance: zero at both strikes, ramped in with the lead
-                # (the equal-leg foot is at the slope as it passes the stance foot).
-                need = clearance * 4.0 * s * (1.0 - s) * ca.tanh(lead / _CLEARANCE_RAMP)
-                by_height = m.guard(xs, p) / L_N - need + smooth_behind(lead - margin)
-                row = equal_legs[k] * equal_leg_guard(xs) + (1 - equal_legs[k]) * by_height
+                if key.angle[k]:
+                    row = equal_leg_guard(xs)
+                else:
+                    lead = m.swing_foot_ahead(xs, p) / L_N
+                    # Required clearance: zero at both strikes, ramped in with the lead
+                    # (the equal-leg foot is at the slope as it passes the stance foot).
+                    need = clearance * 4.0 * s * (1.0 - s) * ca.tanh(lead / _CLEARANCE_RAMP)
+                    row = m.guard(xs, p) / L_N - need + smooth_behind(lead - margin)
                 # guard_on = 0 relaxes the row to "row + 10 >= 0".
                 early_rows.append(row + (1 - guard_on[k]) * 10.0)
             samples_x = [X[:, j] for j in range(N + 1)] + [Xc[:, j] for j in range(n_mid)]
@@ -879,7 +907,8 @@ class _Problem:
             ("early_strike", ca.vertcat(*early_rows)),
         ]
         parts += [(name, ca.vertcat(*path[name])) for name in PATH_GROUPS]
-        parts += [("speed", length / total_T - speed_target), ("period", total_T)]
+        parts += [("speed", length / total_T - speed_target)]
+        parts += [("stride_period", total_T if key.period else ca.SX(0, 1))]
         self.groups: dict[str, slice] = {}
         start = 0
         for name, expr in parts:
@@ -940,12 +969,25 @@ def ipopt_options(tol: float, max_iter: int, verbose: bool, warm: bool, max_time
 _PROBLEMS: dict[tuple, _Problem] = {}
 
 
-def _problem(options: GaitOptions, steps: int) -> tuple[_Problem, float]:
-    """The cached NLP for these options and steps, and the build time spent now [s]."""
-    key = (options.transcription, options.intervals, steps, options.objective, options.objective_form)
+def _problem(options: GaitOptions, ps: Sequence[np.ndarray]) -> tuple[_Problem, float]:
+    """The cached NLP for these options and the steps' parameter vectors ps, and the
+    build time spent now [s]."""
+    plain = options.guard_margin == 0.0 and options.swing_clearance == 0.0
+    equal = tuple(bool(p[7] == p[4]) for p in ps)
+    key = _Key(
+        options.transcription,
+        options.intervals,
+        len(ps),
+        options.objective,
+        options.objective_form,
+        equal,
+        tuple(e and plain for e in equal),
+        math.isfinite(min_strike_rate(options, len(ps))),
+        options.period is not None,
+    )
     if key in _PROBLEMS:
         return _PROBLEMS[key], 0.0
-    prob = _Problem(*key)
+    prob = _Problem(key)
     _PROBLEMS[key] = prob
     return prob, prob.build_time
 
@@ -1040,9 +1082,10 @@ def _bounds(
             ang = ix[key][:, :2].ravel()
             lbx[ang], ubx[ang] = -_ANGLE_LIMIT, _ANGLE_LIMIT
         lbx[ix["dt"]], ubx[ix["dt"]] = T_range[0] / N, T_range[1] / N
-        s = G["strike"].start + 3 * k
+        s = G["strike"].start + prob.strike_rows * k
         lbg[s + 1], ubg[s + 1] = lead, np.inf
-        lbg[s + 2], ubg[s + 2] = -np.inf, -strike_rate
+        if prob.strike_rows == 3:
+            lbg[s + 2], ubg[s + 2] = -np.inf, -strike_rate
         for name, lim in _phase_limits(opts, side).items():
             lo, hi = lim if lim is not None else (-np.inf, np.inf)
             rows = slice(G[name].start + k * ns, G[name].start + (k + 1) * ns)
@@ -1050,10 +1093,7 @@ def _bounds(
     lbg[G["early_strike"]], ubg[G["early_strike"]] = 0.0, np.inf
     if opts.speed is None:
         lbg[G["speed"]], ubg[G["speed"]] = -np.inf, np.inf
-    if opts.period is None:
-        lbg[G["period"]], ubg[G["period"]] = -np.inf, np.inf
-    else:
-        lbg[G["period"]] = ubg[G["period"]] = opts.period
+    lbg[G["stride_period"]] = ubg[G["stride_period"]] = opts.period if opts.period is not None else 0.0
     return lbx, ubx, lbg, ubg
 
 
@@ -1160,14 +1200,12 @@ def optimize_gait(
             f"GaitOptions.left and .right differ, but a gait of {steps} step(s) has each step played by both legs "
             "in turn: use an even number of steps (steps=2) for per-side limits"
         )
-    prob, build_time = _problem(opts, steps)
-    N = opts.intervals
     ps = _step_vectors(walker, slope, stance)
+    prob, build_time = _problem(opts, ps)
+    N = opts.intervals
     # A longer swing leg is below the slope as it passes: no guard in that phase.
     guard = [1.0 if opts.early_strike_guard and not p[7] > p[4] * (1 + 1e-12) else 0.0 for p in ps]
-    plain = opts.guard_margin == 0.0 and opts.swing_clearance == 0.0
-    equal = [1.0 if p[7] == p[4] and plain else 0.0 for p in ps]
-    P = np.r_[np.concatenate(ps), guard, equal, opts.speed or 0.0, walker.torque_scale, opts.guard_margin,
+    P = np.r_[np.concatenate(ps), guard, opts.speed or 0.0, walker.torque_scale, opts.guard_margin,
               opts.swing_clearance]
     T_lo, T_hi = _period_bounds(walker, opts)
     stages: list[str] = []
