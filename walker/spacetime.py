@@ -1005,9 +1005,11 @@ def _linear_seed(params: WalkerParams, N: int, angle: float, rate: float) -> tup
 
 
 def _passive_phase(walker, slope: float, x0: np.ndarray, T: float, N: int, stance: str) -> np.ndarray:
-    """Passive states (N+1, 4) on a phase's grid, from x0 for T [s] (walker.simulate)."""
+    """Passive states (N+1, 4) on a phase's grid, from x0 for T [s] (walker.simulate,
+    its scipy engine: the seed of the paper's one-step runs to the last bit)."""
     t = np.linspace(0.0, T, N + 1)
-    sim = simulate(walker, slope, x0, 1, options=SimulationOptions(max_step_time=1.5 * T), first_stance=stance)
+    opts = SimulationOptions(engine="scipy", max_step_time=1.5 * T)
+    sim = simulate(walker, slope, x0, 1, options=opts, first_stance=stance)
     return np.column_stack([np.interp(t, sim.t, sim.x[:, j]) for j in range(4)])
 
 
