@@ -442,9 +442,10 @@ class ExpectSection:
 # window narrower than 1e-3 deg, beyond what a config can aim at) and any stride length
 # up to 16; each step is one more integration per Newton iteration.
 MAX_STEPS = 16
-# Largest ``steps`` the optimizer (and so validation and the open-loop and tracking
-# replays) handles: walker.spacetime (1) and walker.spacetime_stride (2). Raise it when
-# the n-step optimizer replaces them (experiments.pipeline, "optimizer" section).
+# Largest ``steps`` the experiments' optimizer stage runs. walker.spacetime.optimize_gait
+# takes any n (tests/test_spacetime.py solves n = 4), but the stage's metrics, figures,
+# validation and replays are written for one step and a stride; n > 2 from a config
+# waits for them (issue 13's note).
 MAX_OPTIMIZER_STEPS = 2
 
 

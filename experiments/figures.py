@@ -224,9 +224,6 @@ def mujoco_vs_analytic(result, path: Path) -> Path | None:
         ang, _ = _leg0(np.asarray(res.x), np.asarray(res.stance_leg))
         ax.plot(t, ang, color=C_MUJOCO, lw=2, label="MuJoCo, leg 0")
         if ref is not None and len(res.strike_times) + 1 > 0:
-            from walker.replay import as_reference  # TRANSITIONAL (issue 13): the one-step GaitSolution
-
-            ref = as_reference(ref)
             n = max(int(res.steps_completed) + 1, 1)
             tr, xr, _, step, _ = stride_samples(ref, -(-n // len(ref.step_periods)))
             a_ref, _ = _leg0(xr, step % 2)  # the replay's legs alternate from leg 0
@@ -556,7 +553,7 @@ def homotopy(result, path: Path) -> Path | None:
 
 
 def _reference_leg_angles(ref, n_steps: int):
-    """(t, angles (K, 2) [deg]) of a two-step reference (StrideSolution-like) over
+    """(t, angles (K, 2) [deg]) of a two-step reference (a two-step GaitSolution or StrideReference) over
     n_steps steps, or None for a reference without per-phase samples."""
     if not (hasattr(ref, "step_periods") and hasattr(ref, "stance") and hasattr(ref, "sample")):
         return None

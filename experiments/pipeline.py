@@ -11,7 +11,7 @@ left/right limit, else 1):
               cascade has reached it; and the paper's 100-step simulation from
               (+15 deg, -15 deg, -60 deg/s, 0) (paper Fig. 2);
 2. optimizer  space-time constraints optimization: one step (walker.spacetime) or a
-              stride (walker.spacetime_stride, per-leg limits); with pathologic
+              stride (walker.spacetime with steps=2, per-leg limits); with pathologic
               constraints also the gait without them (the compensation);
 3. validation forward integration of the optimized gait in the analytic model;
 4. mujoco     replays in MuJoCo (walker.replay): passive, open_loop, tracking;
@@ -115,7 +115,7 @@ class PassiveResult:
 
 @dataclass(frozen=True)
 class OptimizationResult:
-    solution: Any  # walker.spacetime.GaitSolution, or a StrideSolution in two-step runs
+    solution: Any  # walker.spacetime.GaitSolution (n steps)
     unconstrained: Any | None  # the same problem without pathologic constraints, or None
 
 
@@ -435,8 +435,7 @@ def simulation_stage(cfg: ExperimentConfig, sim: SimulationResult | None) -> Sta
 
 # ----------------------------------------------------------------------------- optimizer
 #
-# Today's two optimizers: walker.spacetime (one step) and walker.spacetime_stride (a
-# stride). The n-step optimizer replaces this section: optimizer_options (config ->
+# One optimizer for every n (walker.spacetime): optimizer_options (config ->
 # options), optimize (the call), optimizer_metrics (solution -> metrics).
 
 
@@ -465,33 +464,26 @@ def limits_si(values: dict[str, Any]) -> dict[str, Any]:
 
 
 def optimizer_options(cfg: ExperimentConfig, constrained: bool = True):
-    """The optimizer's options from the config (degrees -> radians here): a
-    walker.spacetime.GaitOptions for one step, a walker.spacetime_stride.StrideOptions
-    for a stride, with each leg's SideLimits (its own limits, else the shared ones)."""
+    """walker.spacetime.GaitOptions from the config (degrees -> radians here): the
+    shared limits, and for a stride each leg's SideLimits (its own limits, else the
+    shared ones)."""
+    st = _spacetime()
     o = cfg.optimizer
     kwargs: dict[str, Any] = dict(intervals=o.intervals, objective=o.objective, objective_form=o.objective_form,
                                   seed=o.seed, max_step_period=o.max_step_period_s, speed=o.speed_m_s)
     if cfg.n_steps == 2:
-        from walker.spacetime_stride import SideLimits, StrideOptions
-
         for side in SIDES:
-            kwargs[side] = SideLimits(**limits_si(o.constraints.side(side))) if constrained else SideLimits()
-        return StrideOptions(**kwargs, stride_period=o.stride_period_s, min_strike_rate=o.min_strike_rate_rad_s)
+            kwargs[side] = st.SideLimits(**limits_si(o.constraints.side(side))) if constrained else st.SideLimits()
+        return st.GaitOptions(**kwargs, period=o.stride_period_s, min_strike_rate=o.min_strike_rate_rad_s)
     if constrained:
         kwargs.update(limits_si({k: getattr(o.constraints, k) for k in LIMIT_KEYS}))
-    return _spacetime().GaitOptions(**kwargs, transcription=o.transcription, step_period=o.step_period_s)
+    return st.GaitOptions(**kwargs, transcription=o.transcription, step_period=o.step_period_s)
 
 
-def optimize(params, slope: float, options, initial=None):
-    """One call of the optimizer that ``options`` is for; ``initial`` a warm start
-    (one-step solutions only)."""
-    from walker.spacetime_stride import StrideOptions
-
-    if isinstance(options, StrideOptions):
-        from walker.spacetime_stride import optimize_stride
-
-        return optimize_stride(params, slope, options)
-    return _spacetime().optimize_gait(params, slope, options, initial=initial)
+def optimize(cfg: ExperimentConfig, params, slope: float, options, initial=None):
+    """One call of the optimizer with the run's number of steps; ``initial`` a warm
+    start (a solution of the same number of steps)."""
+    return _spacetime().optimize_gait(params, slope, options, initial=initial, steps=cfg.n_steps)
 
 
 def has_constraints(cfg: ExperimentConfig) -> bool:
@@ -506,13 +498,13 @@ def solution_metrics(sol, prefix: str = "opt") -> Metrics:
     m[f"{prefix}/build_time_s"] = float(sol.build_time)
     if not sol.success:
         m[f"{prefix}/reason"] = sol.reason
-    x = np.asarray(sol.x)
+    x = np.asarray(sol.x[0])  # (N+1, 4) of the one step
     m.update({
         f"{prefix}/theta_s_deg": _deg(x[0, 0]),
         f"{prefix}/rate_s_deg_s": _deg(x[0, 2]),
         f"{prefix}/rate_n_deg_s": _deg(x[0, 3]),
-        f"{prefix}/max_abs_torque_ankle_nm": float(np.max(np.abs(sol.u[:, 0]))),
-        f"{prefix}/max_abs_torque_hip_nm": float(np.max(np.abs(sol.u[:, 1]))),
+        f"{prefix}/max_abs_torque_ankle_nm": float(np.max(np.abs(sol.u[..., 0]))),
+        f"{prefix}/max_abs_torque_hip_nm": float(np.max(np.abs(sol.u[..., 1]))),
     })
     for name, v in sorted(getattr(sol, "violations", {}).items()):
         m[f"{prefix}/violation/{name}"] = float(v)
@@ -522,7 +514,7 @@ def solution_metrics(sol, prefix: str = "opt") -> Metrics:
 
 
 def stride_solution_metrics(sol, prefix: str = "opt") -> Metrics:
-    """A StrideSolution: status, objective and timings under ``prefix``, the stride
+    """A two-step GaitSolution: status, objective and timings under ``prefix``, the stride
     under ``prefix/stride``, constraint violations under ``prefix/violation``."""
     scale = sol.params.torque_scale
     m: Metrics = {
@@ -574,18 +566,18 @@ def optimizer_metrics(cfg: ExperimentConfig, sol, prefix: str = "opt") -> Metric
 
 
 def _run_optimizer(cfg: ExperimentConfig, params, metrics: Metrics) -> tuple[Stage, OptimizationResult]:
-    sol = optimize(params, cfg.slope_rad, optimizer_options(cfg))
+    sol = optimize(cfg, params, cfg.slope_rad, optimizer_options(cfg))
     metrics.update(optimizer_metrics(cfg, sol, "opt"))
     unconstrained = None
     if has_constraints(cfg) and cfg.optimizer.compare_unconstrained:
-        unconstrained = optimize(params, cfg.slope_rad, optimizer_options(cfg, constrained=False))
+        unconstrained = optimize(cfg, params, cfg.slope_rad, optimizer_options(cfg, constrained=False))
         metrics.update(optimizer_metrics(cfg, unconstrained, "opt_unconstrained"))
     return optimizer_stage(sol, unconstrained), OptimizationResult(sol, unconstrained)
 
 
 def optimizer_stage(sol, unconstrained) -> Stage:
     """Failed with the solver's status as outcome, or "unconstrained_failed" when only
-    the comparison without constraints failed (GaitSolution or StrideSolution)."""
+    the comparison without constraints failed (a GaitSolution)."""
     if not sol.success:
         return failed_stage(sol.status, f"{sol.status}: {sol.reason}")
     if unconstrained is not None and not unconstrained.success:
@@ -596,9 +588,8 @@ def optimizer_stage(sol, unconstrained) -> Stage:
 
 # ----------------------------------------------------------------------------- validation
 #
-# One step: walker.spacetime.validate. A stride: walker.spacetime_stride.validate_stride
-# and the open-loop stride multipliers by central differences (StrideValidation). The
-# n-step optimizer's validation replaces this section.
+# walker.spacetime.validate for every n; a stride adds the open-loop stride multipliers
+# by central differences (StrideValidation), under its own metric names.
 
 
 def validation_metrics(val, prefix: str = "validate") -> Metrics:
@@ -614,11 +605,11 @@ def validation_metrics(val, prefix: str = "validate") -> Metrics:
 
 @dataclass(frozen=True)
 class StrideValidation(PeriodicOrbit):
-    """Forward-integration check of a StrideSolution.
+    """Forward-integration check of a two-step GaitSolution.
 
     Attributes:
-        ok, reason: walker.spacetime_stride.validate_stride (each step strikes at its
-            last node, not early).
+        ok, reason: walker.spacetime.validate (each step strikes at its last node,
+            not early).
         errors: its per-phase errors (strike_time_error_k [s], end_state_error_k
             [rad, rad/s], impact_link).
         multipliers: (4,) complex eigenvalues of the stride map under the
@@ -675,10 +666,9 @@ def stride_validation_metrics(val: StrideValidation, sol) -> Metrics:
 
 
 def _validate_stride(cfg: ExperimentConfig, sol, metrics: Metrics) -> tuple[StrideValidation, str]:
-    """validate_stride and the open-loop multipliers; (validation, why they are missing or "")."""
-    from walker.spacetime_stride import validate_stride
-
-    ok, errors, reason = validate_stride(sol)
+    """walker.spacetime.validate and the open-loop multipliers; (validation, why they are missing or "")."""
+    check = _spacetime().validate(sol, multipliers=False)
+    ok, errors, reason = check.ok, check.errors, check.reason
     mults = np.full(4, np.nan + 0j)
     note = ""
     if ok and cfg.validation.multipliers:
@@ -745,9 +735,7 @@ def replay_start(cfg: ExperimentConfig, params, mode: str, passive: PassiveResul
     if opt is None or not opt.solution.success:
         return "no optimized stride to replay" if cfg.n_steps == 2 else "no optimized gait to replay"
     sol = opt.solution
-    if cfg.n_steps == 2:
-        return np.asarray(sol.x[0, 0]), sol.stance[0], sol
-    return np.asarray(sol.x[0]), "left", sol
+    return np.asarray(sol.x[0, 0]), sol.stance[0], sol
 
 
 # The bars of a passive n-step replay (n > 2) against the analytic cycle, at every
@@ -850,9 +838,9 @@ def _sweep_point(cfg: ExperimentConfig, stages: tuple[str, ...], previous: Limit
     if "optimizer" in stages:
         opts = optimizer_options(cfg)
         if warm is not None and warm.params == params:
-            sol = optimize(params, cfg.slope_rad, opts, initial=warm)
+            sol = optimize(cfg, params, cfg.slope_rad, opts, initial=warm)
         if sol is None or not sol.success:
-            sol = optimize(params, cfg.slope_rad, opts)
+            sol = optimize(cfg, params, cfg.slope_rad, opts)
         m.update(solution_metrics(sol, "opt"))
         if "validation" in stages and sol.success:
             m.update(validation_metrics(_spacetime().validate(sol, multipliers=cfg.validation.multipliers)))
@@ -1066,12 +1054,13 @@ def _save_trajectories(result: RunResult, out: Path) -> None:
         solutions = [(tag, sol) for tag, sol in (("opt", opt.solution), ("opt_unconstrained", opt.unconstrained))
                      if sol is not None]
         for tag, sol in solutions:
-            arrays[f"{tag}_t"], arrays[f"{tag}_x"], arrays[f"{tag}_u"] = sol.t, sol.x, sol.u
+            one = slice(None) if two_step else 0  # one-step runs keep their (N+1, ...) arrays
+            arrays[f"{tag}_t"], arrays[f"{tag}_x"], arrays[f"{tag}_u"] = sol.t[one], sol.x[one], sol.u[one]
             if two_step:  # (2, N+1, ...) per phase; phase k has stance leg sol.stance[k]
                 arrays[f"{tag}_u_normalized"] = sol.u / sol.params.torque_scale
                 arrays[f"{tag}_x_mid"], arrays[f"{tag}_u_mid"] = sol.x_mid, sol.u_mid
             else:
-                arrays[f"{tag}_u_normalized"] = sol.u_normalized
+                arrays[f"{tag}_u_normalized"] = sol.u_normalized[0]
     for mode, res in result.replays.items():
         for name in ("t", "x", "stance_leg", "u_ff", "u_fb", "hip_pos", "foot_pos", "strike_times"):
             if hasattr(res, name):
@@ -1099,7 +1088,7 @@ def _save_trajectories(result: RunResult, out: Path) -> None:
                         w.writerow([k, stance, swing, f"{t:.9g}", *(f"{v:.12g}" for v in (*x, *u, *(u / scale)))])
                 continue
             w.writerow(columns)
-            for t, x, u, un in zip(sol.t, sol.x, sol.u, sol.u_normalized):
+            for t, x, u, un in zip(sol.t[0], sol.x[0], sol.u[0], sol.u_normalized[0]):
                 w.writerow([f"{t:.9g}", *(f"{v:.12g}" for v in (*x, *u, *un))])
     if result.sweep is not None:
         names = sorted({k for m in result.sweep.metrics for k in m})

@@ -245,31 +245,10 @@ def passive_reference(params: WalkerParams | AsymmetricWalkerParams, slope: floa
     return PassiveReference(stance=tuple(gait.stance), step_periods=np.array(sim.step_periods[:n]), steps=tuple(steps))
 
 
-# TRANSITIONAL (issue 13): remove when GaitSolution is n-step
-@dataclass(frozen=True)
-class _OneStep:
-    """A one-step reference with ``step_period`` [s] and ``sample(t)`` (walker.spacetime's
-    GaitSolution) as a one-step GaitReference labelled "left" (equal legs only)."""
-
-    solution: object
-    stance: tuple[str, ...] = ("left",)
-
-    @property
-    def step_periods(self) -> np.ndarray:
-        return np.array([float(self.solution.step_period)])
-
-    def sample(self, k: int, t: float) -> tuple[np.ndarray, np.ndarray]:
-        return self.solution.sample(t)
-
-
-def as_reference(reference: object) -> GaitReference:
-    """``reference`` as a GaitReference: itself when it has stance, step_periods and
-    sample(k, t); a one-step object with step_period and sample(t) is wrapped (the
-    transitional adapter). TypeError otherwise."""
+def _check_reference(reference: object) -> GaitReference:
+    """``reference`` itself if it has stance, step_periods and sample(k, t), else TypeError."""
     if isinstance(reference, GaitReference):
         return reference
-    if hasattr(reference, "step_period") and callable(getattr(reference, "sample", None)):
-        return _OneStep(reference)  # TRANSITIONAL (issue 13)
     raise TypeError(
         "reference must be a GaitReference (stance, step_periods and sample(k, t)), got "
         f"{type(reference).__name__}"
@@ -952,8 +931,7 @@ def replay(
             state at t = 0 of pattern step ``first_step``.
         reference: a GaitReference of n steps: replayed step j = 0, 1, ... replays
             pattern step (first_step + j) mod n, with that step's period and
-            samples (a one-step object with step_period and sample(t) is accepted
-            as n = 1 for now; see ``as_reference``). Required for open_loop and
+            samples (a walker.spacetime.GaitSolution is one). Required for open_loop and
             tracking, optional for passive (then only the error against it is
             logged). With unequal legs the stance leg of every pattern step must
             be the physical stance leg of the steps that replay it.
@@ -1000,7 +978,7 @@ def replay(
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if mode != "passive" and reference is None:
         raise ValueError(f"mode {mode!r} needs a reference (a GaitReference)")
-    pattern = _Pattern(None if reference is None else as_reference(reference), first_step)
+    pattern = _Pattern(None if reference is None else _check_reference(reference), first_step)
     if first_stance is None:
         first_stance = pattern.reference.stance[first_step] if reference is not None else "left"
     first = _leg_index(first_stance, "first_stance")
