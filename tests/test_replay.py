@@ -8,7 +8,7 @@ are slow (a MuJoCo step of the walk is ~7,400 steps) and marked so.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -312,9 +312,10 @@ def test_wrong_torque_sign_is_a_reported_failure(params, slope, reference):
 
 @dataclass(frozen=True)
 class _BrokenReference:
-    step_period: float = 0.7
+    stance: tuple[str, ...] = ("left",)
+    step_periods: np.ndarray = field(default_factory=lambda: np.array([0.7]))
 
-    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+    def sample(self, k: int, t: float) -> tuple[np.ndarray, np.ndarray]:
         return np.array([0.27, -0.27, -1.09, -0.38]), np.array([np.nan, 0.0]) if t > 0.1 else np.zeros(2)
 
 

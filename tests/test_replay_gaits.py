@@ -59,10 +59,10 @@ class _Flipped:
     """The uphill reference with its feedforward torques negated (a sign error)."""
 
     def __init__(self, sol) -> None:
-        self.sol, self.step_period = sol, sol.step_period
+        self.sol, self.stance, self.step_periods = sol, sol.stance, sol.step_periods
 
-    def sample(self, t: float):
-        x, u = self.sol.sample(0, t)
+    def sample(self, k: int, t: float):
+        x, u = self.sol.sample(k, t)
         return x, -u
 
 
