@@ -483,7 +483,8 @@ class ExperimentConfig:
     steps: Literal["auto"] | int = _key(
         "auto", "steps after which the gait repeats, one formulation for every stage: 1 (one symmetric step), 2 (a "
         "stride: a left and a right step), 4, 8, ... (the period-doubling cascade: passive stage and passive replay "
-        "only, until the n-step optimizer lands); auto: 2 when the legs differ or a left/right limit is set, else 1",
+        "only from a config; walker.spacetime.optimize_gait takes any n); auto: 2 when the legs differ or a "
+        "left/right limit is set, else 1",
         "steps", 1, MAX_STEPS,
     )
     walker: WalkerSection = _key(WalkerSection, "walker parameters")
