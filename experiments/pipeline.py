@@ -72,7 +72,6 @@ from walker import Gait, LimitCycle, NoLimitCycleError, SimulationResult, Walker
 from walker import simulate as simulate_walker
 from walker.gait import LegHomotopy, PeriodicOrbit, find_gait, flip_margin, follow_leg_homotopy, section_state
 from walker.params import LEGS, AsymmetricWalkerParams, LegParams, as_asymmetric
-from walker.simulate import SimulationOptions
 
 log = logging.getLogger("experiments")
 
@@ -588,8 +587,8 @@ def optimizer_stage(sol, unconstrained) -> Stage:
 
 # ----------------------------------------------------------------------------- validation
 #
-# walker.spacetime.validate for every n; a stride adds the open-loop stride multipliers
-# by central differences (StrideValidation), under its own metric names.
+# walker.spacetime.validate for every n (forward integration and the open-loop
+# multipliers by central differences); a stride reports it under its own metric names.
 
 
 def validation_metrics(val, prefix: str = "validate") -> Metrics:
@@ -623,32 +622,6 @@ class StrideValidation(PeriodicOrbit):
     multipliers: np.ndarray
 
 
-def _open_loop_stride(sol, x0: np.ndarray) -> np.ndarray:
-    """Post-impact state (4,) after the two steps of ``sol`` from x0, each step under
-    its own feedforward torque schedule (walker.simulate)."""
-    x = np.asarray(x0, float)
-    for k, stance in enumerate(sol.stance):
-        sim = simulate_walker(sol.params, sol.slope, x, 1, torque=sol.torque_schedule(k),
-                              options=SimulationOptions(max_step_time=3.0 * float(sol.step_periods[k])),
-                              first_stance=stance)
-        if not sim.ok:
-            raise NoLimitCycleError(f"perturbed phase {k} ({stance} stance) does not strike: {sim.reason}")
-        x = sim.post_impact_states[1]
-    return x
-
-
-def open_loop_stride_multipliers(sol, fd_step: float = 1e-5) -> np.ndarray:
-    """(4,) eigenvalues of the open-loop stride map dP2/dx0 (central differences
-    about the optimized x[0, 0]), sorted by decreasing modulus."""
-    J = np.zeros((4, 4))
-    for j in range(4):
-        e = np.zeros(4)
-        e[j] = fd_step
-        J[:, j] = (_open_loop_stride(sol, sol.x[0, 0] + e) - _open_loop_stride(sol, sol.x[0, 0] - e)) / (2 * fd_step)
-    z = np.linalg.eigvals(J)
-    return z[np.argsort(-np.abs(z), kind="stable")]
-
-
 def stride_validation_metrics(val: StrideValidation, sol) -> Metrics:
     m: Metrics = {"validate/ok": val.ok}
     if not val.ok:
@@ -666,18 +639,14 @@ def stride_validation_metrics(val: StrideValidation, sol) -> Metrics:
 
 
 def _validate_stride(cfg: ExperimentConfig, sol, metrics: Metrics) -> tuple[StrideValidation, str]:
-    """walker.spacetime.validate and the open-loop multipliers; (validation, why they are missing or "")."""
-    check = _spacetime().validate(sol, multipliers=False)
-    ok, errors, reason = check.ok, check.errors, check.reason
-    mults = np.full(4, np.nan + 0j)
+    """walker.spacetime.validate, with the open-loop stride multipliers; (validation,
+    why they are missing or "")."""
+    check = _spacetime().validate(sol, multipliers=cfg.validation.multipliers)
     note = ""
-    if ok and cfg.validation.multipliers:
-        try:
-            mults = open_loop_stride_multipliers(sol)
-        except NoLimitCycleError as err:
-            note = f"stride multipliers not computed: {err}"
-            metrics["validate/stride/multipliers_reason"] = note
-    val = StrideValidation(ok=ok, reason=reason, errors=errors, multipliers=mults)
+    if check.ok and cfg.validation.multipliers and not np.all(np.isfinite(check.multipliers)):
+        note = "stride multipliers not computed: a perturbed step of the central differences does not strike"
+        metrics["validate/stride/multipliers_reason"] = note
+    val = StrideValidation(ok=check.ok, reason=check.reason, errors=check.errors, multipliers=check.multipliers)
     metrics.update(stride_validation_metrics(val, sol))
     return val, note
 
