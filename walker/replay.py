@@ -103,10 +103,17 @@ MuJoCo neither prints them nor writes MUJOCO_LOG.TXT; the first one is in the re
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from typing import Protocol, runtime_checkable
+
+# The replays never render. Without this, `import mujoco` loads its GL context, and
+# the glfw package's import runs a `python -c` child to read the GLFW version: 0.1 s,
+# and an interrupt during it left that child printing a BrokenPipeError traceback
+# onto the run's stderr (seen once in CI). A caller that renders can set MUJOCO_GL.
+os.environ.setdefault("MUJOCO_GL", "disable")
 
 import mujoco
 import numpy as np
