@@ -75,10 +75,12 @@ def eigenvalue_bounds(J: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def assert_fd_jacobian_agrees(J: np.ndarray, J_h: np.ndarray, J_2h: np.ndarray, step: float, eps: float,
-                              multipliers: np.ndarray) -> np.ndarray:
+                              multipliers: np.ndarray, *, dominant_only: bool = False) -> np.ndarray:
     """Assert that the central differences J_h (step h) agree with the exact Jacobian J
     (k, k) entrywise and in their eigenvalues within the run-time FD bound, and that the
-    bound is tight enough to mean something (below 1e-3 of the largest |multiplier|).
+    bound is tight enough to mean something: below 1e-3 of the largest |multiplier|,
+    for every eigenvalue, or with ``dominant_only`` for the largest one, the others
+    then only below the stability margin 1 - max|multiplier| (the verdict they feed).
     Returns the eigenvalues of J (k,), for further checks."""
     B = central_difference_bound(J_h, J_2h, step, eps)
     assert np.all(np.abs(J_h - J) <= B)
@@ -86,5 +88,10 @@ def assert_fd_jacobian_agrees(J: np.ndarray, J_h: np.ndarray, J_2h: np.ndarray, 
     ev_fd = np.linalg.eigvals(J_h)
     for lam, b in zip(ev_exact, bound):
         assert np.min(np.abs(ev_fd - lam)) <= b, (lam, ev_fd, b)
-    assert np.max(bound) < 1e-3 * np.max(np.abs(multipliers))
+    largest = np.max(np.abs(multipliers))
+    if dominant_only:
+        assert bound[np.argmax(np.abs(ev_exact))] < 1e-3 * largest
+        assert np.max(bound) < 1.0 - largest
+    else:
+        assert np.max(bound) < 1e-3 * largest
     return ev_exact

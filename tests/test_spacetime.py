@@ -376,14 +376,21 @@ def test_four_steps_from_the_period_one_gait_reach_the_period_four_gait(params: 
       by one (equal legs), so IPOPT's iterates stay in the shift-invariant subspace,
       which holds only the period-1 gait; and its optimum is a strict local minimum,
       whatever the orbit's dynamic stability (eq. 13 does not see it).
-    * Seeded with the four passive steps that follow a displacement of the period-1
-      state by 0.05 along its flip eigenvector (scaled to a largest component of 1:
-      0.74 deg in theta_S, 0.05 rad/s in rate_N), it returns the period-4 gait:
-      torques below 1e-6 rad/s^2 RMS, and node states within 0.01 deg of the
-      passive period-4 gait integrated by walker.simulate at the optimizer's node
-      times. The basins interleave (measured at N = 20): +0.03, +0.05, +0.07 and
-      -0.02 to -0.04 give the period-4 gait, +0.025 and -0.01 the period-1 gait,
-      -0.05 the period-2 gait; 0.05 sits inside a period-4 stretch.
+    * Seeded with four passive steps of the walk that starts from the period-1
+      state displaced by 0.05 along its flip eigenvector (scaled to a largest
+      component of 1: 0.74 deg in theta_S, 0.05 rad/s in rate_N), taken after
+      60 walked steps, it returns the period-4 gait: torques below 1e-6 rad/s^2
+      RMS, and node states within 0.01 deg of the passive period-4 gait integrated
+      by walker.simulate at the optimizer's node times. The walk has left the
+      unstable period-1 and period-2 gaits and is attracted to the period-4 gait
+      (its distance falls by the multiplier 0.294 every 4 steps), so the seed is
+      inside that gait's basin for IPOPT. Seeds taken earlier in the walk lie where
+      the basins of the three gaits interleave, and there round-off decides:
+      measured at N = 20, the steps right after the displacement (0 walked) give
+      the period-4 gait with OpenBLAS's SkylakeX kernel and the period-2 gait with
+      its Haswell kernel, and 20 walked steps the reverse; 40 or 60 walked steps
+      give the period-4 gait with the SkylakeX, Haswell and Prescott kernels, for
+      displacements of -0.03, +0.05 and +0.1.
     """
     g1 = find_gait(params, PERIOD_4_SLOPE, 1)
     g4 = find_gait(params, PERIOD_4_SLOPE, 4, least_period=True)
@@ -399,8 +406,11 @@ def test_four_steps_from_the_period_one_gait_reach_the_period_four_gait(params: 
     flip = vecs[:, np.argmin(ev.real)].real
     flip /= np.max(np.abs(flip))
     x0, _ = section_state(*(g1.state + 0.05 * flip)[[0, 2, 3]], params.vector(PERIOD_4_SLOPE))
-    sim = simulate(params, PERIOD_4_SLOPE, x0, 4)
-    seed = dataclasses.replace(g4, states=sim.post_impact_states[:4], step_periods=np.asarray(sim.step_periods[:4]))
+    walked = 60
+    sim = simulate(params, PERIOD_4_SLOPE, x0, walked + 4)
+    assert sim.ok, sim.reason
+    seed = dataclasses.replace(g4, states=sim.post_impact_states[walked:walked + 4],
+                               step_periods=np.asarray(sim.step_periods[walked:walked + 4]))
     sol = optimize_gait(params, PERIOD_4_SLOPE, opts, initial=seed, steps=4)
     assert sol.success, sol.reason
     # IPOPT tol 1e-10 on a quadratic effort leaves ~1e-10; 1e-6 is the bar of issue 13.
