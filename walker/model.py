@@ -101,6 +101,7 @@ class CompassGaitModel:
     swing_foot_ahead: ca.Function  # (x, p) -> swing foot's lead over the stance foot, along the slope [m]
     strike_function: ca.Function  # (x, p) -> elevation of the swing foot seen from the stance foot [rad]
     strike_rate: ca.Function  # (x, u, p) -> d strike_function / dt along the dynamics [rad/s]
+    strike_gradient: ca.Function  # (x, p) -> d strike_function / dx (1, 4) [rad per unit state]
     impact: ca.Function  # (x_minus, p) -> x_plus (4,), in the new stance roles
     impact_jacobian: ca.Function  # (x_minus, p) -> d x_plus / d x_minus (4, 4)
     kinetic_energy: ca.Function  # (x, p) -> T [J]
@@ -206,6 +207,7 @@ def _build() -> CompassGaitModel:
         swing_foot_ahead=fn("swing_foot_ahead", [x, p], [pts["swing_foot"][0]], ["x", "p"], ["lead"]),
         strike_function=fn("strike_function", [x, p], [elevation], ["x", "p"], ["elevation"]),
         strike_rate=fn("strike_rate", [x, u, p], [ca.jtimes(elevation, x, xdot)], ["x", "u", "p"], ["rate"]),
+        strike_gradient=fn("strike_gradient", [x, p], [ca.jacobian(elevation, x)], ["x", "p"], ["dg_dx"]),
         impact=fn("impact", [x_minus, p], [x_plus], ["x_minus", "p"], ["x_plus"]),
         impact_jacobian=fn("impact_jacobian", [x_minus, p], [ca.jacobian(x_plus, x_minus)], ["x_minus", "p"], ["D"]),
         kinetic_energy=fn("kinetic_energy", [x, p], [T], ["x", "p"], ["T"]),

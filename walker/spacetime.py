@@ -118,6 +118,19 @@ from walker.gait import Gait, NoLimitCycleError, _mean_walker, _step_vectors, _s
 from walker.model import model, numeric
 from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
 from walker.simulate import PiecewiseTorque, SimulationOptions, check_slope, flow, raise_if_interrupt, simulate
+from walker.stability import FORMS as STABILITY_FORMS
+from walker.stability import (
+    RHO_MIN,
+    STEIN_DIAG,
+    jury_rows,
+    lower_triangular,
+    map_jacobian,
+    sensitivity_rows,
+    sorted_eigenvalues,
+    stein_seed,
+    step_jacobian,
+    tril_indices,
+)
 from walker.stride import TwoStepGait, symmetry_index
 
 TRANSCRIPTIONS = ("paper", "trapezoidal", "hermite_simpson")
@@ -278,6 +291,79 @@ def simpson_samples(u: np.ndarray, u_mid: np.ndarray) -> tuple[np.ndarray, np.nd
     return w, samples
 
 
+@dataclass(frozen=True)
+class StabilityOptions:
+    """Open-loop stability of the optimized gait (walker.stability): a bound on, or
+    the minimum of, the spectral radius rho of the n-step map's Jacobian under the
+    feedforward torques alone.
+
+    The feedforward convention (DESIGN.md): each step's torque is a function of the
+    time since its strike, held at its final value after the planned step period;
+    validate() and the MuJoCo open-loop replay use the same. The Jacobian is the
+    transcription's own (flow sensitivities of the collocation equations, the
+    saltation projection at the strike, the impact map's Jacobian), not finite
+    differences. The post-impact map's structural zero does not count.
+
+    Attributes:
+        max_multiplier: rho: every multiplier |lambda| <= rho, in [0.01, 10]; with
+            ``minimize`` an upper cap on rho (None = 10).
+        minimize: minimize rho itself (objective rho + 1e-3 x the effort objective
+            over its value without the bound, which fixes the torques where rho is
+            flat), instead of the effort under the bound.
+        effort_budget: with ``minimize``, an upper bound on the effort objective
+            (eq. 13 or 14, the value GaitSolution.objective reports without a
+            stability option), > 0, or None.
+        max_torque_rate: |d tau / dt| <= this [N m/s] for both torques, at the
+            start, middle and end of every interval; None = 0.1 M_H g L / sqrt(L/g)
+            (30.7 N m/s for the default walker; the unconstrained 2 deg uphill
+            eq. 14 gait peaks at 25.6 N m/s); math.inf = no bound. Without it the
+            optimizer buys stability with a torque step of ~500 N m/s in the
+            last interval, where a perturbed strike lands: the map's derivative
+            is then right (its rho is 0.8) but its linear range is below 0.5 deg,
+            and from 0.5 deg off the walk settles on another attractor (measured,
+            the report of issue 14). Also, in the stability problem the torque's
+            rate at each strike is zero, so that the held torque continues it
+            smoothly (C1): without this row the central differences of
+            validate() and the NLP's multiplier differ by 2e-3, with it by 1e-7.
+        form: "jury" (default) or "stein", the constraint's form (walker.stability).
+        steps: with a fixed bound below the unconstrained gait's rho, the bound is
+            approached in this many warm-started solves (geometric in rho), >= 1.
+
+    Invalid values are a ValueError naming the field.
+    """
+
+    max_multiplier: float | None = None
+    minimize: bool = False
+    effort_budget: float | None = None
+    max_torque_rate: float | None = None
+    form: str = "jury"
+    steps: int = 3
+
+    def __post_init__(self) -> None:
+        r = self.max_multiplier
+        if r is not None and not (isinstance(r, (int, float)) and not isinstance(r, bool)
+                                  and RHO_MIN <= r <= 10.0):
+            raise ValueError(f"StabilityOptions.max_multiplier must be in [{RHO_MIN}, 10] or None, got {r!r}")
+        if not isinstance(self.minimize, bool):
+            raise ValueError(f"StabilityOptions.minimize must be a bool, got {self.minimize!r}")
+        if r is None and not self.minimize:
+            raise ValueError("StabilityOptions needs max_multiplier (a bound) or minimize=True")
+        b = self.effort_budget
+        if b is not None and not (isinstance(b, (int, float)) and math.isfinite(b) and b > 0):
+            raise ValueError(f"StabilityOptions.effort_budget must be a number > 0 or None, got {b!r}")
+        if b is not None and not self.minimize:
+            raise ValueError("StabilityOptions.effort_budget needs minimize=True (with a bound on rho the effort "
+                             "is the objective)")
+        q = self.max_torque_rate
+        if q is not None and not (isinstance(q, (int, float)) and not isinstance(q, bool) and q > 0):
+            raise ValueError(f"StabilityOptions.max_torque_rate must be a number > 0 [N m/s] (math.inf: none) or "
+                             f"None, got {q!r}")
+        if self.form not in STABILITY_FORMS:
+            raise ValueError(f"StabilityOptions.form must be one of {list(STABILITY_FORMS)}, got {self.form!r}")
+        if isinstance(self.steps, bool) or not isinstance(self.steps, int) or not 1 <= self.steps <= 20:
+            raise ValueError(f"StabilityOptions.steps must be an integer in [1, 20], got {self.steps!r}")
+
+
 _SIDE_FIELDS = (
     "swing_rate_limit",
     "swing_angle_limits",
@@ -366,6 +452,11 @@ class GaitOptions:
             SideLimits value where set, else the flat limit of the same name. With
             an odd number of steps the two sides must resolve to the same limits
             (a one-step gait is every step of both legs).
+        stability: StabilityOptions (a bound on, or the minimum of, the open-loop
+            spectral radius under the feedforward torques), or None. Needs the
+            Hermite-Simpson or trapezoidal transcription. The solve first finds the
+            gait without it (its objective is GaitSolution.unconstrained_objective,
+            "the price of stability" is the ratio), then adds it.
         early_strike_guard: keep the swing foot out of the ground once it is ahead
             (see the module docstring). Turn off only to reproduce the pitfall.
         staged: the homotopy on the step periods (module docstring).
@@ -402,6 +493,7 @@ class GaitOptions:
     min_strike_rate: float | None = None
     left: SideLimits | None = None
     right: SideLimits | None = None
+    stability: StabilityOptions | None = None
     early_strike_guard: bool = True
     staged: bool = True
     tol: float = 1e-10
@@ -442,6 +534,12 @@ class GaitOptions:
             raise ValueError(f"GaitOptions.swing_clearance must be in [0, 0.1), got {self.swing_clearance!r}")
         if not 0.0 <= self.guard_margin < 1.0:
             raise ValueError(f"GaitOptions.guard_margin must be in [0, 1), got {self.guard_margin!r}")
+        if self.stability is not None and not isinstance(self.stability, StabilityOptions):
+            raise ValueError(f"GaitOptions.stability must be a StabilityOptions or None, got "
+                             f"{type(self.stability).__name__}")
+        if self.stability is not None and self.transcription == "paper":
+            raise ValueError("GaitOptions.stability needs transcription 'hermite_simpson' or 'trapezoidal': the "
+                             "paper's finite-difference scheme has no one-step flow to differentiate")
         for name in ("left", "right"):
             v = getattr(self, name)
             if v is not None and not isinstance(v, SideLimits):
@@ -472,8 +570,64 @@ def _phase_limits(options: GaitOptions, stance: str) -> dict[str, tuple[float, f
     }
 
 
+def max_torque_rate(stability: StabilityOptions, walker) -> float:
+    """The torque-rate bound of a stability solve [N m/s]: the option, or 0.1 M_H g
+    L / sqrt(L/g) = 0.1 torque_scale / time_scale^3."""
+    if stability.max_torque_rate is not None:
+        return float(stability.max_torque_rate)
+    return 0.1 * walker.torque_scale / walker.time_scale**3
+
+
 def _sym(limit: float | None) -> tuple[float, float] | None:
     return None if limit is None else (-limit, limit)
+
+
+@dataclass(frozen=True)
+class StabilityReport:
+    """The stability part of a GaitSolution solved with GaitOptions.stability.
+
+    Attributes:
+        bound: the requested bound on rho (StabilityOptions.max_multiplier), or None.
+        rho: the NLP's rho variable at the solution (the bound when fixed; the
+            minimum found when minimized).
+        multipliers: (4,) complex eigenvalues of the NLP's own n-step map Jacobian
+            (from its sensitivity variables at the solution), by decreasing modulus.
+        max_multiplier: max |multipliers|.
+        unconstrained_objective: the objective of the same problem without the
+            stability rows (the solve's first stage), NaN if it failed.
+        unconstrained_max_multiplier: that gait's max |multiplier|.
+        effort: the effort objective at the solution (eq. 13 or 14, as
+            unconstrained_objective).
+        effort_ratio: effort / unconstrained_objective, "the price of stability".
+        rho_dual: the Lagrange multiplier of the fixed rho (bound mode): d effort /
+            d rho at the bound, negative when a tighter bound costs effort; NaN
+            when minimizing.
+        path: the rho bounds of the warm-started solves, in order.
+    """
+
+    bound: float | None
+    rho: float
+    multipliers: np.ndarray
+    max_multiplier: float
+    unconstrained_objective: float
+    unconstrained_max_multiplier: float
+    effort: float
+    effort_ratio: float
+    rho_dual: float
+    path: tuple[float, ...]
+
+    def metrics(self, prefix: str = "opt/stability") -> dict[str, float]:
+        """DESIGN.md names: max_multiplier (the NLP's own), bound, effort_ratio; and
+        rho, unconstrained_objective, unconstrained_max_multiplier, rho_dual."""
+        return {
+            f"{prefix}/max_multiplier": float(self.max_multiplier),
+            f"{prefix}/bound": float(self.bound) if self.bound is not None else math.nan,
+            f"{prefix}/rho": float(self.rho),
+            f"{prefix}/effort_ratio": float(self.effort_ratio),
+            f"{prefix}/unconstrained_objective": float(self.unconstrained_objective),
+            f"{prefix}/unconstrained_max_multiplier": float(self.unconstrained_max_multiplier),
+            f"{prefix}/rho_dual": float(self.rho_dual),
+        }
 
 
 @dataclass(frozen=True)
@@ -538,6 +692,26 @@ class GaitSolution(TwoStepGait):
     active: dict[str, bool]
     stages: tuple[str, ...]
     warm: dict[str, np.ndarray] = field(repr=False, default_factory=dict)  # x, lam_x, lam_g for warm starts
+    stability: StabilityReport | None = None
+
+    @cached_property
+    def multipliers(self) -> np.ndarray:
+        """(4,) complex eigenvalues of the transcription's n-step map Jacobian under
+        the feedforward torques (walker.stability.map_jacobian, from the solution's
+        arrays), by decreasing modulus; NaN for the paper's scheme or a non-finite
+        solution. For a stability solve, StabilityReport.multipliers are the NLP's
+        own (from its sensitivity variables)."""
+        arrays = (self.x, self.u, self.x_mid, self.u_mid, self.dt)
+        if self.options.transcription == "paper" or not all(np.all(np.isfinite(a)) for a in arrays):
+            return np.full(4, np.nan + 0j)
+        J, _, _ = map_jacobian(self.options.transcription, *arrays, self._vectors)
+        return sorted_eigenvalues(J)
+
+    @property
+    def max_multiplier(self) -> float:
+        """max |multipliers| (the spectral radius of the open-loop n-step map; NaN
+        where not computable)."""
+        return float(np.max(np.abs(self.multipliers)))
 
     @property
     def steps(self) -> int:
@@ -818,6 +992,9 @@ class _Key:
     angle: tuple[bool, ...]
     strike_rate: bool
     period: bool
+    stability: str | None = None  # the bound's form (walker.stability.FORMS), or None: no stability rows
+    minimize: bool = False  # minimize rho (else the effort objective, rho fixed at the bound)
+    budget: bool = False  # the effort-budget row (with minimize)
 
 
 class _Problem:
@@ -840,6 +1017,9 @@ class _Problem:
         speed_target, torque_scale = ca.SX.sym("speed_target"), ca.SX.sym("torque_scale")
         margin, clearance = ca.SX.sym("guard_margin"), ca.SX.sym("swing_clearance")
         P = ca.vertcat(*ps, guard_on, speed_target, torque_scale, margin, clearance)
+        effort_weight = ca.SX.sym("effort_weight")  # the effort's weight when rho is minimized
+        if key.stability is not None:
+            P = ca.vertcat(P, effort_weight)
         dts = [ca.SX.sym(f"dt{k}") for k in range(n)]
         phases = [_phase(transcription, N, ps[k], dts[k], torque_scale, k) for k in range(n)]
         offset = 0
@@ -900,6 +1080,7 @@ class _Problem:
         total_T = N * sum(dts)
         effort = sum(efforts)
         J = effort / length if objective == "effort_per_length" else effort
+        J_effort = J  # the effort objective (eq. 13 or 14), before any stability term
         parts = [
             ("dynamics", ca.vertcat(*dyn_rows)),
             ("impact", ca.vertcat(*impact_rows)),
@@ -914,12 +1095,93 @@ class _Problem:
         for name, expr in parts:
             self.groups[name] = slice(start, start + expr.numel())
             start += expr.numel()
+        self.stab: dict[str, object] = {}
+        if key.stability is not None:
+            extra_w, stab_parts, J = self._stability(key, phases, ps, dts, J, effort_weight)
+            w = ca.vertcat(w, extra_w)
+            self.n_w = w.numel()
+            parts += stab_parts
+            for name, expr in stab_parts:
+                self.groups[name] = slice(start, start + expr.numel())
+                start += expr.numel()
         self.n_g = start
         self.nlp = {"x": w, "p": P, "f": J, "g": ca.vertcat(*[e for _, e in parts])}
-        self.aux = ca.Function("aux", [w, P], [ca.vertcat(*efforts), ca.vertcat(*leads)])
+        self.aux = ca.Function("aux", [w, P], [ca.vertcat(*efforts), ca.vertcat(*leads), J_effort])
+        if key.stability is not None:
+            self.stab["J"] = ca.Function("map_jacobian", [w, P], [self._stab_jacobian_expr])
         self.x_fn = ca.Function("states", [w], [ca.horzcat(*[ph.X for ph in phases])])
         self._solvers: dict[tuple, ca.Function] = {}
         self.build_time = time.perf_counter() - t0
+
+    def _stability(self, key: _Key, phases: list[_Phase], ps: list[ca.SX], dts: list[ca.SX], objective: ca.SX,
+                   effort_weight: ca.SX) -> tuple[ca.SX, list[tuple[str, ca.SX]], ca.SX]:
+        """The stability variables (each phase's flow sensitivities, rho, the Stein
+        certificate), their rows ("sensitivity", "stability"[, "effort_budget"]) and
+        the objective (walker.stability; GaitOptions.stability)."""
+        if key.transcription == "paper":
+            raise ValueError("GaitOptions.stability needs transcription 'hermite_simpson' or 'trapezoidal': the "
+                             "paper's finite-difference scheme has no one-step flow to differentiate")
+        N = key.intervals
+        hs = key.transcription == "hermite_simpson"
+        base = self.n_w
+        variables, sens_rows = [], []
+        self.stab["S"], self.stab["Sc"] = [], []
+        Jn = ca.SX.eye(4)
+        for k, ph in enumerate(phases):
+            S = ca.SX.sym(f"S{k}", 4, 4 * (N + 1))
+            Sc = ca.SX.sym(f"Sc{k}", 4, 4 * N) if hs else ca.SX(4, 0)
+            offset = base + sum(v.numel() for v in variables)
+            # Column-major vec: entry (r, 4 j + c) of S at offset + (4 j + c) * 4 + r.
+            self.stab["S"].append(offset + np.arange(16 * (N + 1)).reshape(N + 1, 4, 4).transpose(0, 2, 1))
+            off_c = offset + S.numel()
+            self.stab["Sc"].append(off_c + np.arange(Sc.numel()).reshape(-1, 4, 4).transpose(0, 2, 1))
+            variables += [ca.vec(S), ca.vec(Sc)]
+            sens_rows.append(sensitivity_rows(key.transcription, ph.X, ph.U, ph.Xc, ph.Uc, S, Sc, dts[k], ps[k]))
+            Jn = step_jacobian(ph.X[:, N], ph.U[:, N], ps[k], S[:, 4 * N : 4 * N + 4]) @ Jn
+        rho = ca.SX.sym("rho")
+        self.stab["rho"] = base + sum(v.numel() for v in variables)
+        variables.append(rho)
+        if key.stability == "jury":
+            rows = ca.vertcat(*jury_rows(Jn, rho))
+        else:
+            lv, mv = ca.SX.sym("stein_L", 10), ca.SX.sym("stein_M", 10)
+            self.stab["L"] = self.stab["rho"] + 1 + np.arange(10)
+            self.stab["M"] = self.stab["rho"] + 11 + np.arange(10)
+            variables += [lv, mv]
+            L, M = lower_triangular(lv), lower_triangular(mv)
+            Pm = L @ L.T
+            R = rho**2 * Pm - Jn.T @ Pm @ Jn - M @ M.T
+            ti = tril_indices()
+            rows = ca.vertcat(*[R[int(r), int(c)] for r, c in zip(*ti)], ca.trace(Pm) - 4)
+        # The torque's rate at the strike is zero (it is held after T: C1 there).
+        ends = []
+        for ph in phases:
+            if hs:
+                ends.append(ph.U[:, N - 1] - 4 * ph.Uc[:, N - 1] + 3 * ph.U[:, N])
+            else:
+                ends.append(ph.U[:, N] - ph.U[:, N - 1])
+        # The torque's rate at the start, middle and end of every interval (its
+        # pieces are quadratic, or linear for the trapezoid).
+        rates = []
+        for k, ph in enumerate(phases):
+            for j in range(N):
+                u0, u1 = ph.U[:, j], ph.U[:, j + 1]
+                if hs:
+                    um = ph.Uc[:, j]
+                    rates += [(-3 * u0 + 4 * um - u1) / dts[k], (u1 - u0) / dts[k], (u0 - 4 * um + 3 * u1) / dts[k]]
+                else:
+                    rates.append((u1 - u0) / dts[k])
+        parts = [("sensitivity", ca.vertcat(*sens_rows)), ("stability", rows), ("strike_torque_rate",
+                                                                                ca.vertcat(*ends)),
+                 ("torque_rate", ca.vertcat(*rates))]
+        if key.minimize:
+            f = rho + effort_weight * objective
+            if key.budget:
+                parts.append(("effort_budget", objective))
+        else:
+            f = objective
+        self._stab_jacobian_expr = Jn
+        return ca.vertcat(*variables), parts, f
 
     def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool, max_time: float) -> ca.Function:
         key = (tol, max_iter, verbose, warm, max_time)
@@ -984,6 +1246,9 @@ def _problem(options: GaitOptions, ps: Sequence[np.ndarray]) -> tuple[_Problem, 
         tuple(e and plain for e in equal),
         math.isfinite(min_strike_rate(options, len(ps))),
         options.period is not None,
+        None if options.stability is None else options.stability.form,
+        options.stability is not None and options.stability.minimize,
+        options.stability is not None and options.stability.effort_budget is not None,
     )
     if key in _PROBLEMS:
         return _PROBLEMS[key], 0.0
@@ -1070,7 +1335,8 @@ def _vector(prob: _Problem, phases: Sequence[tuple]) -> np.ndarray:
 
 
 def _bounds(
-    prob: _Problem, walker, opts: GaitOptions, stance: tuple[str, ...], T_range: tuple[float, float]
+    prob: _Problem, walker, opts: GaitOptions, stance: tuple[str, ...], T_range: tuple[float, float],
+    rho_range: tuple[float, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     N, G = prob.N, prob.groups
     lbx, ubx = np.full(prob.n_w, -np.inf), np.full(prob.n_w, np.inf)
@@ -1096,6 +1362,18 @@ def _bounds(
     if opts.speed is None:
         lbg[G["speed"]], ubg[G["speed"]] = -np.inf, np.inf
     lbg[G["stride_period"]] = ubg[G["stride_period"]] = opts.period if opts.period is not None else 0.0
+    if prob.stab:
+        lo, hi = rho_range if rho_range is not None else (RHO_MIN, 10.0)
+        lbx[prob.stab["rho"]], ubx[prob.stab["rho"]] = lo, hi
+        if "L" in prob.stab:
+            diag = prob.stab["L"][[0, 2, 5, 9]]  # the diagonal of L among its 10 row-wise entries
+            lbx[diag] = STEIN_DIAG
+        else:
+            lbg[G["stability"]], ubg[G["stability"]] = 0.0, np.inf
+        R = max_torque_rate(opts.stability, walker)
+        lbg[G["torque_rate"]], ubg[G["torque_rate"]] = -R, R
+        if "effort_budget" in G:
+            lbg[G["effort_budget"]], ubg[G["effort_budget"]] = -np.inf, opts.stability.effort_budget
     return lbx, ubx, lbg, ubg
 
 
@@ -1104,7 +1382,8 @@ def min_strike_rate(options: GaitOptions, steps: int) -> float:
     or its default for ``steps`` (GaitOptions.min_strike_rate; -inf: no bound)."""
     if options.min_strike_rate is not None:
         return float(options.min_strike_rate)
-    return 0.1 if steps > 1 else -math.inf
+    # The stability Jacobian divides by the strike rate (saltation): keep it away from 0.
+    return 0.1 if steps > 1 or options.stability is not None else -math.inf
 
 
 def step_period_bounds(time_scale: float, lo: float | None, hi: float | None) -> tuple[float, float]:
@@ -1194,6 +1473,8 @@ def optimize_gait(
         raise TypeError(f"options must be a GaitOptions, got {type(opts).__name__}")
     if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_STEPS:
         raise ValueError(f"steps must be an integer in [1, {MAX_STEPS}], got {steps!r}")
+    if opts.stability is not None:
+        return _optimize_stable(params, slope, opts, initial, steps, first_stance)
     stance = stances(first_stance, steps)
     walker = _gait_walker(params, steps)
     slope = check_slope(slope)
@@ -1205,10 +1486,8 @@ def optimize_gait(
     ps = _step_vectors(walker, slope, stance)
     prob, build_time = _problem(opts, ps)
     N = opts.intervals
-    # A longer swing leg is below the slope as it passes: no guard in that phase.
-    guard = [1.0 if opts.early_strike_guard and not p[7] > p[4] * (1 + 1e-12) else 0.0 for p in ps]
-    P = np.r_[np.concatenate(ps), guard, opts.speed or 0.0, walker.torque_scale, opts.guard_margin,
-              opts.swing_clearance]
+    # A longer swing leg is below the slope as it passes: no guard in that phase (_parameters).
+    P = _parameters(walker, opts, ps)
     T_lo, T_hi = _period_bounds(walker, opts)
     stages: list[str] = []
     iterations, solve_time = 0, 0.0
@@ -1224,8 +1503,10 @@ def optimize_gait(
     elif initial is not None:
         if initial.intervals != N or initial.options.transcription != opts.transcription:
             raise ValueError("initial must use the same transcription and number of intervals")
-        if len(initial.warm.get("x", ())) == prob.n_w:
-            w0, lam_x0, lam_g0 = initial.warm["x"], initial.warm["lam_x"], initial.warm["lam_g"]
+        if len(initial.warm.get("x", ())) >= prob.n_w and initial.steps == steps:
+            # (a stability solution's vector extends this problem's: its first n_w entries)
+            w0, lam_x0 = initial.warm["x"][: prob.n_w], initial.warm["lam_x"][: prob.n_w]
+            lam_g0 = initial.warm["lam_g"][: prob.n_g]
             stages.append(f"seed: warm start from a {steps}-step solution")
         elif isinstance(initial, GaitSolution) and initial.steps == 1:
             one = (initial.x[0], initial.u[0], float(initial.dt[0]), initial.x_mid[0], initial.u_mid[0])
@@ -1240,23 +1521,13 @@ def optimize_gait(
 
     def run(w_init, lam_x, lam_g, T_range, label):
         nonlocal iterations, solve_time, build_time
-        lbx, ubx, lbg, ubg = _bounds(prob, walker, opts, stance, T_range)
-        before = prob.build_time
-        solver = prob.solver(opts.tol, opts.max_iter, opts.verbose, lam_x is not None, opts.max_solve_time)
-        build_time += prob.build_time - before
-        args = {"x0": np.clip(w_init, lbx, ubx), "p": P, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
-        if lam_x is not None:
-            args.update({"lam_x0": lam_x, "lam_g0": lam_g})
-        t0 = time.perf_counter()
-        try:
-            res = solver(**args)
-            stats = solver.stats()
-        except RuntimeError as err:  # e.g. an evaluation error CasADi raises instead of a status
-            res, stats = solver_error(err, args["x0"], prob.n_g)
-        solve_time += time.perf_counter() - t0
+        bnds = _bounds(prob, walker, opts, stance, T_range)
+        res, stats, seconds, built = _call(prob, opts, P, bnds, w_init, lam_x, lam_g)
+        build_time += built
+        solve_time += seconds
         iterations += int(stats.get("iter_count", 0))
         stages.append(f"{label}: T_k in [{T_range[0]:.4g}, {T_range[1]:.4g}] s, {stats.get('return_status')}")
-        return res, stats, (lbx, ubx, lbg, ubg)
+        return res, stats, bnds
 
     half = _swing_half_period(_mean_walker(as_asymmetric(walker)))
     if opts.staged and lam_x0 is None and T_lo < half < T_hi:
@@ -1292,6 +1563,156 @@ def optimize_gait(
     return sol
 
 
+def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: int, first_stance: str) -> GaitSolution:
+    """optimize_gait with GaitOptions.stability: the gait without the stability rows
+    first (the same problem, its strike-rate bound included), then the stability
+    problem warm-started from it, its sensitivity variables seeded by
+    walker.stability.map_jacobian; a bound below that gait's rho is approached in
+    StabilityOptions.steps solves geometric in rho. Every solution's multipliers are
+    recomputed (numpy) and a spectral radius above the bound is not a success."""
+    so = opts.stability
+    base_opts = replace(opts, stability=None, min_strike_rate=min_strike_rate(opts, steps))
+    warm_stable = isinstance(initial, GaitSolution) and initial.stability is not None and initial.steps == steps
+    base = optimize_gait(params, slope, base_opts, initial, steps=steps, first_stance=first_stance)
+    rho0 = base.max_multiplier if base.success else math.nan
+    if not base.success and not warm_stable:
+        return replace(base, reason=f"the gait without the stability bound did not solve, so the bound was not "
+                                    f"tried: {base.reason}")
+    walker = base.params
+    stance = base.stance
+    ps = _step_vectors(walker, slope, stance)
+    prob, build_time = _problem(opts, ps)
+    build_time += base.build_time
+    P = np.r_[_parameters(walker, opts, ps), 0.0]
+    cap = so.max_multiplier if so.max_multiplier is not None else 10.0
+    if warm_stable and len(initial.warm["x"]) == prob.n_w:
+        w0, lam_x, lam_g = initial.warm["x"], initial.warm["lam_x"], initial.warm["lam_g"]
+        start_rho = initial.stability.rho
+        seed = "warm start from a stability solution"
+    else:
+        n_base = len(base.warm["x"])
+        w0 = np.zeros(prob.n_w)
+        w0[:n_base] = base.warm["x"]
+        J, _, sens = map_jacobian(opts.transcription, base.x, base.u, base.x_mid, base.u_mid, base.dt, ps)
+        for k, (S, Sc) in enumerate(sens):
+            w0[prob.stab["S"][k]] = S
+            w0[prob.stab["Sc"][k]] = Sc
+        start_rho = max(rho0, RHO_MIN)
+        if "L" in prob.stab:
+            w0[prob.stab["L"]], w0[prob.stab["M"]] = stein_seed(J, max(start_rho, cap) if not so.minimize
+                                                                else start_rho)
+        lam_x, lam_g = np.zeros(prob.n_w), np.zeros(prob.n_g)
+        lam_x[:n_base] = base.warm["lam_x"]
+        lam_g[: len(base.warm["lam_g"])] = base.warm["lam_g"]
+        seed = f"the gait without the bound (max |multiplier| {rho0:.4g})"
+    T_lo, T_hi = _period_bounds(walker, opts)
+    if so.minimize:
+        effort_scale = base.objective if base.success and base.objective > 0 else 1.0
+        P[-1] = 1e-3 / effort_scale
+        w0[prob.stab["rho"]] = min(1.01 * start_rho, cap)
+    stages = [*base.stages, f"stability seed: {seed}"]
+    iterations, solve_time = base.iterations, base.solve_time
+    start = (w0, lam_x, lam_g)
+
+    def attempt(path: list[float], retry: bool) -> tuple[dict, dict, tuple, list[float]]:
+        nonlocal iterations, solve_time, build_time
+        w, lx, lg = start
+        done: list[float] = []
+        for target in path:
+            rho_range = (RHO_MIN, target) if so.minimize else (target, target)
+            bnds = _bounds(prob, walker, opts, stance, (T_lo, T_hi), rho_range)
+            res, stats, seconds, built = _call(prob, opts, P, bnds, w, lx, lg)
+            if not stats.get("success") and retry:
+                res, stats, s2, b2 = _call(prob, opts, P, bnds, w, None, None)  # cold, from the same point
+                seconds, built = seconds + s2, built + b2
+            solve_time += seconds
+            build_time += built
+            iterations += int(stats.get("iter_count", 0))
+            label = f"rho free in [{RHO_MIN}, {target:.4g}]" if so.minimize else f"rho = {target:.4g}"
+            stages.append(f"stability ({label}): {stats.get('return_status')}")
+            if not stats.get("success"):
+                break
+            done.append(target)
+            w = np.array(res["x"]).ravel()
+            lx, lg = np.array(res["lam_x"]).ravel(), np.array(res["lam_g"]).ravel()
+        return res, stats, bnds, done
+
+    # Straight to the bound, warm-started; if that fails and the bound is below the
+    # start's rho, geometric steps in rho from there, each warm-started.
+    path = [cap]
+    res, stats, bnds, done = attempt(path, retry=so.minimize or start_rho <= cap or so.steps == 1)
+    if not stats.get("success") and not so.minimize and start_rho > cap and so.steps > 1:
+        path = [float(start_rho * (cap / start_rho) ** (i / so.steps)) for i in range(1, so.steps + 1)]
+        res, stats, bnds, done = attempt(path, retry=True)
+    sol = _solution(prob, walker, slope, opts, stance, P, res, stats, bnds, iterations, solve_time, build_time,
+                    stages)
+    w = np.array(res["x"]).ravel()
+    own = sorted_eigenvalues(np.array(prob.stab["J"](w, P)))
+    _, _, effort = (np.array(v).ravel() for v in prob.aux(w, P))
+    rho = float(w[prob.stab["rho"]])
+    unc = base.objective if base.success else math.nan
+    report = StabilityReport(
+        bound=so.max_multiplier,
+        rho=rho,
+        multipliers=own,
+        max_multiplier=float(np.max(np.abs(own))),
+        unconstrained_objective=unc,
+        unconstrained_max_multiplier=rho0,
+        effort=float(effort[0]),
+        effort_ratio=float(effort[0]) / unc if unc > 0 else math.nan,
+        # CasADi: grad f + J_g^T lam_g + lam_x = 0, so d f / d rho = -lam_x of the fixed rho.
+        rho_dual=math.nan if so.minimize else -float(np.array(res["lam_x"]).ravel()[prob.stab["rho"]]),
+        path=tuple(done),
+    )
+    sol = replace(sol, stability=report)
+    if not sol.success:
+        if len(done) < len(path):
+            sol = replace(sol, reason=f"the stability constraint max |multiplier| <= {path[len(done)]:.4g} could not "
+                                      f"be met (IPOPT: {sol.status}; the gait without it has {rho0:.4g}"
+                                      + (f", {done[-1]:.4g} was reached" if done else "")
+                                      + f"): {sol.reason}")
+        return sol
+    # Never a silent acceptance: recompute the spectral radius from the arrays.
+    recomputed = sol.max_multiplier
+    limit = rho if so.minimize else cap
+    if not recomputed <= limit * (1 + 1e-6) + 1e-9:
+        return replace(sol, success=False, status="Unstable_Solution",
+                       reason=f"the stability rows hold, but the recomputed max |multiplier| {recomputed:.6g} exceeds "
+                              f"the bound {limit:.6g} (a degenerate boundary point of the stability constraint)")
+    check = validate(sol, multipliers=False)
+    if not check.ok:
+        return replace(sol, success=False, status="Invalid_Step",
+                       reason=f"IPOPT converged, but the step is not valid: {check.reason}")
+    return sol
+
+
+def _parameters(walker, opts: GaitOptions, ps: Sequence[np.ndarray]) -> np.ndarray:
+    """The NLP's parameter vector P (without the stability problem's effort weight)."""
+    guard = [1.0 if opts.early_strike_guard and not p[7] > p[4] * (1 + 1e-12) else 0.0 for p in ps]
+    return np.r_[np.concatenate(ps), guard, opts.speed or 0.0, walker.torque_scale, opts.guard_margin,
+                 opts.swing_clearance]
+
+
+def _call(prob: _Problem, opts: GaitOptions, P: np.ndarray, bnds: tuple, w_init: np.ndarray,
+          lam_x: np.ndarray | None, lam_g: np.ndarray | None) -> tuple[dict, dict, float, float]:
+    """One IPOPT call: (result, stats, solve time [s], build time spent [s]); a
+    warm start when multipliers are given."""
+    lbx, ubx, lbg, ubg = bnds
+    before = prob.build_time
+    solver = prob.solver(opts.tol, opts.max_iter, opts.verbose, lam_x is not None, opts.max_solve_time)
+    built = prob.build_time - before
+    args = {"x0": np.clip(w_init, lbx, ubx), "p": P, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+    if lam_x is not None:
+        args.update({"lam_x0": lam_x, "lam_g0": lam_g})
+    t0 = time.perf_counter()
+    try:
+        res = solver(**args)
+        stats = solver.stats()
+    except RuntimeError as err:  # e.g. an evaluation error CasADi raises instead of a status
+        res, stats = solver_error(err, args["x0"], prob.n_g)
+    return res, stats, time.perf_counter() - t0, built
+
+
 def _solution(prob, walker, slope, opts, stance, P, res, stats, bnds, iterations, solve_time, build_time,
               stages) -> GaitSolution:
     N, n = prob.N, prob.steps
@@ -1302,7 +1723,7 @@ def _solution(prob, walker, slope, opts, stance, P, res, stats, bnds, iterations
     u = prob.take(w, "U", 2)
     xm, um = prob.take(w, "Xc", 4), prob.take(w, "Uc", 2)
     dt = np.array([w[ix["dt"]] for ix in prob.idx])
-    effort, lengths = (np.array(v).ravel() for v in prob.aux(w, P))
+    effort, lengths, _ = (np.array(v).ravel() for v in prob.aux(w, P))
     rms = np.zeros((n, 2))
     for k in range(n):
         wq, samples = _quadrature(opts.transcription, u[k], um[k])

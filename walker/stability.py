@@ -1,0 +1,223 @@
+"""Open-loop stability of a transcribed gait: the n-step map's Jacobian from the
+transcription itself, and a smooth spectral-radius bound on it for IPOPT.
+
+The map. A feedforward torque is a function of the time since the last strike,
+held at its final value after the planned step period (DESIGN.md). Step k's map
+takes its post-impact state x0 to the next post-impact state,
+
+    P_k(x0) = Delta(phi(T(x0), x0), p_k),   strike_function(phi(T, x0), p_k) = 0,
+
+so its Jacobian at the optimized orbit is (Hybrid Event Shaping; Zhu et al.)
+
+    J_k = D_Delta(x^-) (I - f^- g^T / (g^T f^-)) Phi_k,
+
+with Phi_k = d x_N / d x_0 the sensitivity of the DISCRETIZED flow under the fixed
+torque samples and time step (the transcription's own equations differentiated:
+for Hermite-Simpson the collocation rows in (S_{j+1}, S_c) given S_j, for the
+trapezoid in S_{j+1}), f^- the state derivative at the strike under the last
+torque sample, g the strike function's gradient and D_Delta the impact map's
+Jacobian. The middle factor is the saltation projection for the varying strike
+time; the clock of the next step's torque restarts at the strike, so no f^+ term
+appears. The n-step map's Jacobian is J = J_{n-1} ... J_0 (from step 0's
+post-impact state). The projection has rank 3, so J has one structural zero
+eigenvalue: det J = 0 identically, and the characteristic polynomial is
+lambda (lambda^3 - c1 lambda^2 + c2 lambda - c3).
+
+The bound |lambda| <= rho on the three other eigenvalues. Two smooth forms were
+built and measured (the report of issue 14, and benchmarks/bench_stability.py):
+
+* ``"jury"`` (default): the Jury (Schur-Cohn) conditions on the cubic scaled to the
+  unit disc, z^3 + b2 z^2 + b1 z + b0 with b_i = a_i / rho^(3-i): p(1) >= 0,
+  -p(-1) >= 0, 1 -+ b0 >= 0, 1 - b0^2 -+ (b0 b2 - b1) >= 0. Six polynomial rows in
+  the 16 entries of J and 1 / rho, no extra variables. Their strict form is
+  necessary and sufficient for |z| < 1; the closed form admits a few spurious
+  boundary points with a root outside (e.g. (z + 1)(z^2 + 3 z + 1): b0 = 1 and
+  b1 = b0 b2 make every row hold), so every solution's eigenvalues are
+  recomputed and a spectral radius above the bound is a failure
+  (``Unstable_Solution``), never a success.
+* ``"stein"``: a Stein (discrete Lyapunov) certificate rho^2 P - J^T P J = M M^T
+  with P = L L^T, L and M lower triangular, diag L >= 0.05 and tr P = 4: exact
+  (for J v = lambda v, (rho^2 - |lambda|^2) v* P v = |M^T v|^2 >= 0), but 20 more
+  variables, ten more equalities and a certificate that grows ill-conditioned as
+  a multiplier nears the bound.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import casadi as ca
+import numpy as np
+
+from walker.model import model, numeric
+
+FORMS = ("jury", "stein")
+RHO_MIN = 0.01  # [-] least spectral-radius bound: the Jury rows divide by rho^3
+STEIN_DIAG = 0.05  # [-] least diagonal of the Stein certificate's Cholesky factor L
+
+
+# ----------------------------------------------------------------------------- polynomial
+
+
+def cubic_coefficients(J):
+    """(a2, a1, a0) of det(lambda I - J) / lambda = lambda^3 + a2 lambda^2 + a1
+    lambda + a0 for a 4 x 4 J with det J = 0 (SX or numpy), by Newton's identities
+    on the traces of J, J^2 and J^3."""
+    J2 = J @ J
+    t1, t2, t3 = _trace(J), _trace(J2), _trace(J2 @ J)
+    c1 = t1
+    c2 = (t1**2 - t2) / 2
+    c3 = (t1**3 - 3 * t1 * t2 + 2 * t3) / 6
+    return -c1, c2, -c3
+
+
+def _trace(A):
+    return ca.trace(A) if isinstance(A, (ca.SX, ca.MX, ca.DM)) else np.trace(A)
+
+
+def jury_rows(J, rho):
+    """The six Jury rows (each >= 0 iff, in their strict form, every non-structural
+    eigenvalue of J is inside |lambda| < rho) as a list of expressions."""
+    a2, a1, a0 = cubic_coefficients(J)
+    b2, b1, b0 = a2 / rho, a1 / rho**2, a0 / rho**3
+    cross = b0 * b2 - b1
+    return [1 + b2 + b1 + b0, 1 - b2 + b1 - b0, 1 - b0, 1 + b0, 1 - b0**2 - cross, 1 - b0**2 + cross]
+
+
+def lower_triangular(v) -> ca.SX:
+    """4 x 4 lower-triangular SX matrix from its 10 entries, row by row."""
+    L = ca.SX.zeros(4, 4)
+    i = 0
+    for r in range(4):
+        for c in range(r + 1):
+            L[r, c] = v[i]
+            i += 1
+    return L
+
+
+def tril_indices() -> tuple[np.ndarray, np.ndarray]:
+    return np.tril_indices(4)
+
+
+# ----------------------------------------------------------------------------- the symbolic map
+
+
+def step_jacobian(x_minus, u_minus, p, Phi):
+    """J_k = D_Delta (I - f g^T / (g^T f)) Phi (module docstring), symbolic or numeric
+    (x_minus (4,) pre-impact state, u_minus (2,) torque at the strike [N m], p the
+    step's parameter vector, Phi (4, 4) the step's flow sensitivity)."""
+    m = model()
+    f = m.dynamics(x_minus, u_minus, p)
+    g = m.strike_gradient(x_minus, p)
+    D = m.impact_jacobian(x_minus, p)
+    rate = g @ f
+    return D @ (Phi - f @ (g @ Phi) / rate)
+
+
+def sensitivity_rows(transcription: str, X, U, Xc, Uc, S, Sc, dt, p) -> ca.SX:
+    """The transcription's equations differentiated with respect to x_0 at fixed
+    torques and dt: S (4, 4 (N+1)) node sensitivities with S_0 = I, Sc (4, 4 N) the
+    Hermite-Simpson midpoint ones (or (4, 0)). Returns the stacked residuals."""
+    m = model()
+    N = X.shape[1] - 1
+
+    def block(M, j):
+        return M[:, 4 * j : 4 * j + 4]
+
+    A = [m.dynamics_jacobian(X[:, j], U[:, j], p) for j in range(N + 1)]
+    rows = [ca.vec(block(S, 0) - ca.SX.eye(4))]
+    for j in range(N):
+        S0, S1 = block(S, j), block(S, j + 1)
+        if transcription == "trapezoidal":
+            rows.append(ca.vec(S1 - S0 - dt / 2 * (A[j] @ S0 + A[j + 1] @ S1)))
+            continue
+        Ac = m.dynamics_jacobian(Xc[:, j], Uc[:, j], p)
+        Sm = block(Sc, j)
+        rows.append(ca.vec(S1 - S0 - dt / 6 * (A[j] @ S0 + 4 * Ac @ Sm + A[j + 1] @ S1)))
+        rows.append(ca.vec(Sm - (S0 + S1) / 2 - dt / 8 * (A[j] @ S0 - A[j + 1] @ S1)))
+    return ca.vertcat(*rows)
+
+
+# ----------------------------------------------------------------------------- numeric
+
+
+def phase_sensitivities(
+    transcription: str, x: np.ndarray, u: np.ndarray, x_mid: np.ndarray, u_mid: np.ndarray, h: float, p: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Numeric flow sensitivities of one transcribed phase: (S (N+1, 4, 4), Sc (N, 4,
+    4) or (0, 4, 4)), S_j = d x_j / d x_0 of the discretized flow at fixed torques and
+    time step h [s] (x (N+1, 4), u (N+1, 2), x_mid (N, 4), u_mid (N, 2)). The same
+    equations as sensitivity_rows, solved interval by interval."""
+    if transcription not in ("hermite_simpson", "trapezoidal"):
+        raise ValueError(f"the map Jacobian needs a one-step transcription (hermite_simpson or trapezoidal), "
+                         f"got {transcription!r}")
+    jac = numeric("dynamics_jacobian")
+    N = len(x) - 1
+    I4 = np.eye(4)
+    A = [np.asarray(jac(x[j], u[j], p)) for j in range(N + 1)]
+    S = np.zeros((N + 1, 4, 4))
+    S[0] = I4
+    Sc = np.zeros((N if transcription == "hermite_simpson" else 0, 4, 4))
+    for j in range(N):
+        if transcription == "trapezoidal":
+            S[j + 1] = np.linalg.solve(I4 - h / 2 * A[j + 1], (I4 + h / 2 * A[j]) @ S[j])
+            continue
+        Ac = np.asarray(jac(x_mid[j], u_mid[j], p))
+        lhs = np.block([[I4 - h / 6 * A[j + 1], -4 * h / 6 * Ac], [-I4 / 2 + h / 8 * A[j + 1], I4]])
+        rhs = np.vstack([(I4 + h / 6 * A[j]) @ S[j], (I4 / 2 + h / 8 * A[j]) @ S[j]])
+        sol = np.linalg.solve(lhs, rhs)
+        S[j + 1], Sc[j] = sol[:4], sol[4:]
+    return S, Sc
+
+
+def map_jacobian(
+    transcription: str,
+    x: np.ndarray,
+    u: np.ndarray,
+    x_mid: np.ndarray,
+    u_mid: np.ndarray,
+    dt: np.ndarray,
+    vectors: Sequence[np.ndarray],
+) -> tuple[np.ndarray, list[np.ndarray], list[tuple[np.ndarray, np.ndarray]]]:
+    """The transcription's n-step map Jacobian from step 0's post-impact state:
+    (J (4, 4), [J_k (4, 4)] per step, [(S, Sc)] per step), from a solution's arrays
+    (x (n, N+1, 4), u (n, N+1, 2), x_mid, u_mid, dt (n,) [s], one parameter vector
+    per step)."""
+    J = np.eye(4)
+    steps, sens = [], []
+    for k, p in enumerate(vectors):
+        S, Sc = phase_sensitivities(transcription, x[k], u[k], x_mid[k], u_mid[k], float(dt[k]), p)
+        Jk = np.asarray(step_jacobian(x[k, -1], u[k, -1], p, S[-1]), dtype=float)
+        steps.append(Jk)
+        sens.append((S, Sc))
+        J = Jk @ J
+    return J, steps, sens
+
+
+def sorted_eigenvalues(J: np.ndarray) -> np.ndarray:
+    """Eigenvalues (4,) of J sorted by decreasing modulus (complex)."""
+    ev = np.linalg.eigvals(J)
+    return ev[np.argsort(-np.abs(ev), kind="stable")]
+
+
+def stein_seed(J: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
+    """(L entries (10,), M entries (10,)) of a Stein certificate near J for the bound
+    rho: P solves P - (J / r)^T P (J / r) = I with r = max(rho, 1.05 rho(J)),
+    scaled to tr P = 4 and, if needed, its Cholesky factor's diagonal raised to the
+    least allowed; M from the Cholesky factor of rho^2 P - J^T P J where that is
+    positive definite, else a small diagonal."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    r = max(rho, 1.05 * float(np.max(np.abs(np.linalg.eigvals(J)))), RHO_MIN)
+    P = solve_discrete_lyapunov((J / r).T, np.eye(4))
+    P = 4 * P / np.trace(P)
+    L = np.linalg.cholesky(P)
+    np.fill_diagonal(L, np.maximum(np.diag(L), STEIN_DIAG))
+    P = L @ L.T
+    R = rho**2 * P - J.T @ P @ J
+    try:
+        M = np.linalg.cholesky(R + 1e-12 * np.eye(4))
+    except np.linalg.LinAlgError:
+        M = 0.1 * np.eye(4)
+    ti = tril_indices()
+    return L[ti], M[ti]
