@@ -143,6 +143,8 @@ PATH_GROUPS = ("stance_angle", "swing_angle", "hip_angle", "swing_rate", "ankle_
 _EARLY_STRIKE_EPS = 1e-4  # [rad] smoothing of the early-strike guard where the feet pass
 _ANGLE_LIMIT = math.pi / 2  # +-90 deg joint-angle bounds (paper)
 _CLEARANCE_RAMP = 0.05  # [-] swing-foot lead / L_N over which the clearance ramps in
+BOUND_MARGIN = 1e-4  # [-] relative margin of the NLP's rho inside the requested bound (_optimize_stable)
+_EFFORT_FLOOR = 1e-9  # effort objective below which a gait is torque-free: no effort ratio (NaN)
 MAX_STEPS = 16  # n beyond the period-8 gait of the cascade is refused (NLP size grows with n N)
 
 
@@ -307,12 +309,13 @@ class StabilityOptions:
     Attributes:
         max_multiplier: rho: every multiplier |lambda| <= rho, in [0.01, 10]; with
             ``minimize`` an upper cap on rho (None = 10).
-        minimize: minimize rho itself (objective rho + 1e-3 x the effort objective
-            over its value without the bound, which fixes the torques where rho is
-            flat), instead of the effort under the bound.
+        minimize: find the smallest feasible rho (a descent of warm-started bound
+            solves, then a bisection to 1 %; optimize_gait's ``_optimize_stable``)
+            with the least effort there, instead of the least effort under a bound.
         effort_budget: with ``minimize``, an upper bound on the effort objective
             (eq. 13 or 14, the value GaitSolution.objective reports without a
-            stability option), > 0, or None.
+            stability option), > 0, or None: a rho whose least effort exceeds it
+            counts as infeasible.
         max_torque_rate: |d tau / dt| <= this [N m/s] for both torques, at the
             start, middle and end of every interval; None = 0.1 M_H g L / sqrt(L/g)
             (30.7 N m/s for the default walker; the unconstrained 2 deg uphill
@@ -598,11 +601,15 @@ class StabilityReport:
         unconstrained_max_multiplier: that gait's max |multiplier|.
         effort: the effort objective at the solution (eq. 13 or 14, as
             unconstrained_objective).
-        effort_ratio: effort / unconstrained_objective, "the price of stability".
+        effort_ratio: effort / unconstrained_objective, "the price of stability";
+            NaN when the unconstrained gait is torque-free (objective < 1e-9, a
+            passive downhill gait): then ``effort`` itself is the price.
         rho_dual: the Lagrange multiplier of the fixed rho (bound mode): d effort /
             d rho at the bound, negative when a tighter bound costs effort; NaN
             when minimizing.
-        path: the rho bounds of the warm-started solves, in order.
+        path: the rho bounds of the successful warm-started solves, in order.
+        infeasible_below: with ``minimize``, the least bound tried that failed
+            (the smallest feasible rho lies in [it, rho]); NaN otherwise.
     """
 
     bound: float | None
@@ -615,6 +622,7 @@ class StabilityReport:
     effort_ratio: float
     rho_dual: float
     path: tuple[float, ...]
+    infeasible_below: float = math.nan
 
     def metrics(self, prefix: str = "opt/stability") -> dict[str, float]:
         """DESIGN.md names: max_multiplier (the NLP's own), bound, effort_ratio; and
@@ -627,6 +635,7 @@ class StabilityReport:
             f"{prefix}/unconstrained_objective": float(self.unconstrained_objective),
             f"{prefix}/unconstrained_max_multiplier": float(self.unconstrained_max_multiplier),
             f"{prefix}/rho_dual": float(self.rho_dual),
+            f"{prefix}/infeasible_below": float(self.infeasible_below),
         }
 
 
@@ -993,8 +1002,6 @@ class _Key:
     strike_rate: bool
     period: bool
     stability: str | None = None  # the bound's form (walker.stability.FORMS), or None: no stability rows
-    minimize: bool = False  # minimize rho (else the effort objective, rho fixed at the bound)
-    budget: bool = False  # the effort-budget row (with minimize)
 
 
 class _Problem:
@@ -1017,9 +1024,6 @@ class _Problem:
         speed_target, torque_scale = ca.SX.sym("speed_target"), ca.SX.sym("torque_scale")
         margin, clearance = ca.SX.sym("guard_margin"), ca.SX.sym("swing_clearance")
         P = ca.vertcat(*ps, guard_on, speed_target, torque_scale, margin, clearance)
-        effort_weight = ca.SX.sym("effort_weight")  # the effort's weight when rho is minimized
-        if key.stability is not None:
-            P = ca.vertcat(P, effort_weight)
         dts = [ca.SX.sym(f"dt{k}") for k in range(n)]
         phases = [_phase(transcription, N, ps[k], dts[k], torque_scale, k) for k in range(n)]
         offset = 0
@@ -1097,7 +1101,7 @@ class _Problem:
             start += expr.numel()
         self.stab: dict[str, object] = {}
         if key.stability is not None:
-            extra_w, stab_parts, J = self._stability(key, phases, ps, dts, J, effort_weight)
+            extra_w, stab_parts = self._stability(key, phases, ps, dts)
             w = ca.vertcat(w, extra_w)
             self.n_w = w.numel()
             parts += stab_parts
@@ -1113,11 +1117,12 @@ class _Problem:
         self._solvers: dict[tuple, ca.Function] = {}
         self.build_time = time.perf_counter() - t0
 
-    def _stability(self, key: _Key, phases: list[_Phase], ps: list[ca.SX], dts: list[ca.SX], objective: ca.SX,
-                   effort_weight: ca.SX) -> tuple[ca.SX, list[tuple[str, ca.SX]], ca.SX]:
+    def _stability(self, key: _Key, phases: list[_Phase], ps: list[ca.SX], dts: list[ca.SX]
+                   ) -> tuple[ca.SX, list[tuple[str, ca.SX]]]:
         """The stability variables (each phase's flow sensitivities, rho, the Stein
-        certificate), their rows ("sensitivity", "stability"[, "effort_budget"]) and
-        the objective (walker.stability; GaitOptions.stability)."""
+        certificate) and their rows ("sensitivity", "stability", "strike_torque_rate",
+        "torque_rate"); walker.stability, GaitOptions.stability. rho is a variable
+        (fixed by its bounds) so that its multiplier is d effort / d rho."""
         if key.transcription == "paper":
             raise ValueError("GaitOptions.stability needs transcription 'hermite_simpson' or 'trapezoidal': the "
                              "paper's finite-difference scheme has no one-step flow to differentiate")
@@ -1174,14 +1179,8 @@ class _Problem:
         parts = [("sensitivity", ca.vertcat(*sens_rows)), ("stability", rows), ("strike_torque_rate",
                                                                                 ca.vertcat(*ends)),
                  ("torque_rate", ca.vertcat(*rates))]
-        if key.minimize:
-            f = rho + effort_weight * objective
-            if key.budget:
-                parts.append(("effort_budget", objective))
-        else:
-            f = objective
         self._stab_jacobian_expr = Jn
-        return ca.vertcat(*variables), parts, f
+        return ca.vertcat(*variables), parts
 
     def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool, max_time: float) -> ca.Function:
         key = (tol, max_iter, verbose, warm, max_time)
@@ -1247,8 +1246,6 @@ def _problem(options: GaitOptions, ps: Sequence[np.ndarray]) -> tuple[_Problem, 
         math.isfinite(min_strike_rate(options, len(ps))),
         options.period is not None,
         None if options.stability is None else options.stability.form,
-        options.stability is not None and options.stability.minimize,
-        options.stability is not None and options.stability.effort_budget is not None,
     )
     if key in _PROBLEMS:
         return _PROBLEMS[key], 0.0
@@ -1372,8 +1369,6 @@ def _bounds(
             lbg[G["stability"]], ubg[G["stability"]] = 0.0, np.inf
         R = max_torque_rate(opts.stability, walker)
         lbg[G["torque_rate"]], ubg[G["torque_rate"]] = -R, R
-        if "effort_budget" in G:
-            lbg[G["effort_budget"]], ubg[G["effort_budget"]] = -np.inf, opts.stability.effort_budget
     return lbx, ubx, lbg, ubg
 
 
@@ -1564,12 +1559,22 @@ def optimize_gait(
 
 
 def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: int, first_stance: str) -> GaitSolution:
-    """optimize_gait with GaitOptions.stability: the gait without the stability rows
-    first (the same problem, its strike-rate bound included), then the stability
-    problem warm-started from it, its sensitivity variables seeded by
-    walker.stability.map_jacobian; a bound below that gait's rho is approached in
-    StabilityOptions.steps solves geometric in rho. Every solution's multipliers are
-    recomputed (numpy) and a spectral radius above the bound is not a success."""
+    """optimize_gait with GaitOptions.stability.
+
+    The gait without the stability rows first (the same problem, its strike-rate
+    bound included: its objective is the price's reference), then the stability
+    problem (effort under rho fixed at the bound), warm-started from it, its
+    sensitivity variables seeded by walker.stability.map_jacobian. A bound that
+    fails straight away is approached in StabilityOptions.steps solves geometric in
+    rho. ``minimize`` is a descent of such solves, rho_{i+1} = 0.85 rho_i, each
+    warm-started from the last success, until one fails (or the effort exceeds the
+    budget), then a bisection in log rho to 1 %: the smallest feasible rho found,
+    with the least effort there. (Minimizing rho as the NLP's objective, with the
+    effort as a small regularization, was tried first and measured: from the
+    2 deg uphill gait IPOPT ends at its iteration limit with rho = 0.099 against
+    multipliers of 2.26, and from the passive 3 deg gait in Restoration_Failed.)
+    Every solution's multipliers are recomputed (numpy) and a spectral radius above
+    the bound is not a success."""
     so = opts.stability
     base_opts = replace(opts, stability=None, min_strike_rate=min_strike_rate(opts, steps))
     warm_stable = isinstance(initial, GaitSolution) and initial.stability is not None and initial.steps == steps
@@ -1578,17 +1583,16 @@ def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: in
     if not base.success and not warm_stable:
         return replace(base, reason=f"the gait without the stability bound did not solve, so the bound was not "
                                     f"tried: {base.reason}")
-    walker = base.params
-    stance = base.stance
+    walker, stance = base.params, base.stance
     ps = _step_vectors(walker, slope, stance)
     prob, build_time = _problem(opts, ps)
     build_time += base.build_time
-    P = np.r_[_parameters(walker, opts, ps), 0.0]
+    P = _parameters(walker, opts, ps)
     cap = so.max_multiplier if so.max_multiplier is not None else 10.0
     if warm_stable and len(initial.warm["x"]) == prob.n_w:
         w0, lam_x, lam_g = initial.warm["x"], initial.warm["lam_x"], initial.warm["lam_g"]
         start_rho = initial.stability.rho
-        seed = "warm start from a stability solution"
+        seed = f"warm start from a stability solution (rho {start_rho:.4g})"
     else:
         n_base = len(base.warm["x"])
         w0 = np.zeros(prob.n_w)
@@ -1599,58 +1603,98 @@ def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: in
             w0[prob.stab["Sc"][k]] = Sc
         start_rho = max(rho0, RHO_MIN)
         if "L" in prob.stab:
-            w0[prob.stab["L"]], w0[prob.stab["M"]] = stein_seed(J, max(start_rho, cap) if not so.minimize
-                                                                else start_rho)
+            w0[prob.stab["L"]], w0[prob.stab["M"]] = stein_seed(J, min(cap, start_rho))
         lam_x, lam_g = np.zeros(prob.n_w), np.zeros(prob.n_g)
         lam_x[:n_base] = base.warm["lam_x"]
         lam_g[: len(base.warm["lam_g"])] = base.warm["lam_g"]
         seed = f"the gait without the bound (max |multiplier| {rho0:.4g})"
     T_lo, T_hi = _period_bounds(walker, opts)
-    if so.minimize:
-        effort_scale = base.objective if base.success and base.objective > 0 else 1.0
-        P[-1] = 1e-3 / effort_scale
-        w0[prob.stab["rho"]] = min(1.01 * start_rho, cap)
     stages = [*base.stages, f"stability seed: {seed}"]
     iterations, solve_time = base.iterations, base.solve_time
-    start = (w0, lam_x, lam_g)
 
-    def attempt(path: list[float], retry: bool) -> tuple[dict, dict, tuple, list[float]]:
+    def solve(target: float, start: tuple) -> tuple[dict, dict, tuple, bool]:
+        """One solve with rho fixed at ``target`` (less BOUND_MARGIN: the rows hold to
+        IPOPT's tolerance, and at a multiple root, where the optimum tends to put
+        them, that moves the roots by its square root), warm-started from ``start``
+        (w, lam_x, lam_g), retried cold from the same point if it fails."""
         nonlocal iterations, solve_time, build_time
         w, lx, lg = start
-        done: list[float] = []
-        for target in path:
-            rho_range = (RHO_MIN, target) if so.minimize else (target, target)
-            bnds = _bounds(prob, walker, opts, stance, (T_lo, T_hi), rho_range)
-            res, stats, seconds, built = _call(prob, opts, P, bnds, w, lx, lg)
-            if not stats.get("success") and retry:
-                res, stats, s2, b2 = _call(prob, opts, P, bnds, w, None, None)  # cold, from the same point
-                seconds, built = seconds + s2, built + b2
-            solve_time += seconds
-            build_time += built
-            iterations += int(stats.get("iter_count", 0))
-            label = f"rho free in [{RHO_MIN}, {target:.4g}]" if so.minimize else f"rho = {target:.4g}"
-            stages.append(f"stability ({label}): {stats.get('return_status')}")
-            if not stats.get("success"):
+        hi = target * (1 - BOUND_MARGIN)
+        bnds = _bounds(prob, walker, opts, stance, (T_lo, T_hi), (hi, hi))
+        res, stats, seconds, built = _call(prob, opts, P, bnds, w, lx, lg)
+        if not stats.get("success") and lx is not None:
+            res, stats, s2, b2 = _call(prob, opts, P, bnds, w, None, None)
+            seconds, built = seconds + s2, built + b2
+        solve_time += seconds
+        build_time += built
+        iterations += int(stats.get("iter_count", 0))
+        ok = bool(stats.get("success"))
+        if ok and so.effort_budget is not None:
+            _, _, effort = prob.aux(np.array(res["x"]).ravel(), P)
+            ok = float(effort) <= so.effort_budget
+        stages.append(f"stability (rho = {target:.4g}): {stats.get('return_status')}"
+                      + ("" if ok or not stats.get("success") else ", over the effort budget"))
+        return res, stats, bnds, ok
+
+    def after(res: dict) -> tuple:
+        return np.array(res["x"]).ravel(), np.array(res["lam_x"]).ravel(), np.array(res["lam_g"]).ravel()
+
+    start = (w0, lam_x, lam_g)
+    done: list[float] = []  # the bounds solved, in order
+    failed_at = math.nan
+    best = None  # (res, stats, bnds) of the last success
+    # Reach the cap (the bound, or with minimize the cap if it binds): straight, then in steps.
+    if start_rho > cap or not so.minimize:
+        res, stats, bnds, ok = solve(cap, start)
+        if not ok and start_rho > cap and so.steps > 1:
+            path = [float(start_rho * (cap / start_rho) ** (i / so.steps)) for i in range(1, so.steps + 1)]
+            for target in path:
+                res, stats, bnds, ok = solve(target, start)
+                if not ok:
+                    break
+                done.append(target)
+                start = after(res)
+        elif ok:
+            done.append(cap)
+        if ok:
+            best, start = (res, stats, bnds), after(res)
+        else:
+            failed_at = path[len(done)] if start_rho > cap and so.steps > 1 else cap
+    else:
+        res, stats, bnds, ok = solve(start_rho, start)  # the unconstrained gait, now with the NLP's rows
+        if ok:
+            done.append(start_rho)
+            best, start = (res, stats, bnds), after(res)
+    if so.minimize and best is not None:
+        lo_fail, hi_ok = math.nan, done[-1]
+        for _ in range(30):  # descend
+            target = 0.85 * hi_ok
+            if target < RHO_MIN:
+                break
+            res, stats, bnds, ok = solve(target, start)
+            if not ok:
+                lo_fail = target
                 break
             done.append(target)
-            w = np.array(res["x"]).ravel()
-            lx, lg = np.array(res["lam_x"]).ravel(), np.array(res["lam_g"]).ravel()
-        return res, stats, bnds, done
-
-    # Straight to the bound, warm-started; if that fails and the bound is below the
-    # start's rho, geometric steps in rho from there, each warm-started.
-    path = [cap]
-    res, stats, bnds, done = attempt(path, retry=so.minimize or start_rho <= cap or so.steps == 1)
-    if not stats.get("success") and not so.minimize and start_rho > cap and so.steps > 1:
-        path = [float(start_rho * (cap / start_rho) ** (i / so.steps)) for i in range(1, so.steps + 1)]
-        res, stats, bnds, done = attempt(path, retry=True)
+            hi_ok, best, start = target, (res, stats, bnds), after(res)
+        while math.isfinite(lo_fail) and hi_ok / lo_fail > 1.01:  # bisect in log rho
+            target = math.sqrt(lo_fail * hi_ok)
+            res, stats, bnds, ok = solve(target, start)
+            if ok:
+                done.append(target)
+                hi_ok, best, start = target, (res, stats, bnds), after(res)
+            else:
+                lo_fail = target
+        failed_at = lo_fail
+    if best is not None:
+        res, stats, bnds = best
     sol = _solution(prob, walker, slope, opts, stance, P, res, stats, bnds, iterations, solve_time, build_time,
                     stages)
     w = np.array(res["x"]).ravel()
     own = sorted_eigenvalues(np.array(prob.stab["J"](w, P)))
     _, _, effort = (np.array(v).ravel() for v in prob.aux(w, P))
-    rho = float(w[prob.stab["rho"]])
     unc = base.objective if base.success else math.nan
+    rho = done[-1] if done else float(w[prob.stab["rho"]])
     report = StabilityReport(
         bound=so.max_multiplier,
         rho=rho,
@@ -1659,26 +1703,28 @@ def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: in
         unconstrained_objective=unc,
         unconstrained_max_multiplier=rho0,
         effort=float(effort[0]),
-        effort_ratio=float(effort[0]) / unc if unc > 0 else math.nan,
+        effort_ratio=float(effort[0]) / unc if unc > _EFFORT_FLOOR else math.nan,
         # CasADi: grad f + J_g^T lam_g + lam_x = 0, so d f / d rho = -lam_x of the fixed rho.
-        rho_dual=math.nan if so.minimize else -float(np.array(res["lam_x"]).ravel()[prob.stab["rho"]]),
+        rho_dual=-float(np.array(res["lam_x"]).ravel()[prob.stab["rho"]]),
         path=tuple(done),
+        infeasible_below=failed_at if so.minimize else math.nan,
     )
     sol = replace(sol, stability=report)
+    if best is None:
+        why = "" if stats.get("success") else f" (IPOPT: {sol.status})"
+        return replace(sol, success=False, reason=(
+            f"the stability constraint max |multiplier| <= {failed_at:.4g} could not be met{why}; the gait without "
+            f"it has {rho0:.4g}" + (f", {done[-1]:.4g} was reached" if done else "")
+            + (": raise optimizer.stability.max_multiplier" if not so.minimize else "")
+            + (f". {sol.reason}" if sol.reason else "")))
     if not sol.success:
-        if len(done) < len(path):
-            sol = replace(sol, reason=f"the stability constraint max |multiplier| <= {path[len(done)]:.4g} could not "
-                                      f"be met (IPOPT: {sol.status}; the gait without it has {rho0:.4g}"
-                                      + (f", {done[-1]:.4g} was reached" if done else "")
-                                      + f"): {sol.reason}")
         return sol
     # Never a silent acceptance: recompute the spectral radius from the arrays.
     recomputed = sol.max_multiplier
-    limit = rho if so.minimize else cap
-    if not recomputed <= limit * (1 + 1e-6) + 1e-9:
+    if not recomputed <= rho + 1e-12:
         return replace(sol, success=False, status="Unstable_Solution",
                        reason=f"the stability rows hold, but the recomputed max |multiplier| {recomputed:.6g} exceeds "
-                              f"the bound {limit:.6g} (a degenerate boundary point of the stability constraint)")
+                              f"the bound {rho:.6g} (a degenerate boundary point of the stability constraint)")
     check = validate(sol, multipliers=False)
     if not check.ok:
         return replace(sol, success=False, status="Invalid_Step",
