@@ -47,12 +47,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cache
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from walker.gait import section_state
-from walker.params import AsymmetricWalkerParams, WalkerParams, as_asymmetric
+from walker.model import NumericFunction, model, numeric
+from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
 from walker.simulate import SimulationOptions, check_finite, check_state, simulate
 
 FLOOR_FACTOR = 3.0  # the window ends before d < FLOOR_FACTOR x floor
@@ -86,6 +89,32 @@ def perturbed_state(params: Walker, slope: float, state: np.ndarray, angle: floa
     return moved
 
 
+@cache
+def _guard_rate() -> NumericFunction:
+    """(x (4,), u (2,), p) -> d guard / dt along walker.model's dynamics [m/s]."""
+    m = model()
+    x, u, p = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("p", N_PARAMS)
+    rate = ca.jtimes(m.guard(x, p), x, m.dynamics(x, u, p))
+    return NumericFunction(ca.Function("guard_rate", [x, u, p], [rate]))
+
+
+def onto_section(x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """A state (4,) just after a strike moved along walker.model's flow (with torques
+    u (2,) [N m], one linearized step) onto the post-impact section, where the
+    trailing (new swing) foot is on the slope: guard = 0.
+
+    An engine that resolves the strike to a timestep (MuJoCo) measures its
+    post-impact states up to a fraction of a step along the flow from the section;
+    that offset, f times up to one timestep, is not a deviation from the cycle,
+    and this removes it to first order (what remains is O(f' dt^2)).
+    """
+    x = np.asarray(x, dtype=float)
+    rate = float(_guard_rate()(x, u, p))
+    if rate == 0.0:  # the trailing foot moves along the slope: no way onto the section along the flow
+        return x.copy()
+    return x - numeric("dynamics")(x, u, p) * (float(numeric("guard")(x, p)) / rate)
+
+
 def deviations(states: np.ndarray, cycle: np.ndarray, weights: np.ndarray, first_step: int = 0) -> np.ndarray:
     """d (m,): d_j = || W (states[j] - cycle[(first_step + j) mod n]) ||_2 [rad].
 
@@ -107,7 +136,7 @@ def own_cycle(states: np.ndarray, steps: int, first_step: int = 0, fraction: flo
     (at least one per pattern step). The mean of m states at the engine's noise
     sigma is off by about sigma / sqrt(m), below the floor it helps to measure."""
     x = np.asarray(states, dtype=float).reshape(-1, 4)
-    tail = max(steps, int(math.ceil(fraction * len(x))))
+    tail = max(steps, math.ceil(fraction * len(x)))
     if len(x) < tail:
         raise ValueError(f"a walk of {len(x)} post-impact states has fewer than one per pattern step ({steps})")
     j = np.arange(len(x) - tail, len(x))

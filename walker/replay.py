@@ -120,6 +120,16 @@ import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
 import mjcf
+from walker.decay import (
+    MAX_OFFSET,
+    DecayFit,
+    deviation_weights,
+    deviations,
+    fit_decay,
+    onto_section,
+    own_cycle,
+    perturbed_state,
+)
 from walker.gait import Gait, PatternMatch, match_pattern
 from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, NumericFunction, numeric
 from walker.params import LEGS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
@@ -373,6 +383,12 @@ class ReplayOptions:
             Finite; replay refuses more than 20 sqrt(L/g).
         min_hip_height: the hip below this height, as a fraction of L, is a fall [-].
         max_slip: stance-foot slip above this is "slipped" [m].
+        initial_offset: start this far off the cycle [rad], within +-10 deg: the
+            first post-impact state (x0, or the reference's) has its stance angle
+            theta_S moved by initial_offset and theta_N moved with it so that both
+            feet stay on the slope (walker.decay.perturbed_state: theta_N -
+            initial_offset for equal legs); the rates are unchanged. 0 (default):
+            on the cycle. With an offset, ``metrics`` reports the fitted decay rate.
     """
 
     timestep: float = 1e-4
@@ -390,6 +406,7 @@ class ReplayOptions:
     max_step_time: float | None = None
     min_hip_height: float = 0.5
     max_slip: float = 0.01
+    initial_offset: float = 0.0
 
     def __post_init__(self) -> None:
         def real(v: object) -> bool:
@@ -430,6 +447,10 @@ class ReplayOptions:
                 f"ReplayOptions.friction must be in [{MIN_FRICTION:g}, 1000] (MuJoCo clamps a smaller coefficient "
                 f"to mjMINMU = {MIN_FRICTION:g}), got {self.friction!r}"
             )
+        off = self.initial_offset
+        if not (real(off) and math.isfinite(off) and abs(off) <= MAX_OFFSET):
+            raise ValueError(f"ReplayOptions.initial_offset must be a number within +-{MAX_OFFSET:.4g} rad (10 deg), "
+                             f"got {off!r}")
         if self.contact == "pinned" and self.friction != ReplayOptions.friction:
             raise ValueError(
                 f"ReplayOptions.friction = {self.friction!r} has no effect with contact='pinned' (the stance foot "
@@ -468,6 +489,15 @@ class ReplayResult:
         leg_lengths: (2,) L of physical legs 0 (left) and 1 (right) [m].
         asymmetric: the replay was of an AsymmetricWalkerParams or of a reference
             of n >= 2 steps; ``metrics`` then adds the per-side figures.
+        section_states: (n + 1, 4) post_impact_states moved along walker.model's
+            flow onto the post-impact section (walker.decay.onto_section: the
+            strike, resolved to a timestep, leaves them up to one step along the
+            flow from it); the initial state first, which is on it.
+        cycle_states: (m, 4) the reference's post-impact state of each of its m
+            pattern steps (sample(k, 0)); (0, 4) without a reference.
+        first_step: the pattern step that step 0 replayed.
+        initial_offset: ReplayOptions.initial_offset [rad].
+        weights: (4,) walker.decay.deviation_weights of the walker.
     """
 
     mode: str
@@ -492,6 +522,11 @@ class ReplayResult:
     step_lengths: np.ndarray
     leg_lengths: np.ndarray
     asymmetric: bool
+    section_states: np.ndarray
+    cycle_states: np.ndarray
+    first_step: int
+    initial_offset: float
+    weights: np.ndarray
 
     @property
     def steps_completed(self) -> int:
@@ -548,6 +583,31 @@ class ReplayResult:
         an = self.analytic_post_impact_states[:, 2:]
         return np.abs(mj - an) / np.abs(an)
 
+    def decay(self, cycle: np.ndarray | None = None) -> DecayFit:
+        """The fitted per-step decay (walker.decay.fit_decay) of the deviation of the
+        section states from a cycle, step j against pattern step (first_step + j)
+        mod m.
+
+        Args:
+            cycle: (m, 4) post-impact states of the cycle; None: MuJoCo's own cycle
+                (walker.decay.own_cycle, the mean of each pattern step over the
+                last third of the walk) when the walk completed and has at least
+                3 m steps, else the reference's ``cycle_states``. Its own cycle
+                takes out MuJoCo's model offset from the analytic cycle (its
+                contact impact is not the ideal one), which would otherwise
+                set the floor: measured at 3 deg passive, 3e-4 at timestep 1e-4 s
+                and 7e-4 at 5e-5 s against a noise of 2e-4 and 1e-4.
+        """
+        if cycle is None:
+            m = len(self.cycle_states)
+            if self.ok and m and len(self.section_states) >= 3 * m:
+                cycle = own_cycle(self.section_states, m, self.first_step)
+            elif m:
+                cycle = self.cycle_states
+            else:
+                raise ValueError("a replay without a reference needs a cycle to measure the deviation from")
+        return fit_decay(deviations(self.section_states, cycle, self.weights, self.first_step))
+
     @property
     def angle_error(self) -> np.ndarray:
         """(K, 2) θ - θ_ref [rad] (NaN without a reference)."""
@@ -561,7 +621,10 @@ class ReplayResult:
         post_impact_rate_error (max relative, see rate_errors); foot_slip_m (max);
         feedback_torque_fraction (RMS u_fb / RMS u_ff, NaN when RMS u_ff < 1e-6 N m);
         feedback_torque_rms_nm, feedforward_torque_rms_nm [N m];
-        fall_time_s (NaN when completed); status; reason. For an asymmetric replay
+        fall_time_s (NaN when completed); status; reason. Started off the cycle
+        (initial_offset != 0) with a reference, also decay_rate (``decay()``'s
+        per-step ratio [-], NaN without a window), decay_rate_stderr (its ln's
+        standard error [-]) and decay_fit_steps (the window's steps). For an asymmetric replay
         also step_period_left_s, step_period_right_s (mean period of the steps on
         which that leg swings, NaN without one) [s], step_length_left_m,
         step_length_right_m [m] and their symmetry indices 2 (L - R) / (L + R)
@@ -588,6 +651,11 @@ class ReplayResult:
             "status": self.status,
             "reason": self.reason,
         }
+        if self.initial_offset != 0.0 and len(self.cycle_states):
+            fit = self.decay()
+            values["decay_rate"] = fit.rate
+            values["decay_rate_stderr"] = fit.log_stderr
+            values["decay_fit_steps"] = fit.points
         if self.asymmetric:
             per_side = (("step_period", self.step_periods_of, "s"), ("step_length", self.step_lengths_of, "m"))
             for name, of, unit in per_side:
@@ -996,6 +1064,8 @@ def replay(
             raise ValueError("give x0 or a reference")
         x0 = pattern.sample(0, 0.0)[0]
     x0 = _check_x(x0, "x0")
+    if opts.initial_offset != 0.0:
+        x0 = perturbed_state(walker, slope, x0, opts.initial_offset, LEGS[first])
     opts = replace(opts, integrator=_integrator(opts, mode))
     # per-side figures: unequal legs, or a pattern of several steps (its left and right steps may differ)
     asymmetric = isinstance(params, AsymmetricWalkerParams) or pattern.n > 1
@@ -1050,7 +1120,7 @@ def _run(
     nan4 = np.full(4, np.nan)
     use_ref = reference.reference is not None
 
-    rec = _Record(post=[x0.copy()], step_legs=[stance])
+    rec = _Record(post=[x0.copy()], section=[x0.copy()], step_legs=[stance])
     pending_post = False
     status, reason, fall_time = "completed", "", math.nan
     advances = 0
@@ -1162,7 +1232,7 @@ def _run(
         if struck:
             # d holds the state just before the impact step.
             if pending_post:  # a very short step: measure the last post-impact state now
-                rec.post.append(_back_extrapolate(w, stance, t_strike, dyn, p_of[stance]))
+                _post_impact(rec, w, stance, t_strike, dyn, p_of[stance])
                 pending_post = False
             x_minus = w.state(stance)
             rec.strikes.append(d.time)
@@ -1199,7 +1269,7 @@ def _run(
             slip_max = 0.0
         # --- bookkeeping after the advance --------------------------------------
         if pending_post and d.time - t_strike >= opts.settle_time - 0.5 * dt:
-            rec.post.append(_back_extrapolate(w, stance, t_strike, dyn, p_of[stance]))
+            _post_impact(rec, w, stance, t_strike, dyn, p_of[stance])
             pending_post = False
             slip_anchor = w.rolling_anchor(stance, d.qpos[w.hinge_q[stance]])
             if len(rec.strikes) >= opts.n_steps:
@@ -1242,11 +1312,18 @@ def _run(
     if status == "completed" and (warning := w.warning()) is not None:
         status, reason, fall_time = "error", warning + (f": {texts[0].strip()}" if texts else ""), d.time
     if pending_post:
-        rec.post.append(_back_extrapolate(w, stance, t_strike, dyn, p_of[stance]))
+        _post_impact(rec, w, stance, t_strike, dyn, p_of[stance])
     rec.slips.append(slip_max)
     if rec.t[-1] != d.time:
         log()
-    return _result(w, mode, opts, rec, status, reason, fall_time, asymmetric)
+    return _result(w, mode, opts, rec, status, reason, fall_time, asymmetric, reference, params)
+
+
+def _post_impact(rec: _Record, w: _Walker, stance: int, t_strike: float, dyn: NumericFunction, p: np.ndarray) -> None:
+    """Record the post-impact state (_back_extrapolate) and its section state."""
+    x = _back_extrapolate(w, stance, t_strike, dyn, p)
+    rec.post.append(x)
+    rec.section.append(onto_section(x, np.array(w.role_torques(stance)), p))
 
 
 def _back_extrapolate(w: _Walker, stance: int, t_strike: float, dyn: NumericFunction, p: np.ndarray) -> np.ndarray:
@@ -1273,6 +1350,7 @@ class _Record:
     strikes: list = field(default_factory=list)
     pre: list = field(default_factory=list)
     post: list = field(default_factory=list)
+    section: list = field(default_factory=list)
     analytic: list = field(default_factory=list)
     slips: list = field(default_factory=list)
     step_legs: list = field(default_factory=list)
@@ -1288,8 +1366,12 @@ def _result(
     reason: str,
     fall_time: float,
     asymmetric: bool,
+    pattern: _Pattern,
+    params: AsymmetricWalkerParams,
 ) -> ReplayResult:
     """Turn the raw per-leg logs into role arrays."""
+    ref = pattern.reference
+    cycle = np.array([ref.sample(k, 0.0)[0] for k in range(pattern.n)]) if ref is not None else np.zeros((0, 4))
     Q, V = np.array(rec.q), np.array(rec.v)
     leg = np.array(rec.leg, dtype=int)
     k = np.arange(len(leg))
@@ -1323,6 +1405,11 @@ def _result(
         step_lengths=np.array(rec.leads, dtype=float),
         leg_lengths=np.array(w.length),
         asymmetric=bool(asymmetric),
+        section_states=np.array(rec.section).reshape(-1, 4),
+        cycle_states=np.asarray(cycle, dtype=float).reshape(-1, 4),
+        first_step=int(pattern.first_step),
+        initial_offset=float(opts.initial_offset),
+        weights=deviation_weights(params),
     )
 
 
