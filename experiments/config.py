@@ -256,6 +256,12 @@ class MujocoSection:
     contact: Literal["contact", "pinned"] = _key(
         "contact", "feet on the floor with stiff contact, or the stance foot pinned by an equality constraint"
     )
+    perturbation_deg: float = _key(
+        0.0, "start the replays this far off the cycle (stance angle of the first post-impact state, both feet on "
+        "the slope) and report the fitted per-step decay of the deviation, mujoco/<mode>/decay_rate, beside the "
+        "analytic walk's (passive/ or validate/decay_rate); 0: on the cycle, no decay metrics",
+        "deg", -10.0, 10.0,
+    )
 
 
 @dataclass(frozen=True)
@@ -919,9 +925,20 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
     if v.enabled and v.require_stable and not v.multipliers:
         errors.append("validation.require_stable: true needs the multipliers, but validation.multipliers is false; "
                       "set validation.multipliers: true or validation.require_stable: false")
+    m = cfg.mujoco
+    if m.perturbation_deg != 0.0 and m.modes and m.steps < MIN_DECAY_STEPS:
+        errors.append(f"mujoco.steps: a perturbed replay (mujoco.perturbation_deg: {m.perturbation_deg:g}) needs at "
+                      f"least {MIN_DECAY_STEPS} steps to fit its decay (the deviation must reach MuJoCo's floor and "
+                      f"stay there for the last third of the walk), received {m.steps}")
     errors.extend(_check_cascade(cfg))
     errors.extend(_check_cost(cfg))
     return errors
+
+
+# A 0.5 deg offset (1e-2 in walker.decay's weighted norm) reaches MuJoCo's floor of
+# about 1e-4 in ln(1e-2) / ln(rho) steps: 9 at rho = 0.58, 21 at 0.8; the floor and
+# MuJoCo's own cycle are then estimated over the last third of the walk.
+MIN_DECAY_STEPS = 30
 
 
 MAX_CASCADE_STEPS = 2_000_000  # slopes x (transient + recorded) steps: ~1-2 ms a step, so 35-70 core-minutes

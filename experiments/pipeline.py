@@ -682,7 +682,33 @@ def replay_options(cfg: ExperimentConfig):
         kwargs["kp"] = cfg.mujoco.kp
     if cfg.mujoco.kd is not None:
         kwargs["kd"] = cfg.mujoco.kd
+    if cfg.mujoco.perturbation_deg:
+        kwargs["initial_offset"] = math.radians(cfg.mujoco.perturbation_deg)
     return rp.ReplayOptions(**kwargs)
+
+
+# Steps of the analytic counterpart of a perturbed replay: at least MuJoCo's, and
+# enough to take a 0.5 deg offset of a 0.58 gait to CVODES's floor with a third of
+# the walk there (walker.decay.analytic_decay).
+ANALYTIC_DECAY_STEPS = 60
+
+
+def analytic_decay_metrics(cfg: ExperimentConfig, mode: str, reference) -> Metrics:
+    """The analytic model's open-loop walk from the same perturbed start as a
+    replay's, fitted as MuJoCo's is (walker.decay.analytic_decay): for the passive
+    replay ``passive/decay_rate`` (the passive gait), for the open-loop one
+    ``validate/decay_rate`` (the optimized gait under its feedforward torques),
+    each with ``decay_rate_stderr`` (ln) and ``decay_fit_steps``; none for tracking,
+    whose feedback the analytic walk does not have, or without a perturbation."""
+    from walker.decay import analytic_decay
+
+    if not cfg.mujoco.perturbation_deg or mode == "tracking" or reference is None:
+        return {}
+    prefix = "passive" if mode == "passive" else "validate"
+    fit = analytic_decay(reference, math.radians(cfg.mujoco.perturbation_deg),
+                         max(ANALYTIC_DECAY_STEPS, cfg.mujoco.steps))
+    return {f"{prefix}/decay_rate": fit.rate, f"{prefix}/decay_rate_stderr": fit.log_stderr,
+            f"{prefix}/decay_fit_steps": fit.points}
 
 
 def replay_start(cfg: ExperimentConfig, params, mode: str, passive: PassiveResult | None,
@@ -753,6 +779,7 @@ def _run_replay(cfg: ExperimentConfig, params, mode: str, passive: PassiveResult
     if not m.get(f"mujoco/{mode}/reason"):
         m.pop(f"mujoco/{mode}/reason", None)
     metrics.update(m)
+    metrics.update(analytic_decay_metrics(cfg, mode, passive.gait if mode == "passive" else opt.solution))
     stage = replay_stage(cfg, res)
     if mode == "passive" and cfg.n_steps > 2 and res.steps_completed > 0:
         pattern = gait_pattern_metrics(passive, res)

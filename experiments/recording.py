@@ -250,6 +250,26 @@ def _mujoco_walk(res, slope: float) -> Walk:
     )
 
 
+def _perturbed(res) -> bool:
+    """A replay started off the cycle, with a reference to measure the deviation from."""
+    return getattr(res, "initial_offset", 0.0) != 0.0 and len(res.cycle_states) > 0
+
+
+def _log_decay(rec: rr.RecordingStream, source: str, fit) -> None:
+    """log10 of the deviation from the cycle per step (walker.decay's weighted norm)
+    and the fitted line over its window, on the step timeline."""
+    d = np.asarray(fit.deviations, dtype=float)
+    steps = np.arange(len(d))
+    with np.errstate(divide="ignore"):
+        _send_series(rec, f"decay/{source}/log10_deviation", steps, np.log10(d), _color(source),
+                     f"{source} log10 deviation")
+    if fit.ok:
+        j = np.arange(fit.first, fit.last + 1)
+        # the least-squares line passes through the window's mean step and mean log
+        line = np.mean(np.log10(d[j])) + (j - j.mean()) * np.log10(fit.rate)
+        _send_series(rec, f"decay/{source}/fit", j, line, (0, 0, 0), f"fit: {fit.rate:.3f} per step")
+
+
 def _slope_word(deg: float) -> str:
     return "downhill" if deg > 0 else "level" if deg == 0 else "uphill"
 
@@ -354,6 +374,9 @@ def blueprint(result) -> rrb.Blueprint:
                                         plot_legend=hidden))
     elif result.passive is not None and result.passive.simulation is not None:
         right.append(rrb.TimeSeriesView(origin="convergence", name="100-step convergence (timeline step)"))
+    if any(_perturbed(res) for res in result.replays.values()):
+        right.append(rrb.TimeSeriesView(origin="decay", name="log10 deviation from the cycle (timeline step)",
+                                        plot_legend=hidden))
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 2]), rrb.Vertical(*middle), rrb.Vertical(*right),
                        column_shares=[3, 2, 2]),
@@ -469,6 +492,8 @@ def write_recording(result, path: Path) -> Path:
         else:
             _log_state_series(rec, source, res.t, res.x, u_ff=u_ff, u_fb=u_fb)
             _log_phase(rec, source, np.asarray(res.x), np.asarray(res.stance_leg), params.time_scale)
+        if _perturbed(res):
+            _log_decay(rec, source, res.decay())
 
     # Ground under the whole walk.
     if walks:

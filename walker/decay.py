@@ -252,6 +252,26 @@ def fit_decay(d: np.ndarray, floor: float | None = None, factor: float = FLOOR_F
     return DecayFit(math.exp(slope), se, rms, bias, start, end, floor, d, decaying, "")
 
 
+def walk_decay(states: np.ndarray, reference_cycle: np.ndarray, weights: np.ndarray, first_step: int = 0,
+               completed: bool = True, cycle: np.ndarray | None = None) -> DecayFit:
+    """The fitted decay of a walk's post-impact states (m, 4) towards a cycle, step j
+    against pattern step (first_step + j) mod n (n = len(reference_cycle)).
+
+    The cycle is ``cycle`` if given, else the engine's own cycle (``own_cycle``)
+    when the walk completed and has at least 3 n states, else ``reference_cycle``
+    (n, 4), the gait the walk replays (a walk that fell never reached a cycle of
+    its own). The engine's own cycle is the one its deviation decays to: against
+    the reference instead, the floor would include the engine's offset from it
+    (MuJoCo's model error; the analytic walk's transcription error for an
+    optimized gait, whose nodes solve the discretized problem).
+    """
+    ref = np.asarray(reference_cycle, dtype=float).reshape(-1, 4)
+    if cycle is None:
+        own = completed and len(states) >= 3 * len(ref)
+        cycle = own_cycle(states, len(ref), first_step) if own else ref
+    return fit_decay(deviations(states, cycle, weights, first_step))
+
+
 # ----------------------------------------------------------------------------- the analytic walk
 
 
@@ -294,15 +314,16 @@ def open_loop_walk(gait: Any, x0: np.ndarray, n_steps: int, first_step: int = 0)
 
 
 def analytic_decay(gait: Any, angle: float, n_steps: int = 60, first_step: int = 0,
-                   floor: float | None = None) -> DecayFit:
-    """The fitted decay rate of the analytic model's open-loop walk started ``angle``
-    [rad] off the gait (``perturbed_state`` of pattern step ``first_step``'s state),
-    against the exact cycle (``cycle_states``). The default 60 steps take a 0.5 deg
-    offset of a 0.58 gait to CVODES's floor (0.58^40 x 1e-2 ~ 1e-11) and leave a
-    third at it. A walk that ends early (a fall) is fitted over the steps it made.
+                   cycle: np.ndarray | None = None) -> DecayFit:
+    """The fitted decay rate of the analytic model's open-loop walk (``open_loop_walk``)
+    started ``angle`` [rad] off the gait (``perturbed_state`` of pattern step
+    ``first_step``'s state), by ``walk_decay``: against the walk's own cycle unless
+    ``cycle`` (n, 4) is given (or the walk fell: then against ``cycle_states``).
+    The default 60 steps take a 0.5 deg offset of a 0.58 gait to CVODES's floor
+    (0.58^40 x 1e-2 ~ 1e-11) and leave a third at it; a slower decay needs more
+    (0.8: about 150).
     """
-    cycle = cycle_states(gait)
-    x0 = perturbed_state(gait.params, gait.slope, cycle[first_step], angle, gait.stance[first_step])
-    states, _ = open_loop_walk(gait, x0, n_steps, first_step)
-    d = deviations(states, cycle, deviation_weights(gait.params), first_step)
-    return fit_decay(d, floor)
+    ref = cycle_states(gait)
+    x0 = perturbed_state(gait.params, gait.slope, ref[first_step], angle, gait.stance[first_step])
+    states, why = open_loop_walk(gait, x0, n_steps, first_step)
+    return walk_decay(states, ref, deviation_weights(gait.params), first_step, completed=not why, cycle=cycle)

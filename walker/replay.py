@@ -120,16 +120,7 @@ import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
 import mjcf
-from walker.decay import (
-    MAX_OFFSET,
-    DecayFit,
-    deviation_weights,
-    deviations,
-    fit_decay,
-    onto_section,
-    own_cycle,
-    perturbed_state,
-)
+from walker.decay import MAX_OFFSET, DecayFit, deviation_weights, onto_section, perturbed_state, walk_decay
 from walker.gait import Gait, PatternMatch, match_pattern
 from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, NumericFunction, numeric
 from walker.params import LEGS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
@@ -592,21 +583,17 @@ class ReplayResult:
             cycle: (m, 4) post-impact states of the cycle; None: MuJoCo's own cycle
                 (walker.decay.own_cycle, the mean of each pattern step over the
                 last third of the walk) when the walk completed and has at least
-                3 m steps, else the reference's ``cycle_states``. Its own cycle
+                3 m steps, else the reference's ``cycle_states``
+                (walker.decay.walk_decay). Its own cycle
                 takes out MuJoCo's model offset from the analytic cycle (its
                 contact impact is not the ideal one), which would otherwise
                 set the floor: measured at 3 deg passive, 3e-4 at timestep 1e-4 s
                 and 7e-4 at 5e-5 s against a noise of 2e-4 and 1e-4.
         """
-        if cycle is None:
-            m = len(self.cycle_states)
-            if self.ok and m and len(self.section_states) >= 3 * m:
-                cycle = own_cycle(self.section_states, m, self.first_step)
-            elif m:
-                cycle = self.cycle_states
-            else:
-                raise ValueError("a replay without a reference needs a cycle to measure the deviation from")
-        return fit_decay(deviations(self.section_states, cycle, self.weights, self.first_step))
+        if cycle is None and not len(self.cycle_states):
+            raise ValueError("a replay without a reference needs a cycle to measure the deviation from")
+        reference = self.cycle_states if len(self.cycle_states) else cycle
+        return walk_decay(self.section_states, reference, self.weights, self.first_step, self.ok, cycle)
 
     @property
     def angle_error(self) -> np.ndarray:
