@@ -572,6 +572,7 @@ _HASH_OMIT_AT_DEFAULT: dict[str, Any] = {
     "expect": {"passive": None, "simulation": None, "optimizer": None, "validation": None,
                "mujoco": {"passive": None, "open_loop": None, "tracking": None}, "sweep": None},
     "cascade": dataclasses.asdict(CascadeSection()),
+    "mujoco.perturbation_deg": 0.0,
 }
 
 

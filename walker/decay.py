@@ -28,8 +28,8 @@ most M sum|j - jbar| / sum (j - jbar)^2 (about 3 M / K for K points) on ln r whe
 Window rule. The floor is the deviation the engine leaves on the cycle itself: its
 noise (MuJoCo: the strike resolved to one timestep, about rate x timestep ~ 1e-4
 rad; CVODES: ~1e-11) and, when x* is not the engine's own cycle, its model offset.
-Unless given, it is estimated as the median of d over the last third of the walk
-(which must be long enough to reach it). The window ends at the last step before d
+Unless given, it is estimated as the RMS of d over the last third of the walk
+(which must be long enough to reach it): the noise's own scale, sqrt(E|n|^2). The window ends at the last step before d
 first falls below FLOOR_FACTOR = 3 floors (there the noise is at most a third of d,
 an error of at most ln(3/2) = 0.4 in ln d, and usually far less), and starts at the
 largest deviation before that: a perturbation can first grow (a non-normal J, or a
@@ -210,7 +210,7 @@ def fit_decay(d: np.ndarray, floor: float | None = None, factor: float = FLOOR_F
 
     Args:
         d: (m,) deviations d_j >= 0 of steps 0 .. m-1 (``deviations``).
-        floor: the engine's noise floor [rad]; None: the median of d over the last
+        floor: the engine's noise floor [rad]; None: the RMS of d over the last
             third of the steps (the walk must be long enough to reach it), or 0
             (no floor) when that is not below max(d) / factor: a walk that did
             not decay (it grew, or is too short to reach its floor).
@@ -225,7 +225,7 @@ def fit_decay(d: np.ndarray, floor: float | None = None, factor: float = FLOOR_F
         raise ValueError(f"deviations must be finite and >= 0, got {d!r}")
     m = len(d)
     if floor is None:
-        floor = float(np.median(d[-max(1, m // 3):])) if m else 0.0
+        floor = float(np.sqrt(np.mean(d[-max(1, m // 3):] ** 2))) if m else 0.0
         if m and factor * floor >= np.max(d):  # the tail is no lower than the head: no floor reached
             floor = 0.0
     floor = check_finite(floor, "floor")
@@ -247,9 +247,19 @@ def fit_decay(d: np.ndarray, floor: float | None = None, factor: float = FLOOR_F
     if end - start + 1 < MIN_FIT_POINTS:
         return empty(f"only {end - start + 1} step(s) from the largest deviation to {factor:g} x the floor "
                      f"{floor:.3g}: a fit needs {MIN_FIT_POINTS}", decaying)
-    j = np.arange(start, end + 1, dtype=float)
-    slope, se, rms, bias = _line(j, np.log(d[start : end + 1]))
-    return DecayFit(math.exp(slope), se, rms, bias, start, end, floor, d, decaying, "")
+    return fit_window(d, start, end, floor, decaying)
+
+
+def fit_window(d: np.ndarray, first: int, last: int, floor: float = math.nan, decaying: bool = True) -> DecayFit:
+    """The least-squares line through ln d_j over the given window, steps first ..
+    last inclusive (at least 2, every d_j > 0 there): ``fit_decay`` without its
+    window rule, e.g. to fit another engine's sequence over the same steps."""
+    d = np.asarray(d, dtype=float).reshape(-1)
+    if not (0 <= first < last < len(d)) or np.any(d[first : last + 1] <= 0.0):
+        raise ValueError(f"the window {first}..{last} needs two or more positive deviations of the {len(d)} given")
+    j = np.arange(first, last + 1, dtype=float)
+    slope, se, rms, bias = _line(j, np.log(d[first : last + 1]))
+    return DecayFit(math.exp(slope), se, rms, bias, first, last, floor, d, decaying, "")
 
 
 def walk_decay(states: np.ndarray, reference_cycle: np.ndarray, weights: np.ndarray, first_step: int = 0,

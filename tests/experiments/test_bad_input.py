@@ -117,12 +117,16 @@ def config(root: Path, text: str | dict, name: str = "cfg.yaml") -> str:
         ("walker: {leg_length: 1.0e3}\nmujoco: {modes: [tracking], steps: 1000}\n",
          ["mujoco: 1 replays x 1000 steps", "MuJoCo steps, more than the limit"]),
         ("walker: {leg_length: 1.0e6}\n", ["walker.leg_length: expected a number in [0.001, 1000] [m]"]),
+        ("mujoco: {modes: [passive], steps: 40, perturbation_deg: 12}\n",
+         ["mujoco.perturbation_deg: expected a number in [-10, 10] [deg], received 12"]),
+        ("mujoco: {modes: [passive], steps: 10, perturbation_deg: 0.5}\n",
+         ["mujoco.steps: a perturbed replay (mujoco.perturbation_deg: 0.5) needs at least 30 steps", "received 10"]),
     ],
     ids=["nested3000", "nested5000", "lists4000", "bomb9", "bomb10", "recursive_alias", "flat_list", "big_file",
          "duplicate_nested",
          "duplicate_top", "empty", "comment_only", "empty_mapping", "period_and_bound", "tiny_period_bound",
          "stable_without_multipliers", "grid_1e9", "pd_scan", "mujoco_rate", "intervals", "swept_intervals",
-         "mujoco_total", "implausible_leg"],
+         "mujoco_total", "implausible_leg", "perturbation_range", "perturbation_steps"],
 )
 def test_bad_config_is_refused(capsys, root, text, needles):
     path = config(root, text)
