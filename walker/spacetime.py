@@ -1629,11 +1629,15 @@ def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: in
         build_time += built
         iterations += int(stats.get("iter_count", 0))
         ok = bool(stats.get("success"))
-        if ok and so.effort_budget is not None:
-            _, _, effort = prob.aux(np.array(res["x"]).ravel(), P)
-            ok = float(effort) <= so.effort_budget
-        stages.append(f"stability (rho = {target:.4g}): {stats.get('return_status')}"
-                      + ("" if ok or not stats.get("success") else ", over the effort budget"))
+        note = ""
+        if ok:
+            w = np.array(res["x"]).ravel()
+            radius = float(np.max(np.abs(np.linalg.eigvals(np.array(prob.stab["J"](w, P))))))
+            if not radius <= target + 1e-12:  # a spurious point of the closed Jury rows (walker.stability)
+                ok, note = False, f", but max |multiplier| {radius:.4g}: a degenerate point of the rows"
+            elif so.effort_budget is not None and float(prob.aux(w, P)[2]) > so.effort_budget:
+                ok, note = False, ", over the effort budget"
+        stages.append(f"stability (rho = {target:.4g}): {stats.get('return_status')}{note}")
         return res, stats, bnds, ok
 
     def after(res: dict) -> tuple:
