@@ -1392,3 +1392,251 @@ def swing_phase(
             ts.append(d.time)
             xs.append(w.state(s))
     return np.array(ts), np.array(xs)
+
+
+# ----------------------------------------------------------------------------- batches of open-loop replays
+
+
+@dataclass(frozen=True)
+class BatchReplay:
+    """Open-loop MuJoCo replays of P initial states (``replay_batch``); arrays only.
+
+    Attributes:
+        status: (P,) "completed", "fell", "slipped" or "error", as ``replay``.
+        reason: (P,) why each replay ended early ("" when completed).
+        steps_completed: (P,) int, foot strikes walked.
+        post_impact_states: (P, n + 1, 4) the initial state, then MuJoCo's state
+            after each strike (new roles, moved back to the strike time, as
+            ``ReplayResult.post_impact_states``) [rad, rad, rad/s, rad/s]; NaN
+            after the end of each replay.
+        strike_times: (P, n) time of each strike [s], NaN after the end.
+    """
+
+    status: tuple[str, ...]
+    reason: tuple[str, ...]
+    steps_completed: np.ndarray
+    post_impact_states: np.ndarray
+    strike_times: np.ndarray
+
+
+# [s] simulated time per mujoco.rollout call of replay_batch: between calls Python
+# checks the strikes, the falls and a pending Ctrl-C; at 1e-4 s, 400 replays and
+# ~300k MuJoCo steps/s per core, one call takes about 0.7 s on 2 threads.
+BATCH_WINDOW_S = 0.1
+
+
+def _control_table(reference: _Pattern, j: int, stance: int, w: _Walker, dt: float, chunk: int,
+                   n_steps: int) -> np.ndarray:
+    """(n_steps, nu) ctrl of each MuJoCo step s = 0, 1, ... after the strike that
+    starts replayed step j (after t = 0 for j = 0), exactly as ``_run`` sets it in
+    open_loop mode: the feedforward torque sampled at the midpoint of each control
+    interval (the first interval after a strike is the one impact step, sampled at
+    0.5 dt), clamped to the step's period; the swing leg's ankle actuator is off."""
+    period = reference.period(j)
+    s = np.arange(n_steps)
+    if j == 0:
+        phase = (s // chunk * chunk + 0.5 * chunk) * dt
+    else:
+        phase = np.where(s == 0, 0.5 * dt, (1 + (s - 1) // chunk * chunk + 0.5 * chunk) * dt)
+    phase = np.minimum(phase, period)
+    values, index = np.unique(phase, return_inverse=True)  # one sample per control interval
+    u = np.array([reference.sample(j, float(t))[1] for t in values], dtype=float)[index]
+    ctrl = np.zeros((n_steps, w.m.nu))
+    ctrl[:, w.ankle[stance]] = u[:, 0]
+    ctrl[:, w.hip_motor] = u[:, 1] if stance == 0 else -u[:, 1]
+    return ctrl
+
+
+def replay_batch(
+    params: WalkerParams | AsymmetricWalkerParams,
+    slope: float,
+    x0: np.ndarray,
+    reference: GaitReference,
+    options: ReplayOptions | None = None,
+    *,
+    first_stance: str | None = None,
+    first_step: int = 0,
+    threads: int = 1,
+) -> BatchReplay:
+    """``replay(params, slope, "open_loop", x0[i], reference, options)`` for every
+    row i of x0 at once, with ``mujoco.rollout`` stepping the batch in C.
+
+    The walkers advance step by step together: every replay still walking starts
+    replayed step j at its own strike, so all of them share the step's
+    feedforward (a function of the time since the strike, held after the step's
+    period, DESIGN.md) and its contact switches (the stance foot's contact on,
+    the swing foot's off). Each ``mujoco.rollout`` call advances them by
+    BATCH_WINDOW_S; the strikes, falls and slips are then found in the returned
+    states as ``replay`` finds them per control interval:
+
+    * the swing foot is armed once its ground point is ahead of the stance foot's
+      and above the floor; it strikes at the first later state in which it is
+      below the floor (the first state in which ``replay``'s contact would act).
+      That state is the next step's initial state, with the contacts switched, so
+      the old stance foot takes no share of the impulse (``replay``'s restore and
+      redo). The swing foot's contact stays off until then: a contact with the
+      foot above the floor exerts no force (margin 0);
+    * a fall is the hip below ``min_hip_height`` L or no strike within
+      ``max_step_time``; a slip is the stance foot's rolling anchor moving by more
+      than ``max_slip`` after the post-impact state has been measured; a
+      non-finite state or a reset of MuJoCo's data is an error;
+    * post-impact states are measured at the first control-interval boundary at
+      least ``settle_time`` after the strike and moved back to it with one Euler
+      step of walker.model's dynamics, as ``replay`` does.
+
+    The difference from ``replay``: arming and the falls are tested at every
+    MuJoCo step instead of every control interval, and the constraint solver's
+    warm start is not carried over a strike (tests/test_replay.py compares the
+    two). Only the contact model with feet (``options.contact == "contact"``).
+
+    Args:
+        x0: (P, 4) post-impact states of the first step [rad, rad, rad/s, rad/s].
+        reference: the GaitReference whose feedforward torques are replayed.
+        options: ReplayOptions (n_steps, timestep, contact and fall settings).
+        first_stance, first_step: as ``replay``.
+        threads: MuJoCo threads of the rollouts (mujoco.rollout's thread pool).
+
+    Raises:
+        ValueError: as ``replay``, and for contact="pinned".
+
+    Work bound: at most n_steps * max_step_time / timestep MuJoCo steps per replay.
+    """
+    from mujoco import rollout
+
+    opts = options or ReplayOptions()
+    if opts.contact != "contact":
+        raise ValueError("replay_batch replays the contact model only (options.contact='contact')")
+    slope = check_slope(slope)
+    walker = as_asymmetric(params)
+    x0 = np.asarray(x0, dtype=float)
+    if x0.ndim != 2 or x0.shape[1] != 4 or not np.all(np.isfinite(x0)):
+        raise ValueError(f"x0 must be a (P, 4) array of finite post-impact states, got shape {x0.shape}")
+    bound = MAX_STEP_TIME_FACTOR * walker.time_scale
+    if opts.max_step_time is not None and opts.max_step_time > bound:
+        raise ValueError(
+            f"ReplayOptions.max_step_time {opts.max_step_time:.4g} s is above the bound {MAX_STEP_TIME_FACTOR:g} "
+            f"sqrt(L/g) = {bound:.4g} s"
+        )
+    pattern = _Pattern(_check_reference(reference), first_step)
+    first = _leg_index(first_stance or pattern.reference.stance[first_step], "first_stance")
+    if not walker.symmetric:
+        pattern.check_legs(first)
+    if not (isinstance(threads, int) and threads >= 1):
+        raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
+    opts = replace(opts, integrator=_integrator(opts, "open_loop"))
+    w = _Walker(build_model(walker, slope, opts), opts)
+    m = w.m
+    _disable_unused(m, "open_loop", opts.contact)
+    w.set_gains(0, (0.0, 0.0), (0.0, 0.0))  # open loop: every actuator force is its ctrl
+    w.set_gains(1, (0.0, 0.0), (0.0, 0.0))
+    dt = m.opt.timestep
+    chunk = max(1, round(opts.control_interval / dt))
+    settle = 1 + chunk * max(0, math.ceil((opts.settle_time / dt - 0.5 - 1) / chunk))  # MuJoCo steps
+    longest = float(np.max(pattern.periods))
+    max_step_time = opts.max_step_time or max(6.0 * walker.time_scale, 2.0 * longest)
+    max_steps = int(math.ceil(max_step_time / dt)) + 1
+    window = max(settle + 1, round(BATCH_WINDOW_S / dt))
+    min_hip = opts.min_hip_height * walker.leg_length
+    p_of = [walker.vector(slope, side) for side in LEGS]
+    dyn = numeric("dynamics")
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    nstate = mujoco.mj_stateSize(m, spec)
+    T, Q, V = 0, 1, 1 + m.nq  # time, qpos and qvel columns of a FULLPHYSICS state
+    hq, hv = np.array(w.hinge_q), np.array(w.hinge_v)
+    reach = np.array(w.length) - w.radius  # hip to foot-sphere centre [m]
+
+    P, n = len(x0), opts.n_steps
+    status, reason = ["completed"] * P, [""] * P
+    done = np.zeros(P, dtype=int)
+    post = np.full((P, n + 1, 4), np.nan)
+    post[:, 0] = x0
+    strikes = np.full((P, n), np.nan)
+    state = np.zeros((P, nstate))
+    for i in range(P):
+        w.place(first, x0[i])
+        mujoco.mj_getState(m, w.d, state[i], spec)
+    datas = [mujoco.MjData(m) for _ in range(threads)]
+    alive = np.arange(P)
+
+    def end(i: int, why_status: str, why: str) -> None:
+        status[i], reason[i] = why_status, why
+
+    stance = first
+    for j in range(n + 1):
+        if len(alive) == 0:
+            break
+        swing = 1 - stance
+        w.set_contact(stance, True)
+        w.set_contact(swing, False)
+        last = j == n  # only the post-impact state of the last strike is still due
+        horizon = settle + 1 if last else max_steps
+        ctrl = _control_table(pattern, j, stance, w, dt, chunk, horizon)
+        armed = np.zeros(len(alive), dtype=bool)
+        s0 = 0  # MuJoCo steps since the strike at the start of the window
+        x_start = state[alive]
+        # the stance foot's rolling anchor: from the start for step 0, else after the settle
+        anchor = np.full(len(alive), np.nan)
+        if j == 0:
+            th0 = x_start[:, Q + hq[stance]]
+            anchor = x_start[:, Q + w.hip_q[0]] + reach[stance] * np.sin(th0) + w.radius * th0
+        t_strike = x_start[:, T].copy()
+        walking = np.ones(len(alive), dtype=bool)  # still in step j
+        while walking.any() and s0 < horizon:
+            rows = np.flatnonzero(walking)
+            nstep = min(window, horizon - s0)
+            traj, _ = rollout.rollout(m, datas, x_start[rows], ctrl[None, s0:s0 + nstep], nstep=nstep)
+            qs, vs = traj[:, :, Q:Q + m.nq], traj[:, :, V:V + m.nv]
+            theta = qs[:, :, hq]  # (R, nstep, 2) hinge angles of legs 0 and 1
+            gx = qs[:, :, w.hip_q[0], None] + reach * np.sin(theta)  # foot-sphere centres along the slope
+            clear = qs[:, :, w.hip_q[1], None] - reach * np.cos(theta) - w.radius
+            steps_after = s0 + 1 + np.arange(nstep)  # MuJoCo steps since the strike of each row of traj
+            for r, k in enumerate(rows):
+                i = alive[k]
+                if j >= 1 and s0 < settle <= s0 + nstep:  # the post-impact state is due in this window
+                    c = settle - s0 - 1
+                    x = np.array([qs[r, c, hq[stance]], qs[r, c, hq[swing]], vs[r, c, hv[stance]],
+                                  vs[r, c, hv[swing]]])
+                    u = ctrl[settle - 1]
+                    role_u = np.array([u[w.ankle[stance]], u[w.hip_motor] if stance == 0 else -u[w.hip_motor]])
+                    post[i, j] = x - (traj[r, c, T] - t_strike[k]) * dyn(x, role_u, p_of[stance])
+                    anchor[k] = gx[r, c, stance] + w.radius * theta[r, c, stance]
+                    if last:
+                        walking[k] = False
+                        continue
+                bad = ~np.all(np.isfinite(traj[r]), axis=1) | (np.diff(traj[r, :, T], prepend=x_start[k, T]) < 0.5 * dt)
+                ahead = gx[r, :, swing] > gx[r, :, stance]
+                arm = np.flatnonzero(ahead & (clear[r, :, swing] > 0.0))
+                first_arm = 0 if armed[k] else (arm[0] if len(arm) else nstep)
+                hit = np.flatnonzero(clear[r, first_arm:, swing] < 0.0) + first_arm if first_arm < nstep else []
+                low = np.flatnonzero(qs[r, :, w.hip_q[1]] < min_hip)
+                slip = np.flatnonzero((steps_after > (settle if j else 0)) & (np.abs(gx[r, :, stance] + w.radius * theta[r, :, stance]
+                                                                       - anchor[k]) > opts.max_slip))
+                events = [(int(a[0]), name) for a, name in ((np.flatnonzero(bad), "error"), (hit, "strike"),
+                                                            (low, "fell"), (slip, "slipped")) if len(a)]
+                if not events:
+                    armed[k] |= len(arm) > 0
+                    continue
+                c, what = min(events)
+                t = float(traj[r, c, T])
+                walking[k] = False
+                if what == "strike":
+                    strikes[i, j] = t
+                    done[i] = j + 1
+                    state[i] = traj[r, c]
+                elif what == "error":
+                    end(i, "error", f"MuJoCo state not finite or reset at t = {t:.4f} s")
+                elif what == "fell":
+                    end(i, "fell", f"hip height {qs[r, c, w.hip_q[1]]:.3f} m below {min_hip:.3f} m at t = {t:.3f} s")
+                else:
+                    end(i, "slipped", f"stance foot slipped more than {opts.max_slip * 1e3:.1f} mm at t = {t:.3f} s")
+            x_start = x_start.copy()
+            x_start[rows] = traj[:, -1]
+            s0 += nstep
+        for k in np.flatnonzero(walking):  # no strike within max_step_time
+            i = alive[k]
+            if not last:
+                end(i, "fell", f"no foot strike within {max_step_time:.3f} s of the last one")
+        alive = np.array([i for i in alive if status[i] == "completed" and done[i] >= min(j + 1, n)], dtype=int)
+        stance = swing
+    return BatchReplay(status=tuple(status), reason=tuple(reason), steps_completed=done,
+                       post_impact_states=post, strike_times=strikes)
