@@ -379,6 +379,36 @@ class CascadeSection:
     )
 
 
+@dataclass(frozen=True)
+class BasinSection:
+    """Open-loop basins of attraction (walker.basin): a grid of perturbations of the
+    post-impact stance angle and stance rate of the optimized gait (and of the passive
+    gait when the passive stage ran), each replayed open loop for ``steps`` strikes
+    in the analytic model and in MuJoCo, drawn side by side in basin.png."""
+
+    enabled: bool = _key(False, "draw the basin maps (about a minute for 20 x 20 points on 2 cores)")
+    points: int = _key(20, "grid values per axis (stance angle x stance rate; odd counts include the cycle point)",
+                       "points", 1, 200)
+    stance_angle_deg: float = _key(5.0, "half-range of the stance-angle offsets", "deg", 0.0, 28.0, lo_open=True)
+    stance_rate_deg_s: float = _key(50.0, "half-range of the stance-rate offsets", "deg/s", 0.0, 500.0,
+                                    lo_open=True)
+    steps: int = _key(20, "foot strikes each grid point walks open loop", "steps", 1, 1000)
+    tolerance: float = _key(
+        0.02, "in the basin: the last post-impact state within this of the cycle's (max norm over the angles [rad] "
+        "and the rates x sqrt(L/g))", "-", 0.0, 1.0, lo_open=True, hi_open=True
+    )
+    workers: int | None = _key(None, "processes of the analytic engine and threads of MuJoCo's (null: 2)",
+                               "processes", 1, 64)
+
+    @property
+    def stance_angle_rad(self) -> float:
+        return math.radians(self.stance_angle_deg)
+
+    @property
+    def stance_rate_rad_s(self) -> float:
+        return math.radians(self.stance_rate_deg_s)
+
+
 # Outcome tokens a stage reports when it fails (Stage.outcome in experiments.pipeline);
 # "failed" in an expect entry matches any of them except an exception.
 OptimizerOutcome = Literal[
@@ -495,6 +525,7 @@ class ExperimentConfig:
     outputs: OutputsSection = _key(OutputsSection, "outputs")
     sweep: SweepSection = _key(SweepSection, "parameter sweep")
     cascade: CascadeSection = _key(CascadeSection, "bifurcation diagram over slope (period-doubling cascade)")
+    basin: BasinSection = _key(BasinSection, "open-loop basins of attraction, analytic and MuJoCo")
     expect: ExpectSection = _key(ExpectSection, "failures that are the result (null: every enabled stage must succeed)")
 
     @property

@@ -9,6 +9,12 @@
 * ``mujoco_vs_analytic.png``leg angles of each MuJoCo replay against the reference;
 * ``multipliers.png``       passive and optimized multipliers with the unit circle;
 * ``sweep.png``             metrics against the swept value;
+* ``basin.png``             the open-loop basins of attraction (basin stage): per gait
+                            (optimized, passive) the analytic map beside MuJoCo's over the
+                            grid of post-impact stance angle and stance rate offsets,
+                            each point coloured by its class (in the basin, fell,
+                            diverged, another attractor), the cycle point marked with a
+                            star and the points where the engines disagree circled;
 * ``bifurcation.png``       the period-doubling cascade (cascade runs): every recorded
                             post-impact stance angle theta_S+ against slope, one dot
                             each (Goswami, Thuilot and Espiau's diagrams), the located
@@ -593,17 +599,76 @@ def stride_mujoco_vs_analytic(result, path: Path) -> Path | None:
     return _save(fig, path)
 
 
+C_BASIN = {"basin": "#2ca02c", "fell": "#d9d9d9", "diverged": "#9467bd", "other": "#ff7f0e"}
+BASIN_GAIT_TITLES = {"optimized": "optimized gait", "passive": "passive gait"}
+
+
+def basin_figure(result):
+    """The basin maps figure (a matplotlib Figure), or None without a basin stage."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    from walker.basin import CLASSES, ENGINES
+
+    basins = getattr(result, "basins", None) or {}
+    if not basins:
+        return None
+    cmap = ListedColormap([C_BASIN[c] for c in CLASSES])
+    fig, axes = plt.subplots(len(basins), 2, figsize=(10.5, 4.4 * len(basins)), squeeze=False,
+                             constrained_layout=True)
+    for row, (gait, res) in zip(axes, basins.items()):
+        da, dr = np.rad2deg(res.stance_angle_offsets), np.rad2deg(res.stance_rate_offsets)
+        x_star = np.rad2deg(res.cycle_state)
+        ext = (dr[0], dr[-1], da[0], da[-1]) if len(da) > 1 else (-1, 1, -1, 1)
+        half = (0.5 * (dr[1] - dr[0]) if len(dr) > 1 else 1.0, 0.5 * (da[1] - da[0]) if len(da) > 1 else 1.0)
+        extent = (ext[0] - half[0], ext[1] + half[0], ext[2] - half[1], ext[3] + half[1])
+        disagree = res.disagreements
+        for ax, engine in zip(row, ENGINES):
+            m = res.maps.get(engine)
+            if m is None:
+                ax.set_axis_off()
+                continue
+            ax.imshow(m.outcome, origin="lower", extent=extent, aspect="auto", cmap=cmap, vmin=-0.5,
+                      vmax=len(CLASSES) - 0.5, interpolation="nearest")
+            ax.plot(0.0, 0.0, marker="*", ms=15, color="black", mec="white", label="cycle point", ls="none")
+            ia, ir = np.nonzero(disagree)
+            if len(ia):
+                ax.plot(dr[ir], da[ia], "o", mfc="none", mec="#d62728", ms=7, mew=1.4, ls="none",
+                        label="engines disagree")
+            ax.set_title(f"{BASIN_GAIT_TITLES.get(gait, gait)}, {engine}: basin {100 * m.fraction:.1f}% "
+                         f"({m.steps_completed.size} points)", fontsize=10)
+            ax.set_xlabel(f"stance rate offset [deg/s] (cycle {x_star[2]:.1f} deg/s)")
+            ax.set_ylabel(f"stance angle offset [deg] (cycle {x_star[0]:.2f} deg)")
+        agreement = res.agreement
+        if np.isfinite(agreement):
+            row[0].annotate(f"agreement {100 * agreement:.1f}%", xy=(0.02, 0.97), xycoords="axes fraction",
+                            va="top", fontsize=9, bbox={"boxstyle": "round", "fc": "white", "alpha": 0.8})
+    handles = [Patch(color=C_BASIN[c], label=c if c != "other" else "other attractor") for c in CLASSES]
+    handles += axes[0, 0].get_legend_handles_labels()[0]
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=9)
+    steps = next(iter(basins.values())).options.steps
+    fig.suptitle(f"Open-loop basins of attraction: {steps} steps from a perturbed post-impact state "
+                 "(feedforward torques only; both feet on the slope)", fontsize=11)
+    return fig
+
+
+def basin_maps(result, path: Path) -> Path | None:
+    """basin.png: the analytic and MuJoCo basin maps side by side, one row per gait."""
+    fig = basin_figure(result)
+    return None if fig is None else _save(fig, path)
+
+
 def write_all(result, out: Path) -> list[Path]:
     """Write every figure the run has data for into ``out``; returns the paths."""
     out.mkdir(parents=True, exist_ok=True)
     if result.two_step:
         figures = (("phase_portrait", stride_phase_portrait), ("convergence", convergence), ("stride", stride_profiles),
                    ("homotopy", homotopy), ("mujoco_vs_analytic", stride_mujoco_vs_analytic),
-                   ("multipliers", multipliers))
+                   ("multipliers", multipliers), ("basin", basin_maps))
     else:
         figures = (("phase_portrait", phase_portrait), ("convergence", convergence), ("step", step_profiles),
                    ("mujoco_vs_analytic", mujoco_vs_analytic), ("multipliers", multipliers), ("sweep", sweep),
-                   ("bifurcation", bifurcation))
+                   ("bifurcation", bifurcation), ("basin", basin_maps))
     made = []
     for name, fn in figures:
         path = fn(result, out / f"{name}.png")

@@ -15,7 +15,11 @@ left/right limit, else 1):
               constraints also the gait without them (the compensation);
 3. validation forward integration of the optimized gait in the analytic model;
 4. mujoco     replays in MuJoCo (walker.replay): passive, open_loop, tracking;
-5. sweep      the one-step stages above at every sweep point.
+5. sweep      the one-step stages above at every sweep point;
+6. basin      optional (``basin.enabled``): the open-loop basins of attraction
+              (walker.basin) of the optimized gait and of the passive gait, in the
+              analytic model and in MuJoCo, as ``basin/<gait>/<engine>/fraction``,
+              ``basin/<gait>/agreement`` (gait: optimized, passive) and basin.png.
 
 The optimizer handles n <= 2 (experiments.config.MAX_OPTIMIZER_STEPS); the
 "optimizer" and "validation" sections below are the only callers of the
@@ -139,6 +143,7 @@ class RunResult:
     replay_references: dict[str, Any] = field(default_factory=dict)  # mode -> reference (.sample, .step_period)
     sweep: SweepResult | None = None
     cascade: Any | None = None  # experiments.cascade.CascadeResult
+    basins: dict[str, Any] = field(default_factory=dict)  # gait (optimized, passive) -> walker.basin.BasinResult
 
     @property
     def ok(self) -> bool:
@@ -877,6 +882,39 @@ def _run_cascade(cfg: ExperimentConfig, params: WalkerParams, metrics: Metrics, 
 # ----------------------------------------------------------------------------- compute
 
 
+def basin_options(cfg: ExperimentConfig):
+    """walker.basin.BasinOptions of the config's basin section (radians inside)."""
+    from walker.basin import BasinOptions
+
+    b = cfg.basin
+    return BasinOptions(points=b.points, stance_angle=b.stance_angle_rad, stance_rate=b.stance_rate_rad_s,
+                        steps=b.steps, tolerance=b.tolerance)
+
+
+def _run_basin(cfg: ExperimentConfig, passive: PassiveResult | None, opt: OptimizationResult | None,
+               metrics: Metrics) -> tuple[Stage, dict[str, Any]]:
+    """The basin stage: the open-loop basin maps (walker.basin) of the optimized gait
+    and of the passive gait, for whichever of them the run has."""
+    from walker.basin import basin_map
+
+    gaits = []
+    if opt is not None and opt.solution.success:
+        gaits.append(("optimized", opt.solution))
+    if passive is not None and passive.gait is not None:
+        gaits.append(("passive", passive.gait))
+    if not gaits:
+        return Stage("skipped", "no optimized or passive gait to map"), {}
+    options = basin_options(cfg)
+    workers = cfg.basin.workers or 2
+    out = {}
+    for name, gait in gaits:
+        res = basin_map(gait, options, workers=workers)
+        interrupts.check()
+        metrics.update(res.metrics(name))
+        out[name] = res
+    return Stage("ok"), out
+
+
 def _guarded(name: str, fn: Callable[[], Any], stages: dict[str, Stage]) -> Any:
     """Run a stage; a missing optional module or an exception becomes a failed stage."""
     t0 = time.perf_counter()
@@ -922,8 +960,11 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
         plan.append("sweep")
     if cfg.cascade.enabled:
         plan.append("cascade")
+    if cfg.basin.enabled:
+        plan.append("basin")
 
     passive = opt = val = None
+    basins: dict[str, Any] = {}
     replays: dict[str, Any] = {}
     references: dict[str, Any] = {}
     sweep = cascade = None
@@ -971,6 +1012,10 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
             out = _guarded(name, lambda: _run_cascade(cfg, params, metrics, progress), stages)
             if out:
                 stages[name], cascade = out
+        elif name == "basin":
+            out = _guarded(name, lambda pa=passive, op=opt: _run_basin(cfg, pa, op, metrics), stages)
+            if out:
+                stages[name], basins = out
 
     for name, stage in stages.items():
         metrics[f"run/stage/{name}"] = stage.status
@@ -983,7 +1028,7 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
     metrics = {k: _clean(v) for k, v in metrics.items()}
     return RunResult(config=cfg, params=params, metrics=metrics, stages=stages, passive=passive,
                      optimization=opt, validation=val, replays=replays, replay_references=references, sweep=sweep,
-                     cascade=cascade)
+                     cascade=cascade, basins=basins)
 
 
 # ----------------------------------------------------------------------------- outputs

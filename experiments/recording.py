@@ -25,6 +25,10 @@ Entity layout (degrees in logged values, as at every report boundary):
                              distinct`` the number of distinct values per slope,
                              ``cascade/fell`` 1 at slopes where the walker fell;
                              ``cascade/doublings`` a markdown table of the doublings;
+* ``basin/figure``           the basin maps figure (basin stage; basin.png as an
+                             encoded image), and ``basin/<gait>/<engine>`` each map as an
+                             image, one pixel per grid point coloured by class (stance
+                             angle offset up, stance rate offset to the right);
 * ``metrics/<name>``         every numeric metric of metrics.json (static Scalars);
 * ``summary``                markdown summary.
 
@@ -349,6 +353,8 @@ def blueprint(result) -> rrb.Blueprint:
         rrb.Spatial2DView(origin="phase", name=f"phase portrait, {legs}: angle [deg] vs rate x sqrt(L/g) [deg]"),
         rrb.Spatial2DView(origin="multipliers", name="multipliers (unit circle)"),
     ]
+    if getattr(result, "basins", None):
+        right.append(rrb.Spatial2DView(origin="basin/figure", name="basins of attraction: analytic | MuJoCo"))
     if has_sweep:
         right.append(rrb.TimeSeriesView(origin="sweep", name="sweep metrics (timeline sweep_value_x1000)",
                                         plot_legend=hidden))
@@ -404,6 +410,27 @@ def _log_cascade(rec: rr.RecordingStream, res) -> None:
         where = f"{np.degrees(d.slope):.9f}" if np.isfinite(d.slope) else f"not found: {d.reason}"
         lines.append(f"| {d.steps} -> {2 * d.steps} | {where} |")
     rec.log("cascade/doublings", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+def _log_basins(rec: rr.RecordingStream, result) -> None:
+    """The basin maps: the figure (as PNG bytes) and each engine's map as an image."""
+    import io
+
+    from experiments import figures
+    from walker.basin import CLASSES
+
+    fig = figures.basin_figure(result)
+    if fig is not None:
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=figures.DPI, bbox_inches="tight")
+        figures.plt.close(fig)
+        rec.log("basin/figure", rr.EncodedImage(contents=buf.getvalue(), media_type="image/png"), static=True)
+    palette = np.array([[int(c[i:i + 2], 16) for i in (1, 3, 5)] for c in (figures.C_BASIN[k] for k in CLASSES)],
+                       dtype=np.uint8)
+    for gait, res in result.basins.items():
+        for engine, m in res.maps.items():
+            # row 0 of an image is its top: the largest stance angle offset first
+            rec.log(f"basin/{gait}/{engine}", rr.Image(palette[m.outcome[::-1]]), static=True)
 
 
 def write_recording(result, path: Path) -> Path:
@@ -539,6 +566,9 @@ def write_recording(result, path: Path) -> Path:
                              indexes=[rr.TimeColumn("sweep_index", sequence=idx[keep]),
                                       rr.TimeColumn("sweep_value_x1000", sequence=milli[keep])],
                              columns=rr.Scalars.columns(scalars=vals[keep]))
+
+    if getattr(result, "basins", None):
+        _log_basins(rec, result)
 
     # Every numeric metric, under the same names as metrics.json.
     for name, v in result.metrics.items():

@@ -1419,10 +1419,14 @@ class BatchReplay:
     strike_times: np.ndarray
 
 
-# [s] simulated time per mujoco.rollout call of replay_batch: between calls Python
-# checks the strikes, the falls and a pending Ctrl-C; at 1e-4 s, 400 replays and
-# ~300k MuJoCo steps/s per core, one call takes about 0.7 s on 2 threads.
-BATCH_WINDOW_S = 0.1
+# Work per mujoco.rollout call of replay_batch: at most BATCH_WINDOW_S of simulated
+# time and at most BATCH_STEPS MuJoCo steps over the batch. Between calls Python
+# finds the strikes, falls and slips, and a pending Ctrl-C is raised; at the 50-110k
+# steps/s per core measured here (2 cores shared with other jobs) a call of 40,000
+# steps takes 0.4-0.8 s. Shorter windows waste less after a strike (the rest of the
+# window is thrown away) but cost more Python per simulated second.
+BATCH_WINDOW_S = 0.1  # [s]
+BATCH_STEPS = 40_000
 
 
 def _control_table(reference: _Pattern, j: int, stance: int, w: _Walker, dt: float, chunk: int,
@@ -1466,7 +1470,8 @@ def replay_batch(
     feedforward (a function of the time since the strike, held after the step's
     period, DESIGN.md) and its contact switches (the stance foot's contact on,
     the swing foot's off). Each ``mujoco.rollout`` call advances them by
-    BATCH_WINDOW_S; the strikes, falls and slips are then found in the returned
+    BATCH_WINDOW_S (at most BATCH_STEPS MuJoCo steps in all); the strikes, falls
+    and slips are then found in the returned
     states as ``replay`` finds them per control interval:
 
     * the swing foot is armed once its ground point is ahead of the stance foot's
@@ -1534,8 +1539,8 @@ def replay_batch(
     settle = 1 + chunk * max(0, math.ceil((opts.settle_time / dt - 0.5 - 1) / chunk))  # MuJoCo steps
     longest = float(np.max(pattern.periods))
     max_step_time = opts.max_step_time or max(6.0 * walker.time_scale, 2.0 * longest)
-    max_steps = int(math.ceil(max_step_time / dt)) + 1
-    window = max(settle + 1, round(BATCH_WINDOW_S / dt))
+    max_steps = math.ceil(max_step_time / dt) + 1
+    longest_window = max(settle + 1, round(BATCH_WINDOW_S / dt))
     min_hip = opts.min_hip_height * walker.leg_length
     p_of = [walker.vector(slope, side) for side in LEGS]
     dyn = numeric("dynamics")
@@ -1583,7 +1588,7 @@ def replay_batch(
         walking = np.ones(len(alive), dtype=bool)  # still in step j
         while walking.any() and s0 < horizon:
             rows = np.flatnonzero(walking)
-            nstep = min(window, horizon - s0)
+            nstep = min(max(settle + 1, min(longest_window, BATCH_STEPS // len(rows))), horizon - s0)
             traj, _ = rollout.rollout(m, datas, x_start[rows], ctrl[None, s0:s0 + nstep], nstep=nstep)
             qs, vs = traj[:, :, Q:Q + m.nq], traj[:, :, V:V + m.nv]
             theta = qs[:, :, hq]  # (R, nstep, 2) hinge angles of legs 0 and 1
@@ -1603,14 +1608,16 @@ def replay_batch(
                     if last:
                         walking[k] = False
                         continue
-                bad = ~np.all(np.isfinite(traj[r]), axis=1) | (np.diff(traj[r, :, T], prepend=x_start[k, T]) < 0.5 * dt)
+                # a non-finite state, or time that did not advance (MuJoCo reset its data)
+                stalled = np.diff(traj[r, :, T], prepend=x_start[k, T]) < 0.5 * dt
+                bad = ~np.all(np.isfinite(traj[r]), axis=1) | stalled
                 ahead = gx[r, :, swing] > gx[r, :, stance]
                 arm = np.flatnonzero(ahead & (clear[r, :, swing] > 0.0))
                 first_arm = 0 if armed[k] else (arm[0] if len(arm) else nstep)
                 hit = np.flatnonzero(clear[r, first_arm:, swing] < 0.0) + first_arm if first_arm < nstep else []
                 low = np.flatnonzero(qs[r, :, w.hip_q[1]] < min_hip)
-                slip = np.flatnonzero((steps_after > (settle if j else 0)) & (np.abs(gx[r, :, stance] + w.radius * theta[r, :, stance]
-                                                                       - anchor[k]) > opts.max_slip))
+                rolled = gx[r, :, stance] + w.radius * theta[r, :, stance] - anchor[k]  # NaN before the settle
+                slip = np.flatnonzero((steps_after > (settle if j else 0)) & (np.abs(rolled) > opts.max_slip))
                 events = [(int(a[0]), name) for a, name in ((np.flatnonzero(bad), "error"), (hit, "strike"),
                                                             (low, "fell"), (slip, "slipped")) if len(a)]
                 if not events:
