@@ -597,6 +597,7 @@ _HASH_OMIT_AT_DEFAULT: dict[str, Any] = {
     "expect": {"passive": None, "simulation": None, "optimizer": None, "validation": None,
                "mujoco": {"passive": None, "open_loop": None, "tracking": None}, "sweep": None},
     "cascade": dataclasses.asdict(CascadeSection()),
+    "basin": dataclasses.asdict(BasinSection()),
 }
 
 
