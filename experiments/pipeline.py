@@ -56,6 +56,7 @@ that failed, or that did not fail as expected (``outcome``).
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import logging
 import math
@@ -895,7 +896,7 @@ def _run_basin(cfg: ExperimentConfig, passive: PassiveResult | None, opt: Optimi
                metrics: Metrics) -> tuple[Stage, dict[str, Any]]:
     """The basin stage: the open-loop basin maps (walker.basin) of the optimized gait
     and of the passive gait, for whichever of them the run has."""
-    from walker.basin import basin_map
+    from walker.basin import ENGINES, basin_map
 
     gaits = []
     if opt is not None and opt.solution.success:
@@ -908,8 +909,13 @@ def _run_basin(cfg: ExperimentConfig, passive: PassiveResult | None, opt: Optimi
     workers = cfg.basin.workers or 2
     out = {}
     for name, gait in gaits:
-        res = basin_map(gait, options, workers=workers)
-        interrupts.check()
+        maps = {}
+        for engine in ENGINES:  # one engine at a time: a checkpoint each (tests/experiments/test_interrupts.py)
+            interrupts.checkpoint(f"basin/{engine}")
+            res = basin_map(gait, options, engines=(engine,), workers=workers)
+            interrupts.check()
+            maps.update(res.maps)
+        res = dataclasses.replace(res, maps=maps)
         metrics.update(res.metrics(name))
         out[name] = res
     return Stage("ok"), out

@@ -81,6 +81,9 @@ POINTS = [
     ("passive_downhill.yaml", "mujoco/passive@0.1:SIGTERM",
      [*NO_OUTPUTS, "--set", "passive.simulate_steps=0", "--set", "optimizer.enabled=false",
       "--set", "mujoco.modes=[passive]", "--set", "mujoco.steps=20"]),
+    # The basin stage: the analytic engine's worker processes, MuJoCo's rollout windows.
+    ("basin_passive.yaml", "basin/analytic@0.3", [*NO_OUTPUTS, "--set", "basin.points=8"]),
+    ("basin_passive.yaml", "basin/mujoco@0.3:SIGTERM", [*NO_OUTPUTS, "--set", "basin.points=8"]),
     ("passive_downhill.yaml", "write/figures@0.2", ["--set", "outputs.recording=false", *PASSIVE_ONLY]),
     # With the 100-step simulation in it, the recording takes long enough to write that
     # the signal lands inside it (0.1 s into a passive-only recording missed it once).
