@@ -5,7 +5,7 @@ import sys
 
 CODE = """
 import sys
-import walker, walker.model, walker.simulate, walker.limit_cycle, walker.theory
+import walker, walker.model, walker.simulate, walker.limit_cycle, walker.theory, walker.basin
 try:
     import walker.spacetime
 except ModuleNotFoundError as err:

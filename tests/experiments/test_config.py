@@ -46,6 +46,11 @@ def test_wrong_type_gives_key_expected_and_received():
         ({"optimizer": {"intervals": 0}}, "optimizer.intervals: expected an integer in [4, 2000] [intervals]"),
         ({"walker": {"mass_distribution": 1.5}}, "walker.mass_distribution: expected a number in (0, 1]"),
         ({"optimizer": {"constraints": {"swing_angle_limits_deg": [20, -20]}}}, "expected (lo, hi) with lo < hi [deg]"),
+        ({"basin": {"points": 0}}, "basin.points: expected an integer in [1, 200] [points], received 0 (int)"),
+        ({"basin": {"stance_angle_deg": 0}}, "basin.stance_angle_deg: expected a number in (0, 28] [deg], received 0"),
+        ({"basin": {"stance_rate_deg_s": 900}}, "basin.stance_rate_deg_s: expected a number in (0, 500] [deg/s]"),
+        ({"basin": {"steps": 2000}}, "basin.steps: expected an integer in [1, 1000] [steps]"),
+        ({"basin": {"tolerance": 1}}, "basin.tolerance: expected a number in (0, 1), received 1.0"),
     ],
 )
 def test_out_of_range_values(data, expected):
