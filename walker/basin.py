@@ -24,7 +24,8 @@ Engines (the same gait, the same grid):
   ``torque_schedule`` (none for a passive gait) and stance leg, exactly the map
   ``walker.spacetime.validate`` differentiates.
 * ``mujoco``: ``walker.replay.replay_batch`` (``mujoco.rollout``; the replay's
-  contact model with feet) at ``mujoco_timestep``.
+  contact model with feet) at ``mujoco_timestep``, with walker.simulate's rule that
+  a stance leg rotating back past its starting angle is a fall (``rock_back_is_fall``).
 
 Classification after the walk (``classify``; d is the distance of two states in
 the max norm over theta_S, theta_N [rad] and the rates scaled by sqrt(L/g) [-]):
@@ -386,7 +387,7 @@ def _run_mujoco(pat: _Pattern, x0: np.ndarray, opts: BasinOptions, workers: int)
     ropts = ReplayOptions(n_steps=opts.steps, timestep=opts.mujoco_timestep, contact_solref=opts.mujoco_solref,
                           max_step_time=pat.max_step_time)
     res = replay_batch(pat.params, pat.slope, x0, _mujoco_reference(pat), ropts, first_stance=pat.stance[0],
-                       threads=max(1, workers))
+                       threads=max(1, workers), rock_back_is_fall=True)
     return res.post_impact_states, res.steps_completed
 
 

@@ -1461,6 +1461,7 @@ def replay_batch(
     first_stance: str | None = None,
     first_step: int = 0,
     threads: int = 1,
+    rock_back_is_fall: bool = False,
 ) -> BatchReplay:
     """``replay(params, slope, "open_loop", x0[i], reference, options)`` for every
     row i of x0 at once, with ``mujoco.rollout`` stepping the batch in C.
@@ -1500,6 +1501,12 @@ def replay_batch(
         options: ReplayOptions (n_steps, timestep, contact and fall settings).
         first_stance, first_step: as ``replay``.
         threads: MuJoCo threads of the rollouts (mujoco.rollout's thread pool).
+        rock_back_is_fall: also end a replay as "fell" as soon as its stance leg
+            rotates back past its angle at the step's start (rate > 0, angle more
+            than 1 mrad beyond it): walker.simulate's "stopped" rule, so that a
+            walker falling back is stopped at once instead of when its hip is low
+            (walker.basin uses it, for the same classes in both engines; measured
+            on 10 x 10 basin grids, 7-20% less MuJoCo time).
 
     Raises:
         ValueError: as ``replay``, and for contact="pinned".
@@ -1585,6 +1592,7 @@ def replay_batch(
             th0 = x_start[:, Q + hq[stance]]
             anchor = x_start[:, Q + w.hip_q[0]] + reach[stance] * np.sin(th0) + w.radius * th0
         t_strike = x_start[:, T].copy()
+        theta_start = x_start[:, Q + hq[stance]].copy()  # the stance angle after the strike
         walking = np.ones(len(alive), dtype=bool)  # still in step j
         while walking.any() and s0 < horizon:
             rows = np.flatnonzero(walking)
@@ -1616,6 +1624,9 @@ def replay_batch(
                 first_arm = 0 if armed[k] else (arm[0] if len(arm) else nstep)
                 hit = np.flatnonzero(clear[r, first_arm:, swing] < 0.0) + first_arm if first_arm < nstep else []
                 low = np.flatnonzero(qs[r, :, w.hip_q[1]] < min_hip)
+                if rock_back_is_fall:  # walker.simulate's rule (its _abnormal): the walker falls back
+                    back = (vs[r, :, hv[stance]] > 0.0) & (theta[r, :, stance] > theta_start[k] + 1e-3)
+                    low = np.union1d(low, np.flatnonzero(back)).astype(int)
                 rolled = gx[r, :, stance] + w.radius * theta[r, :, stance] - anchor[k]  # NaN before the settle
                 slip = np.flatnonzero((steps_after > (settle if j else 0)) & (np.abs(rolled) > opts.max_slip))
                 events = [(int(a[0]), name) for a, name in ((np.flatnonzero(bad), "error"), (hit, "strike"),
@@ -1632,6 +1643,8 @@ def replay_batch(
                     state[i] = traj[r, c]
                 elif what == "error":
                     end(i, "error", f"MuJoCo state not finite or reset at t = {t:.4f} s")
+                elif what == "fell" and qs[r, c, w.hip_q[1]] >= min_hip:
+                    end(i, "fell", f"the stance leg rotated back past its starting angle at t = {t:.3f} s")
                 elif what == "fell":
                     end(i, "fell", f"hip height {qs[r, c, w.hip_q[1]]:.3f} m below {min_hip:.3f} m at t = {t:.3f} s")
                 else:
