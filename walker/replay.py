@@ -1492,7 +1492,7 @@ def replay_batch(
 
     The difference from ``replay``: arming and the falls are tested at every
     MuJoCo step instead of every control interval, and the constraint solver's
-    warm start is not carried over a strike (tests/test_replay.py compares the
+    warm start is not carried over a strike (tests/test_basin.py compares the
     two). Only the contact model with feet (``options.contact == "contact"``).
 
     Args:
