@@ -78,9 +78,10 @@ DEFAULT_TOLERANCE = 0.02  # [-] near the cycle: see the module docstring
 # MuJoCo settings of the map: twice the replay's default timestep halves its cost
 # (about 0.25 s of one core per point that walks 20 steps, against 0.5 s). The
 # contact damping is halved with it, keeping damping x timestep = 1 (at 2e-4 s the
-# default 1e4 1/s is unstable): measured on the passive 3 deg gait, the step period
-# stays within 1e-3 s of the analytic one (8.5e-4 s at 1e-4 s) and the post-impact
-# rates within 1% (0.25%).
+# default 1e4 1/s is unstable): measured over 10 steps of the passive 3 deg gait, the
+# step period stays within 9.5e-4 s of the analytic one (8.5e-4 s at 1e-4 s), the
+# post-impact angles within 0.8 mrad (0.5), the stance rate within 0.3% (0.07%) and
+# the swing rate within 2.6% (0.7%).
 MUJOCO_TIMESTEP = 2e-4  # [s]
 MUJOCO_SOLREF = (-2.5e5, -5e3)  # (-stiffness [1/s^2], -damping [1/s])
 
