@@ -220,12 +220,17 @@ SUMMARY_KEYS = ("passive/step_period_s", "passive/least_period", "passive/period
                 "opt/step_length_m", "opt/stride/step_length_symmetry_index", "opt/stride/step_period_symmetry_index",
                 "validate/ok")
 MODES = ("passive", "open_loop", "tracking")
+# With optimizer.stability: the NLP's own max |multiplier| (validate's is printed with
+# the validation verdict), their difference, and the price of stability.
+STABILITY_KEYS = ("opt/stability/rho", "opt/stability/max_multiplier", "opt/stability/multiplier_gap",
+                  "opt/stability/unconstrained_max_multiplier", "opt/stability/effort_ratio")
 
 
 def summary_lines(metrics: dict) -> list[str]:
     """``key = value`` lines of the run summary: the main results, the validation
     verdict whenever validation ran (stable or not and max |multiplier|, or why it
-    is unknown), and each MuJoCo replay's steps."""
+    is unknown), with optimizer.stability the NLP's rho, its gap to validate's and
+    the effort ratio, and each MuJoCo replay's steps."""
 
     def fmt(key: str) -> str:
         v = metrics[key]
@@ -241,6 +246,8 @@ def summary_lines(metrics: dict) -> list[str]:
             why = metrics.get("validate/stride/multipliers_reason") or (
                 "validation skipped" if skipped else "validation.multipliers: false")
             lines.append(f"{prefix}/stable = unknown ({why})")
+    if "opt/stability/rho" in metrics:  # optimizer.stability: the NLP's rho, validate's and the price
+        lines += [fmt(k) for k in STABILITY_KEYS if k in metrics]
     for mode in MODES:
         for key in (f"mujoco/{mode}/steps_completed", f"mujoco/{mode}/rms_error_deg",
                     f"mujoco/{mode}/pattern/max_period_error", f"mujoco/{mode}/pattern/max_strike_angle_error_deg"):

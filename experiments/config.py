@@ -192,6 +192,52 @@ class ConstraintsSection(_LimitKeys):
         return self.per_side or any(getattr(self, k) is not None for k in LIMIT_KEYS)
 
 
+# Least spectral-radius bound: walker.stability.RHO_MIN (the Jury rows divide by rho^3),
+# which this layer does not import (it pulls in casadi); a test holds the two equal.
+STABILITY_RHO_MIN = 0.01
+STABILITY_RHO_MAX = 10.0  # walker.spacetime.StabilityOptions.max_multiplier's upper end
+STABILITY_FORMS = ("jury", "stein")  # walker.stability.FORMS
+
+
+@dataclass(frozen=True)
+class StabilitySection:
+    """Open-loop stability of the optimized gait (walker.spacetime.StabilityOptions):
+    a bound on, or the minimum of, the spectral radius rho of the n-step map's
+    Jacobian under the feedforward torques alone (each step's torque a function of
+    the time since its strike, held at its final value after the planned step
+    period; the post-impact map's structural zero does not count). Off unless
+    ``max_multiplier`` or ``minimize`` is set; then the optimizer solves the gait
+    without the bound first (its effort is the denominator of the price of
+    stability, ``opt/stability/effort_ratio``) and adds the bound to it."""
+
+    max_multiplier: float | None = _key(
+        None, "rho: every multiplier |lambda| <= rho; with minimize, an upper cap on rho (null: 10)", "-",
+        STABILITY_RHO_MIN, STABILITY_RHO_MAX,
+    )
+    minimize: bool = _key(False, "minimize rho itself instead of the effort under the bound")
+    effort_budget: float | None = _key(
+        None, "with minimize: an upper bound on the effort objective (eq. 13 or 14, as opt/objective without "
+        "stability); null: none", "objective units", 0.0, None, lo_open=True,
+    )
+    max_torque_rate_n_m_s: float | None = _key(
+        None, "|d tau / dt| <= this for both torques in the stability problem (null: 0.1 M_H g L / sqrt(L/g), "
+        "30.7 N m/s for the default walker; without a bound the optimizer buys stability with a torque step at "
+        "the strike whose linear range is below 0.5 deg)", "N m/s", 0.0, None, lo_open=True,
+    )
+    form: Literal["jury", "stein"] = _key(
+        "jury", "the bound's form: Jury (Schur-Cohn) rows on the characteristic cubic, or a Stein certificate"
+    )
+    steps: int = _key(
+        3, "a bound below the unconstrained gait's rho that fails in one solve is approached in this many "
+        "warm-started solves, geometric in rho", "solves", 1, 20,
+    )
+
+    @property
+    def enabled(self) -> bool:
+        """A bound or the minimization is asked for."""
+        return self.max_multiplier is not None or self.minimize
+
+
 @dataclass(frozen=True)
 class OptimizerSection:
     """Space-time constraints optimizer (paper: Constrained Trajectory Search Model)."""
@@ -225,6 +271,10 @@ class OptimizerSection:
         "emerging from the mid-swing scuff, not a strike", "rad/s", 0.0, None,
     )
     constraints: ConstraintsSection = _key(ConstraintsSection, "pathologic constraints")
+    stability: StabilitySection = _key(
+        StabilitySection, "open-loop stability: a bound on, or the minimum of, the max |multiplier| rho of the gait "
+        "under its feedforward torques alone (issue 14)"
+    )
     compare_unconstrained: bool = _key(
         True, "with constraints, also solve without them, for the overlay figures (paper Figs. 3-4)"
     )
@@ -387,6 +437,7 @@ OptimizerOutcome = Literal[
     "Maximum_Iterations_Exceeded", "Restoration_Failed", "Error_In_Step_Computation", "Maximum_CpuTime_Exceeded",
     "Maximum_WallTime_Exceeded", "Not_Enough_Degrees_Of_Freedom", "Invalid_Problem_Definition", "Invalid_Option",
     "Invalid_Number_Detected", "Solve_Succeeded", "Solved_To_Acceptable_Level",
+    "Unstable_Solution",  # optimizer.stability: the rows hold but the recomputed rho exceeds the bound
 ]
 ReplayOutcome = Literal["failed", "fell", "slipped", "error", "pattern"]  # pattern: walked another n-step pattern
 
@@ -566,6 +617,7 @@ _HASH_OMIT_AT_DEFAULT: dict[str, Any] = {
     "expect": {"passive": None, "simulation": None, "optimizer": None, "validation": None,
                "mujoco": {"passive": None, "open_loop": None, "tracking": None}, "sweep": None},
     "cascade": dataclasses.asdict(CascadeSection()),
+    "optimizer.stability": dataclasses.asdict(StabilitySection()),
 }
 
 
@@ -920,7 +972,33 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
         errors.append("validation.require_stable: true needs the multipliers, but validation.multipliers is false; "
                       "set validation.multipliers: true or validation.require_stable: false")
     errors.extend(_check_cascade(cfg))
+    errors.extend(_check_stability(cfg))
     errors.extend(_check_cost(cfg))
+    return errors
+
+
+def _check_stability(cfg: ExperimentConfig) -> list[str]:
+    """optimizer.stability: its options need a bound or the minimization, the effort
+    budget needs the minimization, and the map Jacobian needs a transcription with
+    flow sensitivities. A sweep of optimizer.stability.max_multiplier sets the bound
+    at every point, so the base config may leave it null."""
+    s = cfg.optimizer.stability
+    swept = any(a.key == "optimizer.stability.max_multiplier" for a in cfg.sweep.axes)
+    errors = []
+    default = StabilitySection()
+    extra = [f"{f.name} {getattr(s, f.name)!r}" for f in dataclasses.fields(s)
+             if f.name not in ("max_multiplier", "minimize") and getattr(s, f.name) != getattr(default, f.name)]
+    if not s.enabled and not swept and extra:
+        errors.append(f"optimizer.stability: expected max_multiplier (a bound on rho) or minimize: true, received "
+                      f"only {', '.join(extra)}; set optimizer.stability.max_multiplier: 0.8 or "
+                      "optimizer.stability.minimize: true")
+    if s.effort_budget is not None and not s.minimize:
+        errors.append(f"optimizer.stability.effort_budget: needs optimizer.stability.minimize: true (with a bound on "
+                      f"rho the effort is the objective), received effort_budget {s.effort_budget:g} and minimize "
+                      "false")
+    if (s.enabled or swept) and cfg.optimizer.transcription == "paper":
+        errors.append("optimizer.transcription: optimizer.stability needs hermite_simpson or trapezoidal (the map "
+                      "Jacobian differentiates the transcription's own equations), received 'paper'")
     return errors
 
 

@@ -462,14 +462,26 @@ def limits_si(values: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def stability_options(cfg: ExperimentConfig):
+    """walker.spacetime.StabilityOptions from optimizer.stability, or None when it is off."""
+    s = cfg.optimizer.stability
+    if not s.enabled:
+        return None
+    return _spacetime().StabilityOptions(max_multiplier=s.max_multiplier, minimize=s.minimize,
+                                         effort_budget=s.effort_budget, max_torque_rate=s.max_torque_rate_n_m_s,
+                                         form=s.form, steps=s.steps)
+
+
 def optimizer_options(cfg: ExperimentConfig, constrained: bool = True):
     """walker.spacetime.GaitOptions from the config (degrees -> radians here): the
     shared limits, and for a stride each leg's SideLimits (its own limits, else the
-    shared ones)."""
+    shared ones); optimizer.stability in both (``constrained`` is about the
+    pathologic limits only)."""
     st = _spacetime()
     o = cfg.optimizer
     kwargs: dict[str, Any] = dict(intervals=o.intervals, objective=o.objective, objective_form=o.objective_form,
-                                  seed=o.seed, max_step_period=o.max_step_period_s, speed=o.speed_m_s)
+                                  seed=o.seed, max_step_period=o.max_step_period_s, speed=o.speed_m_s,
+                                  stability=stability_options(cfg))
     if cfg.n_steps == 2:
         for side in SIDES:
             kwargs[side] = st.SideLimits(**limits_si(o.constraints.side(side))) if constrained else st.SideLimits()
@@ -490,6 +502,40 @@ def has_constraints(cfg: ExperimentConfig) -> bool:
     return cfg.optimizer.constraints.any
 
 
+def stability_metrics(sol, prefix: str = "opt") -> Metrics:
+    """Metrics of a solve with optimizer.stability under ``prefix/stability`` (none
+    without it): StabilityReport.metrics() (DESIGN.md: max_multiplier, the NLP's own
+    from its sensitivity variables; bound (NaN when minimizing); effort_ratio, the
+    price of stability, effort with the bound over effort without it [-]; rho;
+    unconstrained_objective, the effort of the same problem without the bound, and
+    unconstrained_max_multiplier; rho_dual, d effort / d rho at a fixed bound), plus
+    ``effort`` (eq. 13 or 14, in the units of opt/objective), ``solves`` (the
+    warm-started solves in rho that succeeded), the NLP's multipliers
+    ``multiplier_<i>_re|_im`` [-], and ``recomputed_max_multiplier``, max |multiplier|
+    of the map Jacobian recomputed in numpy from the solution's arrays
+    (GaitSolution.max_multiplier; against which the bound is finally checked)."""
+    rep = getattr(sol, "stability", None)
+    if rep is None:
+        return {}
+    s = f"{prefix}/stability"
+    m: Metrics = dict(rep.metrics(prefix=s))
+    m[f"{s}/effort"] = float(rep.effort)
+    m[f"{s}/solves"] = len(rep.path)
+    m[f"{s}/recomputed_max_multiplier"] = float(sol.max_multiplier)
+    m.update(_multiplier_metrics(rep.multipliers, s))
+    return m
+
+
+def multiplier_gap_metrics(sol, validate_max: float, prefix: str = "opt") -> Metrics:
+    """``prefix/stability/multiplier_gap``: validate's max |multiplier| (central
+    differences of forward-integrated steps) minus the NLP's own [-], when both exist;
+    > 0 means the independent check finds the gait less stable than the NLP."""
+    rep = getattr(sol, "stability", None)
+    if rep is None or not math.isfinite(validate_max):
+        return {}
+    return {f"{prefix}/stability/multiplier_gap": float(validate_max) - float(rep.max_multiplier)}
+
+
 def solution_metrics(sol, prefix: str = "opt") -> Metrics:
     """A one-step GaitSolution: GaitSolution.metrics() (DESIGN names) plus the initial
     state, peaks and constraint violations, under ``prefix``."""
@@ -497,6 +543,7 @@ def solution_metrics(sol, prefix: str = "opt") -> Metrics:
     m[f"{prefix}/build_time_s"] = float(sol.build_time)
     if not sol.success:
         m[f"{prefix}/reason"] = sol.reason
+    m.update(stability_metrics(sol, prefix))
     x = np.asarray(sol.x[0])  # (N+1, 4) of the one step
     m.update({
         f"{prefix}/theta_s_deg": _deg(x[0, 0]),
@@ -529,6 +576,7 @@ def stride_solution_metrics(sol, prefix: str = "opt") -> Metrics:
     }
     if not sol.success:
         m[f"{prefix}/reason"] = sol.reason
+    m.update(stability_metrics(sol, prefix))
     s = f"{prefix}/stride"
     m[f"{s}/stride_period_s"] = sol.stride_period
     m[f"{s}/stride_length_m"] = sol.stride_length
@@ -657,6 +705,8 @@ def _run_validation(cfg: ExperimentConfig, sol, metrics: Metrics):
     else:
         val, note = _spacetime().validate(sol, multipliers=cfg.validation.multipliers), ""
         metrics.update(validation_metrics(val))
+    if np.all(np.isfinite(val.multipliers)):
+        metrics.update(multiplier_gap_metrics(sol, val.max_multiplier))
     if not val.ok:
         return failed_stage("rejected", val.reason), val
     what = "stride" if cfg.n_steps == 2 else "cycle"
@@ -812,7 +862,9 @@ def _sweep_point(cfg: ExperimentConfig, stages: tuple[str, ...], previous: Limit
             sol = optimize(cfg, params, cfg.slope_rad, opts)
         m.update(solution_metrics(sol, "opt"))
         if "validation" in stages and sol.success:
-            m.update(validation_metrics(_spacetime().validate(sol, multipliers=cfg.validation.multipliers)))
+            val = _spacetime().validate(sol, multipliers=cfg.validation.multipliers)
+            m.update(validation_metrics(val))
+            m.update(multiplier_gap_metrics(sol, val.max_multiplier))
     return m, cycle, (sol if sol is not None and sol.success else warm)
 
 

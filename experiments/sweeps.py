@@ -69,6 +69,7 @@ from experiments.config import ExperimentConfig, SweepSection, dump_yaml
 from experiments.pipeline import (
     SweepResult,
     _clean,
+    multiplier_gap_metrics,
     optimizer_options,
     params_of,
     passive_metrics,
@@ -200,6 +201,7 @@ def compute_point(point: Point, stages: tuple[str, ...], warm: dict | None = Non
             if "validation" in stages and sol.success:
                 val = st.validate(sol, multipliers=cfg.validation.multipliers)
                 metrics.update(validation_metrics(val))
+                metrics.update(multiplier_gap_metrics(sol, val.max_multiplier))
                 if not val.ok and status == "ok":
                     status, reason = "failed", f"validation: {val.reason}"
     except Exception as err:  # a point that raises is data; the sweep goes on

@@ -1,0 +1,22 @@
+# Issue 14: the 2 deg uphill eq. 14 gait of configs/uphill.yaml (paper Fig. 3), with
+# open-loop stability as a constraint of the space-time optimization: every
+# multiplier of the step map under the feedforward torques alone |lambda| <= 0.8
+# (optimizer.stability; the NLP's own map Jacobian from the transcription's flow
+# sensitivities, the saltation projection and the impact Jacobian).
+# Measured: MEASURED
+description: "2 deg uphill, eq. 14, open-loop stable (rho <= 0.8): optimize, validate, MuJoCo open loop and tracking (100 steps)"
+slope_deg: -2.0
+passive: {enabled: false}
+optimizer:
+  transcription: hermite_simpson
+  intervals: 40
+  objective: effort_per_length   # eq. 14
+  seed: paper_small              # +-1 deg, -+3 deg/s, linear in between
+  stability:
+    max_multiplier: 0.8          # rho: every |multiplier| <= 0.8 (the unconstrained gait has 1.65)
+validation:
+  multipliers: true
+  require_stable: true           # validate's own multipliers (central differences) must be < 1
+mujoco:
+  modes: [open_loop, tracking]
+  steps: 100
