@@ -345,3 +345,74 @@ def test_oversized_config_file_is_refused_before_reading(tmp_path):
     big.write_text("description: x\n" + "#" * MAX_CONFIG_BYTES + "\n")
     with pytest.raises(ConfigError, match=r"big.yaml: the file has [\d,]+ bytes, more than the 100,000 of a config"):
         load(big)
+
+
+# ----------------------------------------------------------------------------- optimizer.stability (issue 14)
+
+
+@pytest.mark.parametrize(
+    ("stability", "expected"),
+    [
+        ({"max_multiplier": 0.0}, "optimizer.stability.max_multiplier: expected a number in [0.01, 10], "
+                                  "received 0.0"),
+        ({"max_multiplier": 11}, "optimizer.stability.max_multiplier: expected a number in [0.01, 10], "
+                                 "received 11.0"),
+        ({"max_multiplier": "low"}, "optimizer.stability.max_multiplier: expected a number, received 'low' (str)"),
+        ({"minimize": "yes"}, "optimizer.stability.minimize: expected true or false, received 'yes' (str)"),
+        ({"minimize": True, "effort_budget": -1}, "optimizer.stability.effort_budget: expected a number > 0 "
+                                                  "[objective units], received -1.0"),
+        ({"max_multiplier": 0.8, "max_torque_rate_n_m_s": 0}, "optimizer.stability.max_torque_rate_n_m_s: "
+                                                              "expected a number > 0 [N m/s], received 0.0"),
+        ({"max_multiplier": 0.8, "form": "schur"}, "optimizer.stability.form: expected one of 'jury', 'stein', "
+                                                   "received 'schur'"),
+        ({"max_multiplier": 0.8, "steps": 0}, "optimizer.stability.steps: expected an integer in [1, 20] "
+                                              "[solves], received 0"),
+        ({"max_multipler": 0.8}, "optimizer.stability.max_multipler: unknown key; did you mean max_multiplier?"),
+        ({"form": "stein"}, "optimizer.stability: expected max_multiplier (a bound on rho) or minimize: true, "
+                            "received only form 'stein'"),
+        ({"max_multiplier": 0.8, "effort_budget": 50.0}, "optimizer.stability.effort_budget: needs "
+                                                         "optimizer.stability.minimize: true"),
+    ],
+)
+def test_bad_stability_values_name_the_key(stability, expected):
+    assert expected in error_of({"optimizer": {"stability": stability}})
+
+
+def test_stability_needs_a_transcription_with_flow_sensitivities():
+    assert "optimizer.stability needs hermite_simpson or trapezoidal" in error_of(
+        {"optimizer": {"transcription": "paper", "stability": {"max_multiplier": 0.8}}})
+
+
+def test_stability_bounds_match_the_optimizer():
+    from experiments.config import STABILITY_FORMS, STABILITY_RHO_MAX, STABILITY_RHO_MIN
+    from walker.spacetime import StabilityOptions
+    from walker.stability import FORMS, RHO_MIN
+
+    # config.py states walker.stability's limits without importing casadi.
+    assert (STABILITY_RHO_MIN, STABILITY_FORMS) == (RHO_MIN, FORMS)
+    StabilityOptions(max_multiplier=STABILITY_RHO_MAX)
+    with pytest.raises(ValueError, match="max_multiplier"):
+        StabilityOptions(max_multiplier=STABILITY_RHO_MAX * (1 + 1e-9))
+
+
+def test_stability_reaches_the_optimizer_in_si_and_is_off_by_default():
+    from experiments.pipeline import optimizer_options
+
+    assert optimizer_options(from_dict({})).stability is None
+    cfg = from_dict({"slope_deg": -2.0, "optimizer": {"seed": "paper_small", "stability": {
+        "minimize": True, "max_multiplier": 2.0, "effort_budget": 60.0, "max_torque_rate_n_m_s": 40.0,
+        "form": "stein", "steps": 5}}})
+    s = optimizer_options(cfg).stability
+    assert (s.minimize, s.max_multiplier, s.effort_budget, s.max_torque_rate, s.form, s.steps) == (
+        True, 2.0, 60.0, 40.0, "stein", 5)
+    two = from_dict({"walker": {"right": {"leg_length": 0.97}}, "optimizer": {"stability": {"max_multiplier": 0.8}}})
+    assert optimizer_options(two).stability.max_multiplier == 0.8
+    # --set reaches the section, and a sweep may set the bound at every point
+    assert from_dict({}, ["optimizer.stability.max_multiplier=0.5"]).optimizer.stability.max_multiplier == 0.5
+    swept = from_dict({"optimizer": {"stability": {"form": "stein"}}, "sweep": {"axes": [
+        {"key": "optimizer.stability.max_multiplier", "values": [1.0, 0.5]}], "stages": ["optimizer"]}})
+    assert swept.sweep.n_points == 2
+    assert "sweep.axes[0].values[1] -> optimizer.stability.max_multiplier: expected a number in [0.01, 10]" in (
+        error_of({"sweep": {"axes": [{"key": "optimizer.stability.max_multiplier", "values": [1.0, 0.0]}]}}))
+    # at its default the section is left out of the hash (older configs keep theirs)
+    assert from_dict({}).config_hash() == from_dict({"optimizer": {"stability": {"minimize": False}}}).config_hash()
