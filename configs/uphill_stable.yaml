@@ -3,7 +3,12 @@
 # multiplier of the step map under the feedforward torques alone |lambda| <= 0.8
 # (optimizer.stability; the NLP's own map Jacobian from the transcription's flow
 # sensitivities, the saltation projection and the impact Jacobian).
-# Measured: MEASURED
+# Measured (December 2026): the solve succeeds (one warm-started solve from the
+# unconstrained gait, rho0 1.651); the NLP's max |multiplier| 0.8000000, validate's
+# (central differences of forward integration) 0.8000001, a gap of 1.4e-7; effort
+# 46.79 against 45.83 without the bound, effort ratio 1.021 (the price of stability).
+# MuJoCo open loop walks all 100 steps (the unconstrained gait of uphill.yaml falls
+# after 21), rms error 0.046 deg; tracking walks 100, 0.0025 deg.
 description: "2 deg uphill, eq. 14, open-loop stable (rho <= 0.8): optimize, validate, MuJoCo open loop and tracking (100 steps)"
 slope_deg: -2.0
 passive: {enabled: false}

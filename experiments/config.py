@@ -429,6 +429,38 @@ class CascadeSection:
     )
 
 
+@dataclass(frozen=True)
+class PriceCase:
+    """One slope of the price-of-stability sweep: the run's optimizer options with
+    this slope, objective and seed."""
+
+    label: str = _key("case", "name of the case in metrics (price/<label>/...) and the figure")
+    slope_deg: float = _key(-2.0, "slope gamma, > 0 downhill", "deg", -45.0, 45.0, lo_open=True, hi_open=True)
+    objective: Literal["effort", "effort_per_length"] = _key("effort_per_length", "eq. 13 or eq. 14")
+    seed: Literal["passive", "paper_small", "paper_large"] = _key("paper_small", "initial guess of the first solve")
+
+
+@dataclass(frozen=True)
+class PriceSection:
+    """The price of stability (experiments.price): per case, the gait without a
+    stability bound (its rho0 and effort), then bounds on rho walked down a geometric
+    path from rho0 to ``rho_floor``, each solve warm-started from the last feasible
+    one (continuation in rho); at the first bound that fails, ``bisections`` more
+    bounds between it and the last feasible one locate the smallest feasible rho.
+    The NLP is built once per process and objective and reused along the path."""
+
+    enabled: bool = _key(False, "run the price-of-stability sweep (figures/stability_price.png)")
+    cases: tuple[PriceCase, ...] = _key([], "the slopes, each with its objective and seed")
+    points: int = _key(8, "bounds on the geometric path from rho0 (excluded) to rho_floor (included)", "bounds",
+                       1, 100)
+    rho_floor: float = _key(0.05, "last bound of the path", "-", STABILITY_RHO_MIN, STABILITY_RHO_MAX)
+    bisections: int = _key(3, "bisections between the last feasible and the first failed bound", "solves", 0, 20)
+    max_iter: int = _key(200, "IPOPT iterations per solve (an infeasible bound otherwise runs to 1000)",
+                         "iterations", 10, 3000)
+    backend: Literal["serial", "local"] = _key(
+        "serial", "where the cases run: in process, or one process per case (experiments.backends)")
+
+
 # Outcome tokens a stage reports when it fails (Stage.outcome in experiments.pipeline);
 # "failed" in an expect entry matches any of them except an exception.
 OptimizerOutcome = Literal[
@@ -480,6 +512,9 @@ class ExpectSection:
     )
     cascade: Literal["failed", "doubling_not_found", "every_slope_fell"] | None = _key(
         None, "expected failure of the bifurcation diagram: doubling_not_found, every_slope_fell"
+    )
+    price: Literal["failed"] | None = _key(
+        None, "expected failure of the price-of-stability sweep (a case whose gait without the bound fails)"
     )
 
     def entries(self) -> dict[str, str]:
@@ -546,6 +581,7 @@ class ExperimentConfig:
     outputs: OutputsSection = _key(OutputsSection, "outputs")
     sweep: SweepSection = _key(SweepSection, "parameter sweep")
     cascade: CascadeSection = _key(CascadeSection, "bifurcation diagram over slope (period-doubling cascade)")
+    price: PriceSection = _key(PriceSection, "the price of stability: effort against the bound on rho (issue 14)")
     expect: ExpectSection = _key(ExpectSection, "failures that are the result (null: every enabled stage must succeed)")
 
     @property
@@ -614,9 +650,11 @@ _HASH_OMIT_AT_DEFAULT: dict[str, Any] = {
     "optimizer.stride_period_s": None,
     "optimizer.min_strike_rate_rad_s": 0.1,
     "expect.cascade": None,  # before "expect": a config that sets another expect key keeps its hash
+    "expect.price": None,
     "expect": {"passive": None, "simulation": None, "optimizer": None, "validation": None,
                "mujoco": {"passive": None, "open_loop": None, "tracking": None}, "sweep": None},
     "cascade": dataclasses.asdict(CascadeSection()),
+    "price": {**dataclasses.asdict(PriceSection()), "cases": []},  # to_dict writes lists
     "optimizer.stability": dataclasses.asdict(StabilitySection()),
 }
 
@@ -973,7 +1011,37 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
                       "set validation.multipliers: true or validation.require_stable: false")
     errors.extend(_check_cascade(cfg))
     errors.extend(_check_stability(cfg))
+    errors.extend(_check_price(cfg))
     errors.extend(_check_cost(cfg))
+    return errors
+
+
+def _check_price(cfg: ExperimentConfig) -> list[str]:
+    """The price sweep needs cases with distinct labels, a passive seed only downhill,
+    a one-step run and a transcription with flow sensitivities."""
+    pr = cfg.price
+    if not pr.enabled:
+        return []
+    errors = []
+    if not pr.cases:
+        errors.append("price.cases: expected at least one case ({label, slope_deg, objective, seed}), received none")
+    labels = [c.label for c in pr.cases]
+    if len(set(labels)) < len(labels):
+        errors.append(f"price.cases: labels must differ, received {labels}")
+    for i, c in enumerate(pr.cases):
+        if not c.label or not all(ch.isalnum() or ch in "-_" for ch in c.label):
+            errors.append(f"price.cases[{i}].label: expected letters, digits, '-' or '_', received {c.label!r}")
+        if c.seed == "passive" and c.slope_deg <= 0:
+            errors.append(f"price.cases[{i}].seed: 'passive' needs a downhill slope (slope_deg > 0), received "
+                          f"slope_deg {c.slope_deg:g}; use paper_small or paper_large")
+    if cfg.n_steps != 1:
+        errors.append(f"price.enabled: the price sweep runs one-step gaits, received steps {cfg.n_steps} "
+                      f"({cfg.steps_why()})")
+    if cfg.optimizer.transcription == "paper":
+        errors.append("optimizer.transcription: price.enabled needs hermite_simpson or trapezoidal (the map Jacobian "
+                      "differentiates the transcription's own equations), received 'paper'")
+    if cfg.sweep.enabled or cfg.cascade.enabled:
+        errors.append("price.enabled: a config runs either the price sweep, a sweep or a cascade")
     return errors
 
 

@@ -593,6 +593,16 @@ def stride_mujoco_vs_analytic(result, path: Path) -> Path | None:
     return _save(fig, path)
 
 
+def stability_price(result, path: Path) -> Path | None:
+    """The price-of-stability figure (experiments.price.figure) of a run with price.enabled."""
+    res = getattr(result, "price", None)
+    if res is None:
+        return None
+    from experiments import price
+
+    return price.figure(res, path, title=f"{result.config.name}: the price of open-loop stability")
+
+
 def write_all(result, out: Path) -> list[Path]:
     """Write every figure the run has data for into ``out``; returns the paths."""
     out.mkdir(parents=True, exist_ok=True)
@@ -603,7 +613,7 @@ def write_all(result, out: Path) -> list[Path]:
     else:
         figures = (("phase_portrait", phase_portrait), ("convergence", convergence), ("step", step_profiles),
                    ("mujoco_vs_analytic", mujoco_vs_analytic), ("multipliers", multipliers), ("sweep", sweep),
-                   ("bifurcation", bifurcation))
+                   ("bifurcation", bifurcation), ("stability_price", stability_price))
     made = []
     for name, fn in figures:
         path = fn(result, out / f"{name}.png")

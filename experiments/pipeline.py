@@ -139,6 +139,7 @@ class RunResult:
     replay_references: dict[str, Any] = field(default_factory=dict)  # mode -> reference (.sample, .step_period)
     sweep: SweepResult | None = None
     cascade: Any | None = None  # experiments.cascade.CascadeResult
+    price: Any | None = None  # experiments.price.PriceResult
 
     @property
     def ok(self) -> bool:
@@ -926,6 +927,16 @@ def _run_cascade(cfg: ExperimentConfig, params: WalkerParams, metrics: Metrics, 
     return (failed_stage(*bad) if bad else Stage("ok")), res
 
 
+def _run_price(cfg: ExperimentConfig, params: WalkerParams, metrics: Metrics, progress: bool):
+    """The price of stability (experiments.price) and its metrics."""
+    from experiments import price
+
+    res = price.compute(cfg, params, progress)
+    metrics.update(price.metrics(res))
+    bad = price.failure(res)
+    return (failed_stage(*bad) if bad else Stage("ok")), res
+
+
 # ----------------------------------------------------------------------------- compute
 
 
@@ -974,11 +985,13 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
         plan.append("sweep")
     if cfg.cascade.enabled:
         plan.append("cascade")
+    if cfg.price.enabled:
+        plan.append("price")
 
     passive = opt = val = None
     replays: dict[str, Any] = {}
     references: dict[str, Any] = {}
-    sweep = cascade = None
+    sweep = cascade = price = None
     bar = tqdm(plan, desc=cfg.name, unit="stage", disable=not progress, leave=False)
     for name in bar:
         bar.set_postfix_str(name)
@@ -1023,6 +1036,10 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
             out = _guarded(name, lambda: _run_cascade(cfg, params, metrics, progress), stages)
             if out:
                 stages[name], cascade = out
+        elif name == "price":
+            out = _guarded(name, lambda: _run_price(cfg, params, metrics, progress), stages)
+            if out:
+                stages[name], price = out
 
     for name, stage in stages.items():
         metrics[f"run/stage/{name}"] = stage.status
@@ -1035,7 +1052,7 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
     metrics = {k: _clean(v) for k, v in metrics.items()}
     return RunResult(config=cfg, params=params, metrics=metrics, stages=stages, passive=passive,
                      optimization=opt, validation=val, replays=replays, replay_references=references, sweep=sweep,
-                     cascade=cascade)
+                     cascade=cascade, price=price)
 
 
 # ----------------------------------------------------------------------------- outputs
