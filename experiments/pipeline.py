@@ -931,7 +931,7 @@ def _run_price(cfg: ExperimentConfig, params: WalkerParams, metrics: Metrics, pr
     """The price of stability (experiments.price) and its metrics."""
     from experiments import price
 
-    res = price.compute(cfg, params, progress)
+    res = price.compute(cfg, params, optimizer_options(cfg), progress)
     metrics.update(price.metrics(res))
     bad = price.failure(res)
     return (failed_stage(*bad) if bad else Stage("ok")), res

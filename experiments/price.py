@@ -80,10 +80,8 @@ class PriceResult:
     errors: tuple[str, ...]
 
 
-def jobs_of(cfg: ExperimentConfig, walker, store: str | None, driver_pid: int | None) -> list[PriceJob]:
-    from experiments.pipeline import optimizer_options
-
-    base = optimizer_options(cfg)
+def jobs_of(cfg: ExperimentConfig, walker, base, store: str | None, driver_pid: int | None) -> list[PriceJob]:
+    """One job per case, from ``base`` (the run's GaitOptions, experiments.pipeline.optimizer_options)."""
     st = _stability_template(cfg)
     jobs = []
     for k, case in enumerate(cfg.price.cases):
@@ -193,14 +191,16 @@ def backends_write(store: str, rec: Record) -> None:
     os.replace(tmp, folder / f"{rec['name']}.json")
 
 
-def compute(cfg: ExperimentConfig, walker, progress: bool = False) -> PriceResult:
-    """Run every case on ``price.backend`` (the records of each, in order)."""
+def compute(cfg: ExperimentConfig, walker, base, progress: bool = False) -> PriceResult:
+    """Run every case on ``price.backend`` (the records of each, in order); ``base``
+    the run's GaitOptions (experiments.pipeline.optimizer_options), which each case
+    changes in slope, objective and seed."""
     pr = cfg.price
     store = tempfile.mkdtemp(prefix="price-progress-")
     records: dict[str, list[Record]] = {c.label: [] for c in pr.cases}
     errors: list[str] = []
     try:
-        jobs = jobs_of(cfg, walker, store, os.getpid())
+        jobs = jobs_of(cfg, walker, base, store, os.getpid())
         bar = backends.Progress(len(jobs) * (1 + pr.points + pr.bisections), progress)
         bar.bar.set_description("price")
 
