@@ -192,6 +192,52 @@ class ConstraintsSection(_LimitKeys):
         return self.per_side or any(getattr(self, k) is not None for k in LIMIT_KEYS)
 
 
+# Least spectral-radius bound: walker.stability.RHO_MIN (the Jury rows divide by rho^3),
+# which this layer does not import (it pulls in casadi); a test holds the two equal.
+STABILITY_RHO_MIN = 0.01
+STABILITY_RHO_MAX = 10.0  # walker.spacetime.StabilityOptions.max_multiplier's upper end
+STABILITY_FORMS = ("jury", "stein")  # walker.stability.FORMS
+
+
+@dataclass(frozen=True)
+class StabilitySection:
+    """Open-loop stability of the optimized gait (walker.spacetime.StabilityOptions):
+    a bound on, or the minimum of, the spectral radius rho of the n-step map's
+    Jacobian under the feedforward torques alone (each step's torque a function of
+    the time since its strike, held at its final value after the planned step
+    period; the post-impact map's structural zero does not count). Off unless
+    ``max_multiplier`` or ``minimize`` is set; then the optimizer solves the gait
+    without the bound first (its effort is the denominator of the price of
+    stability, ``opt/stability/effort_ratio``) and adds the bound to it."""
+
+    max_multiplier: float | None = _key(
+        None, "rho: every multiplier |lambda| <= rho; with minimize, an upper cap on rho (null: 10)", "-",
+        STABILITY_RHO_MIN, STABILITY_RHO_MAX,
+    )
+    minimize: bool = _key(False, "minimize rho itself instead of the effort under the bound")
+    effort_budget: float | None = _key(
+        None, "with minimize: an upper bound on the effort objective (eq. 13 or 14, as opt/objective without "
+        "stability); null: none", "objective units", 0.0, None, lo_open=True,
+    )
+    max_torque_rate_n_m_s: float | None = _key(
+        None, "|d tau / dt| <= this for both torques in the stability problem (null: 0.1 M_H g L / sqrt(L/g), "
+        "30.7 N m/s for the default walker; without a bound the optimizer buys stability with a torque step at "
+        "the strike whose linear range is below 0.5 deg)", "N m/s", 0.0, None, lo_open=True,
+    )
+    form: Literal["jury", "stein"] = _key(
+        "jury", "the bound's form: Jury (Schur-Cohn) rows on the characteristic cubic, or a Stein certificate"
+    )
+    steps: int = _key(
+        3, "a bound below the unconstrained gait's rho that fails in one solve is approached in this many "
+        "warm-started solves, geometric in rho", "solves", 1, 20,
+    )
+
+    @property
+    def enabled(self) -> bool:
+        """A bound or the minimization is asked for."""
+        return self.max_multiplier is not None or self.minimize
+
+
 @dataclass(frozen=True)
 class OptimizerSection:
     """Space-time constraints optimizer (paper: Constrained Trajectory Search Model)."""
@@ -225,6 +271,10 @@ class OptimizerSection:
         "emerging from the mid-swing scuff, not a strike", "rad/s", 0.0, None,
     )
     constraints: ConstraintsSection = _key(ConstraintsSection, "pathologic constraints")
+    stability: StabilitySection = _key(
+        StabilitySection, "open-loop stability: a bound on, or the minimum of, the max |multiplier| rho of the gait "
+        "under its feedforward torques alone (issue 14)"
+    )
     compare_unconstrained: bool = _key(
         True, "with constraints, also solve without them, for the overlay figures (paper Figs. 3-4)"
     )
@@ -415,6 +465,38 @@ class BasinSection:
         return math.radians(self.stance_rate_deg_s)
 
 
+@dataclass(frozen=True)
+class PriceCase:
+    """One slope of the price-of-stability sweep: the run's optimizer options with
+    this slope, objective and seed."""
+
+    label: str = _key("case", "name of the case in metrics (price/<label>/...) and the figure")
+    slope_deg: float = _key(-2.0, "slope gamma, > 0 downhill", "deg", -45.0, 45.0, lo_open=True, hi_open=True)
+    objective: Literal["effort", "effort_per_length"] = _key("effort_per_length", "eq. 13 or eq. 14")
+    seed: Literal["passive", "paper_small", "paper_large"] = _key("paper_small", "initial guess of the first solve")
+
+
+@dataclass(frozen=True)
+class PriceSection:
+    """The price of stability (experiments.price): per case, the gait without a
+    stability bound (its rho0 and effort), then bounds on rho walked down a geometric
+    path from rho0 to ``rho_floor``, each solve warm-started from the last feasible
+    one (continuation in rho); at the first bound that fails, ``bisections`` more
+    bounds between it and the last feasible one locate the smallest feasible rho.
+    The NLP is built once per process and objective and reused along the path."""
+
+    enabled: bool = _key(False, "run the price-of-stability sweep (figures/stability_price.png)")
+    cases: tuple[PriceCase, ...] = _key([], "the slopes, each with its objective and seed")
+    points: int = _key(8, "bounds on the geometric path from rho0 (excluded) to rho_floor (included)", "bounds",
+                       1, 100)
+    rho_floor: float = _key(0.05, "last bound of the path", "-", STABILITY_RHO_MIN, STABILITY_RHO_MAX)
+    bisections: int = _key(3, "bisections between the last feasible and the first failed bound", "solves", 0, 20)
+    max_iter: int = _key(200, "IPOPT iterations per solve (an infeasible bound otherwise runs to 1000)",
+                         "iterations", 10, 3000)
+    backend: Literal["serial", "local"] = _key(
+        "serial", "where the cases run: in process, or one process per case (experiments.backends)")
+
+
 # Outcome tokens a stage reports when it fails (Stage.outcome in experiments.pipeline);
 # "failed" in an expect entry matches any of them except an exception.
 OptimizerOutcome = Literal[
@@ -423,6 +505,7 @@ OptimizerOutcome = Literal[
     "Maximum_Iterations_Exceeded", "Restoration_Failed", "Error_In_Step_Computation", "Maximum_CpuTime_Exceeded",
     "Maximum_WallTime_Exceeded", "Not_Enough_Degrees_Of_Freedom", "Invalid_Problem_Definition", "Invalid_Option",
     "Invalid_Number_Detected", "Solve_Succeeded", "Solved_To_Acceptable_Level",
+    "Unstable_Solution",  # optimizer.stability: the rows hold but the recomputed rho exceeds the bound
 ]
 ReplayOutcome = Literal["failed", "fell", "slipped", "error", "pattern"]  # pattern: walked another n-step pattern
 
@@ -465,6 +548,9 @@ class ExpectSection:
     )
     cascade: Literal["failed", "doubling_not_found", "every_slope_fell"] | None = _key(
         None, "expected failure of the bifurcation diagram: doubling_not_found, every_slope_fell"
+    )
+    price: Literal["failed"] | None = _key(
+        None, "expected failure of the price-of-stability sweep (a case whose gait without the bound fails)"
     )
 
     def entries(self) -> dict[str, str]:
@@ -532,6 +618,7 @@ class ExperimentConfig:
     sweep: SweepSection = _key(SweepSection, "parameter sweep")
     cascade: CascadeSection = _key(CascadeSection, "bifurcation diagram over slope (period-doubling cascade)")
     basin: BasinSection = _key(BasinSection, "open-loop basins of attraction, analytic and MuJoCo")
+    price: PriceSection = _key(PriceSection, "the price of stability: effort against the bound on rho (issue 14)")
     expect: ExpectSection = _key(ExpectSection, "failures that are the result (null: every enabled stage must succeed)")
 
     @property
@@ -600,11 +687,14 @@ _HASH_OMIT_AT_DEFAULT: dict[str, Any] = {
     "optimizer.stride_period_s": None,
     "optimizer.min_strike_rate_rad_s": 0.1,
     "expect.cascade": None,  # before "expect": a config that sets another expect key keeps its hash
+    "expect.price": None,
     "expect": {"passive": None, "simulation": None, "optimizer": None, "validation": None,
                "mujoco": {"passive": None, "open_loop": None, "tracking": None}, "sweep": None},
     "cascade": dataclasses.asdict(CascadeSection()),
     "mujoco.perturbation_deg": 0.0,
     "basin": dataclasses.asdict(BasinSection()),
+    "price": {**dataclasses.asdict(PriceSection()), "cases": []},  # to_dict writes lists
+    "optimizer.stability": dataclasses.asdict(StabilitySection()),
 }
 
 
@@ -964,6 +1054,8 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
                       f"least {MIN_DECAY_STEPS} steps to fit its decay (the deviation must reach MuJoCo's floor and "
                       f"stay there for the last third of the walk), received {m.steps}")
     errors.extend(_check_cascade(cfg))
+    errors.extend(_check_stability(cfg))
+    errors.extend(_check_price(cfg))
     errors.extend(_check_cost(cfg))
     return errors
 
@@ -972,6 +1064,60 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
 # about 1e-4 in ln(1e-2) / ln(rho) steps: 9 at rho = 0.58, 21 at 0.8; the floor and
 # MuJoCo's own cycle are then estimated over the last third of the walk.
 MIN_DECAY_STEPS = 30
+
+
+def _check_price(cfg: ExperimentConfig) -> list[str]:
+    """The price sweep needs cases with distinct labels, a passive seed only downhill,
+    a one-step run and a transcription with flow sensitivities."""
+    pr = cfg.price
+    if not pr.enabled:
+        return []
+    errors = []
+    if not pr.cases:
+        errors.append("price.cases: expected at least one case ({label, slope_deg, objective, seed}), received none")
+    labels = [c.label for c in pr.cases]
+    if len(set(labels)) < len(labels):
+        errors.append(f"price.cases: labels must differ, received {labels}")
+    for i, c in enumerate(pr.cases):
+        if not c.label or not all(ch.isalnum() or ch in "-_" for ch in c.label):
+            errors.append(f"price.cases[{i}].label: expected letters, digits, '-' or '_', received {c.label!r}")
+        if c.seed == "passive" and c.slope_deg <= 0:
+            errors.append(f"price.cases[{i}].seed: 'passive' needs a downhill slope (slope_deg > 0), received "
+                          f"slope_deg {c.slope_deg:g}; use paper_small or paper_large")
+    if cfg.n_steps != 1:
+        errors.append(f"price.enabled: the price sweep runs one-step gaits, received steps {cfg.n_steps} "
+                      f"({cfg.steps_why()})")
+    if cfg.optimizer.transcription == "paper":
+        errors.append("optimizer.transcription: price.enabled needs hermite_simpson or trapezoidal (the map Jacobian "
+                      "differentiates the transcription's own equations), received 'paper'")
+    if cfg.sweep.enabled or cfg.cascade.enabled:
+        errors.append("price.enabled: a config runs either the price sweep, a sweep or a cascade")
+    return errors
+
+
+def _check_stability(cfg: ExperimentConfig) -> list[str]:
+    """optimizer.stability: its options need a bound or the minimization, the effort
+    budget needs the minimization, and the map Jacobian needs a transcription with
+    flow sensitivities. A sweep of optimizer.stability.max_multiplier sets the bound
+    at every point, so the base config may leave it null."""
+    s = cfg.optimizer.stability
+    swept = any(a.key == "optimizer.stability.max_multiplier" for a in cfg.sweep.axes)
+    errors = []
+    default = StabilitySection()
+    extra = [f"{f.name} {getattr(s, f.name)!r}" for f in dataclasses.fields(s)
+             if f.name not in ("max_multiplier", "minimize") and getattr(s, f.name) != getattr(default, f.name)]
+    if not s.enabled and not swept and extra:
+        errors.append(f"optimizer.stability: expected max_multiplier (a bound on rho) or minimize: true, received "
+                      f"only {', '.join(extra)}; set optimizer.stability.max_multiplier: 0.8 or "
+                      "optimizer.stability.minimize: true")
+    if s.effort_budget is not None and not s.minimize:
+        errors.append(f"optimizer.stability.effort_budget: needs optimizer.stability.minimize: true (with a bound on "
+                      f"rho the effort is the objective), received effort_budget {s.effort_budget:g} and minimize "
+                      "false")
+    if (s.enabled or swept) and cfg.optimizer.transcription == "paper":
+        errors.append("optimizer.transcription: optimizer.stability needs hermite_simpson or trapezoidal (the map "
+                      "Jacobian differentiates the transcription's own equations), received 'paper'")
+    return errors
 
 
 MAX_CASCADE_STEPS = 2_000_000  # slopes x (transient + recorded) steps: ~1-2 ms a step, so 35-70 core-minutes

@@ -658,6 +658,16 @@ def basin_maps(result, path: Path) -> Path | None:
     return None if fig is None else _save(fig, path)
 
 
+def stability_price(result, path: Path) -> Path | None:
+    """The price-of-stability figure (experiments.price.figure) of a run with price.enabled."""
+    res = getattr(result, "price", None)
+    if res is None:
+        return None
+    from experiments import price
+
+    return price.figure(res, path, title=f"{result.config.name}: the price of open-loop stability")
+
+
 def write_all(result, out: Path) -> list[Path]:
     """Write every figure the run has data for into ``out``; returns the paths."""
     out.mkdir(parents=True, exist_ok=True)
@@ -668,7 +678,7 @@ def write_all(result, out: Path) -> list[Path]:
     else:
         figures = (("phase_portrait", phase_portrait), ("convergence", convergence), ("step", step_profiles),
                    ("mujoco_vs_analytic", mujoco_vs_analytic), ("multipliers", multipliers), ("sweep", sweep),
-                   ("bifurcation", bifurcation), ("basin", basin_maps))
+                   ("bifurcation", bifurcation), ("basin", basin_maps), ("stability_price", stability_price))
     made = []
     for name, fn in figures:
         path = fn(result, out / f"{name}.png")
