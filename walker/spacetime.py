@@ -328,6 +328,12 @@ class StabilityOptions:
             rate at each strike is zero, so that the held torque continues it
             smoothly (C1): without this row the central differences of
             validate() and the NLP's multiplier differ by 2e-3, with it by 1e-7.
+        max_gain: an upper bound on the Frobenius norm of the n-step map's Jacobian
+            in the scaled state (angles, rates x sqrt(L/g)), >= 1, or None. The
+            spectral radius bounds the decay over many steps, not the growth over
+            one: the rho <= 0.8 stride of a 3 % shorter leg has a norm of 116 (the
+            2 deg uphill gait 11.5, the 3 deg downhill rho <= 0.3 gait 4.3), so
+            MuJoCo's 1e-4 per-step noise grows to 1e-2 in a stride and it falls.
         form: "jury" (default) or "stein", the constraint's form (walker.stability).
         steps: with a fixed bound below the unconstrained gait's rho, the bound is
             approached in this many warm-started solves (geometric in rho), >= 1.
@@ -339,6 +345,7 @@ class StabilityOptions:
     minimize: bool = False
     effort_budget: float | None = None
     max_torque_rate: float | None = None
+    max_gain: float | None = None
     form: str = "jury"
     steps: int = 3
 
@@ -361,6 +368,9 @@ class StabilityOptions:
         if q is not None and not (isinstance(q, (int, float)) and not isinstance(q, bool) and q > 0):
             raise ValueError(f"StabilityOptions.max_torque_rate must be a number > 0 [N m/s] (math.inf: none) or "
                              f"None, got {q!r}")
+        gmax = self.max_gain
+        if gmax is not None and not (isinstance(gmax, (int, float)) and not isinstance(gmax, bool) and gmax >= 1.0):
+            raise ValueError(f"StabilityOptions.max_gain must be a number >= 1 or None, got {gmax!r}")
         if self.form not in STABILITY_FORMS:
             raise ValueError(f"StabilityOptions.form must be one of {list(STABILITY_FORMS)}, got {self.form!r}")
         if isinstance(self.steps, bool) or not isinstance(self.steps, int) or not 1 <= self.steps <= 20:
@@ -1002,6 +1012,7 @@ class _Key:
     strike_rate: bool
     period: bool
     stability: str | None = None  # the bound's form (walker.stability.FORMS), or None: no stability rows
+    gain: bool = False  # the transient-gain row (StabilityOptions.max_gain)
 
 
 class _Problem:
@@ -1179,6 +1190,13 @@ class _Problem:
         parts = [("sensitivity", ca.vertcat(*sens_rows)), ("stability", rows), ("strike_torque_rate",
                                                                                 ca.vertcat(*ends)),
                  ("torque_rate", ca.vertcat(*rates))]
+        if key.gain:
+            # The squared Frobenius norm of the n-step map in the scaled state (angles,
+            # rates x sqrt(L/g)): it bounds every transient gain |J^k dx| / |dx| <= ...
+            ts = ca.sqrt(ps[0][4] / ps[0][1])  # sqrt(L/g) of step 0's stance leg (p = M_H, g, slope, m_S, L_S, ..)
+            W = ca.diag(ca.vertcat(1, 1, ts, ts))
+            Wi = ca.diag(ca.vertcat(1, 1, 1 / ts, 1 / ts))
+            parts.append(("transient_gain", ca.sumsqr(W @ Jn @ Wi)))
         self._stab_jacobian_expr = Jn
         return ca.vertcat(*variables), parts
 
@@ -1246,6 +1264,7 @@ def _problem(options: GaitOptions, ps: Sequence[np.ndarray]) -> tuple[_Problem, 
         math.isfinite(min_strike_rate(options, len(ps))),
         options.period is not None,
         None if options.stability is None else options.stability.form,
+        options.stability is not None and options.stability.max_gain is not None,
     )
     if key in _PROBLEMS:
         return _PROBLEMS[key], 0.0
@@ -1369,6 +1388,8 @@ def _bounds(
             lbg[G["stability"]], ubg[G["stability"]] = 0.0, np.inf
         R = max_torque_rate(opts.stability, walker)
         lbg[G["torque_rate"]], ubg[G["torque_rate"]] = -R, R
+        if "transient_gain" in G:
+            lbg[G["transient_gain"]], ubg[G["transient_gain"]] = -np.inf, opts.stability.max_gain**2
     return lbx, ubx, lbg, ubg
 
 
