@@ -214,7 +214,8 @@ class StabilitySection:
         None, "rho: every multiplier |lambda| <= rho; with minimize, an upper cap on rho (null: 10)", "-",
         STABILITY_RHO_MIN, STABILITY_RHO_MAX,
     )
-    minimize: bool = _key(False, "minimize rho itself instead of the effort under the bound")
+    minimize: bool = _key(False, "find the smallest feasible rho (warm-started bound solves descending, then a "
+                          "bisection to 1 %) instead of the least effort under the bound")
     effort_budget: float | None = _key(
         None, "with minimize: an upper bound on the effort objective (eq. 13 or 14, as opt/objective without "
         "stability); null: none", "objective units", 0.0, None, lo_open=True,
@@ -223,6 +224,11 @@ class StabilitySection:
         None, "|d tau / dt| <= this for both torques in the stability problem (null: 0.1 M_H g L / sqrt(L/g), "
         "30.7 N m/s for the default walker; without a bound the optimizer buys stability with a torque step at "
         "the strike whose linear range is below 0.5 deg)", "N m/s", 0.0, None, lo_open=True,
+    )
+    max_gain: float | None = _key(
+        None, "bound on the transient gain, the Frobenius norm of the n-step map's Jacobian in the scaled state "
+        "(angles, rates x sqrt(L/g)); the rho <= 0.8 LLD stride has 116 without it and falls in MuJoCo (null: none)",
+        "-", 1.0, None,
     )
     form: Literal["jury", "stein"] = _key(
         "jury", "the bound's form: Jury (Schur-Cohn) rows on the characteristic cubic, or a Stein certificate"

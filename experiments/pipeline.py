@@ -476,7 +476,7 @@ def stability_options(cfg: ExperimentConfig):
         return None
     return _spacetime().StabilityOptions(max_multiplier=s.max_multiplier, minimize=s.minimize,
                                          effort_budget=s.effort_budget, max_torque_rate=s.max_torque_rate_n_m_s,
-                                         form=s.form, steps=s.steps)
+                                         max_gain=s.max_gain, form=s.form, steps=s.steps)
 
 
 def optimizer_options(cfg: ExperimentConfig, constrained: bool = True):
