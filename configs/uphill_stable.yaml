@@ -25,3 +25,4 @@ validation:
 mujoco:
   modes: [open_loop, tracking]
   steps: 100
+  perturbation_deg: 0.5          # start 0.5 deg off the cycle: mujoco/<mode>/decay_rate against rho

@@ -28,13 +28,18 @@ built and measured (the report of issue 14, and benchmarks/bench_stability.py):
 
 * ``"jury"`` (default): the Jury (Schur-Cohn) conditions on the cubic scaled to the
   unit disc, z^3 + b2 z^2 + b1 z + b0 with b_i = a_i / rho^(3-i): p(1) >= 0,
-  -p(-1) >= 0, 1 -+ b0 >= 0, 1 - b0^2 -+ (b0 b2 - b1) >= 0. Six polynomial rows in
-  the 16 entries of J and 1 / rho, no extra variables. Their strict form is
-  necessary and sufficient for |z| < 1; the closed form admits a few spurious
-  boundary points with a root outside (e.g. (z + 1)(z^2 + 3 z + 1): b0 = 1 and
-  b1 = b0 b2 make every row hold), so every solution's eigenvalues are
-  recomputed and a spectral radius above the bound is a failure
-  (``Unstable_Solution``), never a success.
+  -p(-1) >= 0, 1 - e -+ b0 >= 0, 1 - b0^2 -+ (b0 b2 - b1) >= 0. Six polynomial rows
+  in the 16 entries of J and 1 / rho, no extra variables. Their strict form (e = 0)
+  is necessary and sufficient for |z| < 1, but the closed form admits spurious
+  points with a root outside, all at |b0| = 1 (there the Schur reduction to the
+  quadratic is undefined; e.g. (z + 1)(z^2 + 3 z + 1): b0 = 1 and b1 = b0 b2 make
+  every row hold). IPOPT found them: at 3 deg downhill below rho = 0.03 and at 2 deg
+  uphill for rho <= 0.09 it converged to rows that hold with multipliers of 0.19 and
+  0.74. With |b0| < 1 the reduction is defined and the reduced quadratic's closed
+  conditions are exact (its triangle), so the margin e = 1e-3 (the product of the
+  three multipliers at most 0.999 rho^3) removes them. Every solution's
+  eigenvalues are still recomputed, and a spectral radius above the bound is a
+  failure, never a success.
 * ``"stein"``: a Stein (discrete Lyapunov) certificate rho^2 P - J^T P J = M M^T
   with P = L L^T, L and M lower triangular, diag L >= 0.05 and tr P = 4: exact
   (for J v = lambda v, (rho^2 - |lambda|^2) v* P v = |M^T v|^2 >= 0), but 20 more
@@ -53,6 +58,7 @@ from walker.model import model, numeric
 
 FORMS = ("jury", "stein")
 RHO_MIN = 0.01  # [-] least spectral-radius bound: the Jury rows divide by rho^3
+JURY_B0_MARGIN = 1e-3  # [-] |b0| <= 1 - this: the closed Jury rows' spurious points all have |b0| = 1
 STEIN_DIAG = 0.05  # [-] least diagonal of the Stein certificate's Cholesky factor L
 
 
@@ -81,7 +87,8 @@ def jury_rows(J, rho):
     a2, a1, a0 = cubic_coefficients(J)
     b2, b1, b0 = a2 / rho, a1 / rho**2, a0 / rho**3
     cross = b0 * b2 - b1
-    return [1 + b2 + b1 + b0, 1 - b2 + b1 - b0, 1 - b0, 1 + b0, 1 - b0**2 - cross, 1 - b0**2 + cross]
+    e = JURY_B0_MARGIN
+    return [1 + b2 + b1 + b0, 1 - b2 + b1 - b0, 1 - e - b0, 1 - e + b0, 1 - b0**2 - cross, 1 - b0**2 + cross]
 
 
 def lower_triangular(v) -> ca.SX:
