@@ -326,8 +326,12 @@ def figure(res: PriceResult, path: Path, title: str = "") -> Path | None:
         ax.axvline(1.0, color="0.6", lw=0.8, ls=":")
         ax.set_xscale("log")
         ax.invert_xaxis()
+        # Labels at a few round bounds only: every minor tick of a log axis crowds at 0.1.
+        ticks = [t for t in (2.0, 1.0, 0.5, 0.3, 0.2, 0.1, 0.05, 0.02) if min(xs + [r["bound"] for r in bad]) * 0.9
+                 <= t <= max(xs) * 1.1]
+        ax.xaxis.set_major_locator(matplotlib.ticker.FixedLocator(ticks))
         ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%.2g"))
-        ax.xaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%.2g"))
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("bound ρ on max |multiplier| (open loop) [-]")
         ax.set_ylabel(f"objective ({unit})")
         ax.set_title(f"{case.label}: slope {case.slope_deg:g}°", fontsize=10)
@@ -335,7 +339,7 @@ def figure(res: PriceResult, path: Path, title: str = "") -> Path | None:
             sec = ax.secondary_yaxis("right", functions=(lambda y, e=free["effort"]: y / e,
                                                          lambda r, e=free["effort"]: r * e))
             sec.set_ylabel("effort ratio (price of stability) [-]")
-        ax.legend(fontsize=7.5, loc="upper left")
+        ax.legend(fontsize=7.5, loc="center left")  # the curve runs bottom left to top right
         ax.grid(alpha=0.3, which="both")
     fig.suptitle(title or "the price of open-loop stability", fontsize=11)
     path.parent.mkdir(parents=True, exist_ok=True)
