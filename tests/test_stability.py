@@ -116,7 +116,7 @@ def test_map_jacobian_has_the_structural_zero() -> None:
     """det J = 0 identically: the saltation projection has rank 3 (the Jury rows use
     the cubic factor), on a solution with torques."""
     sol = optimize_gait(P, -2 * DEG, UPHILL)
-    J, steps, _ = map_jacobian(sol.options.transcription, sol.x, sol.u, sol.x_mid, sol.u_mid, sol.dt, sol._vectors)
+    J, _, _ = map_jacobian(sol.options.transcription, sol.x, sol.u, sol.x_mid, sol.u_mid, sol.dt, sol._vectors)
     assert abs(np.linalg.det(J)) < 1e-12 * np.linalg.norm(J) ** 4
     assert np.linalg.matrix_rank(J, tol=1e-10 * np.linalg.norm(J)) == 3
 
