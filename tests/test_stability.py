@@ -228,9 +228,12 @@ def test_rho_multiplier_is_the_slope_of_the_price(uphill_stable) -> None:
 
 @pytest.mark.slow
 def test_infeasible_bound_fails_and_names_the_constraint() -> None:
-    """rho <= 0.02 uphill is below the smallest feasible bound: success=False, and the
-    reason names the stability constraint and the key to change."""
-    opts = replace(UPHILL, max_iter=40, stability=StabilityOptions(max_multiplier=0.02, steps=1))
+    """rho <= 0.02 uphill is far below the smallest feasible bound (0.22-0.23 at N = 40,
+    configs/stability_price.yaml): success=False, and the reason names the stability
+    constraint and the key to change. On a coarse trapezoidal grid (N = 12) and with
+    40 iterations per solve, to keep the test cheap: the point is the report."""
+    opts = replace(UPHILL, transcription="trapezoidal", intervals=12, max_iter=40,
+                   stability=StabilityOptions(max_multiplier=0.02, steps=1))
     sol = optimize_gait(P, -2 * DEG, opts)
     assert not sol.success
     assert "stability constraint" in sol.reason and "max_multiplier" in sol.reason

@@ -1519,7 +1519,7 @@ def optimize_gait(
     elif initial is not None:
         if initial.intervals != N or initial.options.transcription != opts.transcription:
             raise ValueError("initial must use the same transcription and number of intervals")
-        if len(initial.warm.get("x", ())) >= prob.n_w and initial.steps == steps:
+        if len(initial.warm.get("x", ())) >= prob.n_w and getattr(initial, "steps", steps) == steps:
             # (a stability solution's vector extends this problem's: its first n_w entries)
             w0, lam_x0 = initial.warm["x"][: prob.n_w], initial.warm["lam_x"][: prob.n_w]
             lam_g0 = initial.warm["lam_g"][: prob.n_g]
