@@ -512,6 +512,7 @@ OptimizerOutcome = Literal[
     "Maximum_WallTime_Exceeded", "Not_Enough_Degrees_Of_Freedom", "Invalid_Problem_Definition", "Invalid_Option",
     "Invalid_Number_Detected", "Solve_Succeeded", "Solved_To_Acceptable_Level",
     "Unstable_Solution",  # optimizer.stability: the rows hold but the recomputed rho exceeds the bound
+    "Stability_Not_Met",  # optimizer.stability: IPOPT converged, every bound tried missed (degenerate or budget)
 ]
 ReplayOutcome = Literal["failed", "fell", "slipped", "error", "pattern"]  # pattern: walked another n-step pattern
 

@@ -1737,7 +1737,10 @@ def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: in
     sol = replace(sol, stability=report)
     if best is None:
         why = "" if stats.get("success") else f" (IPOPT: {sol.status})"
-        return replace(sol, success=False, reason=(
+        # IPOPT converged, yet the bound is not met (a degenerate point of the rows, or
+        # over the effort budget): a status of its own, not IPOPT's success.
+        status = "Stability_Not_Met" if stats.get("success") else sol.status
+        return replace(sol, success=False, status=status, reason=(
             f"the stability constraint max |multiplier| <= {failed_at:.4g} could not be met{why}; the gait without "
             f"it has {rho0:.4g}" + (f", {done[-1]:.4g} was reached" if done else "")
             + (": raise optimizer.stability.max_multiplier" if not so.minimize else "")
