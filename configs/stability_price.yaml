@@ -3,17 +3,14 @@
 # feedforward torques alone, walked down from that gait's rho0 to 0.05 (continuation
 # in rho, each solve warm-started from the last feasible one), and bisected where it
 # first fails: the smallest feasible rho and the effort it costs (experiments.price).
-# Measured (December 2026, 51 s on 2 loaded cores, each NLP built once and reused):
-# uphill 2 deg, eq. 14: rho0 1.651, effort 45.83; the effort rises as the bound falls
-# (ratio 1.006 at 1.16, 1.020 at 0.82, 1.032 at 0.58, 1.054 at 0.426), and the
-# smallest feasible bound on the path is 0.426; downhill 3 deg, eq. 13: rho0 0.580 at
-# zero effort (the passive gait); 0.454 costs 0.044, and every tighter bound tried
-# (0.44 ... 0.28) ends "Unstable_Solution": IPOPT converges and the Jury rows hold,
-# but the recomputed max |multiplier| lies 2-3e-5 above the bound. So these smallest
-# feasible values are walker/spacetime.py's final check, not infeasibility: a
-# standalone continuation (1.15, 0.82, 0.59, 0.42, 0.30, 0.27) solved uphill down to
-# 0.27 (ratio 1.30), and minimize: true stopped at IPOPT's 1000 iterations (456 s)
-# near rho 0.10 with 26 times the effort.
+# Measured (December 2026, 118 s on 2 cores, each NLP built once and reused):
+# uphill 2 deg, eq. 14: rho0 1.651, effort 45.83; the effort ratio rises as the bound
+# falls: 1.006 at 1.16, 1.020 at 0.82, 1.032 at 0.58, 1.064 at 0.41, 1.247 at 0.29,
+# and the smallest feasible bound found is 0.231 (ratio 1.45; minimize: true finds
+# 0.224 at 1.48). Downhill 3 deg, eq. 13: rho0 0.580 at zero effort (the passive gait);
+# the effort rises from 0.044 at 0.45 to 1.57 at 0.10, and the smallest feasible bound
+# is 0.095 (effort 1.59, torques 1.2-1.6 N m RMS). Below it the solves end at IPOPT's
+# iteration limit or at degenerate points of the Jury rows (Stability_Not_Met).
 description: "price of open-loop stability: effort against the bound on max |multiplier|, 2 deg uphill (eq. 14) and 3 deg downhill (eq. 13)"
 slope_deg: -2.0
 passive: {enabled: false}
