@@ -339,7 +339,8 @@ def figure(res: PriceResult, path: Path, title: str = "") -> Path | None:
             sec = ax.secondary_yaxis("right", functions=(lambda y, e=free["effort"]: y / e,
                                                          lambda r, e=free["effort"]: r * e))
             sec.set_ylabel("effort ratio (price of stability) [-]")
-        ax.legend(fontsize=7.5, loc="lower right")  # the curve runs bottom left to top right
+        # Below the axes: inside, the failed bounds' long label covers the curve.
+        ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
         ax.grid(alpha=0.3, which="both")
     fig.suptitle(title or "the price of open-loop stability", fontsize=11)
     path.parent.mkdir(parents=True, exist_ok=True)
