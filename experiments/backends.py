@@ -62,6 +62,16 @@ class Progress:
         self.bar.close()
 
 
+def write_record(store: str | Path, rec: Record) -> None:
+    """Write a finished record where the driver's progress bar polls for it
+    (``store``/points/<name>.json), atomically (a temporary file, then a rename)."""
+    folder = Path(store) / "points"
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / f".{rec['name']}.{os.getpid()}.tmp"
+    tmp.write_text(json.dumps(rec))
+    os.replace(tmp, folder / f"{rec['name']}.json")
+
+
 def run_serial(jobs, progress, collect, fn: Callable) -> None:
     """Run the jobs in process, in order; ``fn(job, on_record=...)`` is the unit of work."""
     for job in jobs:

@@ -28,7 +28,6 @@ temporary folder, which the driver polls for its progress bar.
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import os
 import shutil
@@ -118,14 +117,6 @@ def jobs_of(cfg: ExperimentConfig, walker, store: str | None, driver_pid: int | 
     return jobs
 
 
-def _write(store: str, rec: Record) -> None:
-    folder = Path(store) / "points"
-    folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / f".{rec['name']}.{os.getpid()}.tmp"
-    tmp.write_text(json.dumps(rec))
-    os.replace(tmp, folder / f"{rec['name']}.json")
-
-
 def run_job(job: CascadeJob, on_record: Callable[[Record], None] | None = None) -> list[Record]:
     """The records of one job (a chain: one per slope; the search: one). The unit of
     work of every backend; BLAS is held to one thread (4x4 matrices, as run_chain)."""
@@ -163,7 +154,7 @@ def _chain(job: CascadeJob, on_record) -> list[Record]:
                "theta_s": [float(v) for v in sample.theta_s], "distinct": sample.distinct(),
                "wall_time_s": time.perf_counter() - t0}
         if job.store is not None:
-            _write(job.store, rec)
+            backends.write_record(job.store, rec)
         out.append(rec)
         if on_record is not None:
             on_record(rec)

@@ -135,7 +135,7 @@ def _path(job: PriceJob, on_record) -> list[Record]:
     def emit(rec: Record) -> Record:
         interrupts.check()  # a solve cut short by an interrupt is never recorded
         if job.store is not None:
-            backends_write(job.store, rec)
+            backends.write_record(job.store, rec)
         out.append(rec)
         if on_record is not None:
             on_record(rec)
@@ -178,17 +178,6 @@ def _path(job: PriceJob, on_record) -> list[Record]:
             else:
                 bad = mid
     return out
-
-
-def backends_write(store: str, rec: Record) -> None:
-    """Write a finished record for the driver's progress bar (experiments.backends)."""
-    import json
-
-    folder = Path(store) / "points"
-    folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / f".{rec['name']}.{os.getpid()}.tmp"
-    tmp.write_text(json.dumps(rec))
-    os.replace(tmp, folder / f"{rec['name']}.json")
 
 
 def compute(cfg: ExperimentConfig, walker, base, progress: bool = False) -> PriceResult:
