@@ -72,6 +72,16 @@ def write_record(store: str | Path, rec: Record) -> None:
     os.replace(tmp, folder / f"{rec['name']}.json")
 
 
+def publish(rec: Record, store: str | Path | None, out: list, on_record: Callable | None) -> None:
+    """Hand a job's finished record on: to the store's progress files (if any), the
+    job's list ``out`` and the caller's ``on_record``."""
+    if store is not None:
+        write_record(store, rec)
+    out.append(rec)
+    if on_record is not None:
+        on_record(rec)
+
+
 def run_serial(jobs, progress, collect, fn: Callable) -> None:
     """Run the jobs in process, in order; ``fn(job, on_record=...)`` is the unit of work."""
     for job in jobs:

@@ -153,11 +153,7 @@ def _chain(job: CascadeJob, on_record) -> list[Record]:
                "status": "fell" if sample.fell else "ok", "reason": sample.reason,
                "theta_s": [float(v) for v in sample.theta_s], "distinct": sample.distinct(),
                "wall_time_s": time.perf_counter() - t0}
-        if job.store is not None:
-            backends.write_record(job.store, rec)
-        out.append(rec)
-        if on_record is not None:
-            on_record(rec)
+        backends.publish(rec, job.store, out, on_record)
     return out
 
 

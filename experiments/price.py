@@ -134,11 +134,7 @@ def _path(job: PriceJob, on_record) -> list[Record]:
 
     def emit(rec: Record) -> Record:
         interrupts.check()  # a solve cut short by an interrupt is never recorded
-        if job.store is not None:
-            backends.write_record(job.store, rec)
-        out.append(rec)
-        if on_record is not None:
-            on_record(rec)
+        backends.publish(rec, job.store, out, on_record)
         return rec
 
     t0 = time.perf_counter()
