@@ -59,6 +59,11 @@ DEFAULT_RULES: tuple[tuple[str, dict[str, Any]], ...] = (
     ("*/objective", {"abs": 1e-6, "rel": 1e-3}),
     ("*/torque_rms_*", {"abs": 1e-5, "rel": 1e-3}),
     ("*_nm", {"abs": 1e-4, "rel": 1e-3}),
+    # A MuJoCo strike lands on a timestep, and round-off (another CPU's SIMD path) can
+    # move it by one step h = 1e-4 s; every later angle then moves by about h |rate|
+    # <= 1e-4 s x 2 rad/s = 0.0115 deg, which is the size of these rms errors
+    # themselves (measured: 0.0212 deg on one machine, 0.0182 on an AMD EPYC).
+    ("mujoco/*/rms_error_deg", {"abs": 0.012, "rel": 1e-2}),
     ("mujoco/*", {"abs": 1e-3, "rel": 1e-2}),
     ("*/effort_*", {"abs": 1e-6, "rel": 1e-3}),  # two-step runs: per-step effort, like the objective
     ("*", {"abs": 1e-6, "rel": 1e-5}),

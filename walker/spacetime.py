@@ -137,6 +137,7 @@ TRANSCRIPTIONS = ("paper", "trapezoidal", "hermite_simpson")
 OBJECTIVES = ("effort", "effort_per_length")
 OBJECTIVE_FORMS = ("sum", "integral")
 SEEDS = ("paper_small", "paper_large", "passive")
+STRATEGIES = ("auto", "single")
 # Constraint groups reported in GaitSolution.violations (and .active for the
 # pathologic/user ones).
 PATH_GROUPS = ("stance_angle", "swing_angle", "hip_angle", "swing_rate", "ankle_torque", "hip_torque")
@@ -238,16 +239,39 @@ def smooth_behind(d: ca.SX) -> ca.SX:
     return (ca.sqrt(d**2 + _EARLY_STRIKE_EPS**2) - d) / 2
 
 
-def equal_leg_guard(x: ca.SX) -> ca.SX:
+def equal_leg_guard(x: ca.SX, pass_lead: float = 0.0) -> ca.SX:
     """Early-strike guard row (>= 0) at state x for equal legs, in angles:
-    sigma + smooth_behind(delta), sigma = (theta_S + theta_N) / 2, delta =
-    (theta_N - theta_S) / 2. The foot is ahead when delta > 0 and then above the slope
+    sigma + smooth_behind(delta + pass_lead), sigma = (theta_S + theta_N) / 2, delta =
+    (theta_N - theta_S) / 2, pass_lead [rad] >= 0 (pass_margin: the row starts that
+    far before the feet pass). The foot is ahead when delta > 0 and then above the slope
     when sigma >= 0 (height / lead = tan sigma). Written in angles, not metres,
     because near the feet passing the invalid orbit's penetration is tiny (0.07 mm)
     while its sigma is -0.6 deg, and the height 2 L sin(sigma) sin(delta) has a
     vanishing gradient there."""
     sigma, delta = (x[0] + x[1]) / 2, (x[1] - x[0]) / 2
-    return sigma + smooth_behind(delta)
+    return sigma + smooth_behind(delta + pass_lead)
+
+
+def pass_margin(transcription: str, N: int) -> float:
+    """How far before the feet pass the early-strike guard starts, in delta =
+    (theta_N - theta_S) / 2 [rad]: the guard's sample spacing, 1 / N for
+    Hermite-Simpson (2N samples per step), 2 / N for the node-only schemes.
+
+    Why. For equal legs the swing foot passes the stance foot at the level of the
+    slope (delta = 0), and it emerges above the slope only if sigma >= 0 there. A
+    guard checked only at the samples with delta > 0 leaves the pass itself between
+    two samples: the optimum puts sigma's zero just after it, and the foot emerges
+    micrometres below the slope (1.5 um at 2 deg with a 60 deg/s swing-rate limit),
+    which forward integration rightly calls a strike. Starting the guard one sample
+    spacing before the pass puts a checked sample on each side of it: delta moves
+    by (theta_dot_N - theta_dot_S) / 2 h / 2 <~ 0.02 rad per sample at N = 40
+    (relative swing rates <~ 2 rad/s, h <~ 20 ms), and 1 / N = 0.025. The cost is a
+    restriction that vanishes as N grows: sigma must reach zero before delta
+    reaches -pass_margin instead of before 0 (the swing foot scuffs the slope
+    behind the stance foot for that short while, which the strike rule ignores).
+    """
+    samples = 2 * N if transcription == "hermite_simpson" else N
+    return 2.0 / samples
 
 
 def hermite_simpson_sample(
@@ -473,6 +497,15 @@ class GaitOptions:
         early_strike_guard: keep the swing foot out of the ground once it is ahead
             (see the module docstring). Turn off only to reproduce the pitfall.
         staged: the homotopy on the step periods (module docstring).
+        strategy: "auto" (default) or "single". "single" is one solve from
+            ``seed``. "auto" is that solve and, when a pathologic limit is set (a
+            swing-rate, angle or torque limit, flat or per side) or that solve
+            fails, also: continuation in the limits from the unconstrained gait
+            (tightened in steps, warm-started), and solves from the other seeds;
+            the forward-checked success with the least objective wins. When none
+            succeeds and the default step-period bound (max_step_period None) is
+            binding, it is relaxed to 1.5 x 2 pi sqrt(L/g) once, and the result
+            says so. GaitSolution.strategy and .attempts report what was done.
         tol: IPOPT tolerance, in (0, 1]. max_iter: IPOPT iteration limit, in
             [0, 10000].
         max_solve_time: wall-time limit of each IPOPT call [s] (ipopt
@@ -509,6 +542,7 @@ class GaitOptions:
     stability: StabilityOptions | None = None
     early_strike_guard: bool = True
     staged: bool = True
+    strategy: str = "auto"
     tol: float = 1e-10
     max_iter: int = 1000
     max_solve_time: float = 300.0
@@ -523,6 +557,7 @@ class GaitOptions:
         choice("objective", OBJECTIVES)
         choice("objective_form", OBJECTIVE_FORMS)
         choice("seed", SEEDS)
+        choice("strategy", STRATEGIES)
         check_intervals(self)
         check_ipopt_settings(self)
         check_positive_or_none(
@@ -683,7 +718,11 @@ class GaitSolution(TwoStepGait):
             early_strike, bounds and each path group).
         active: for each pathologic / user constraint that was set, whether it is
             active (at its bound) in some step at the solution.
-        stages: the seed and the solve stages.
+        stages: the seed and the solve stages (of the solve that produced it).
+        strategy: which strategy of GaitOptions.strategy produced it, e.g. "seed
+            passive limit cycle" or "continuation in swing_rate_limit (4 steps)
+            from the unconstrained gait"; attempts: every solve tried, with its
+            status and objective ("auto" strategy).
     """
 
     params: WalkerParams | AsymmetricWalkerParams
@@ -712,6 +751,8 @@ class GaitSolution(TwoStepGait):
     stages: tuple[str, ...]
     warm: dict[str, np.ndarray] = field(repr=False, default_factory=dict)  # x, lam_x, lam_g for warm starts
     stability: StabilityReport | None = None
+    strategy: str = ""
+    attempts: tuple[str, ...] = ()
 
     @cached_property
     def multipliers(self) -> np.ndarray:
@@ -895,6 +936,7 @@ class GaitSolution(TwoStepGait):
             "opt/torque_rms_hip": float(rms[1]),
             "opt/max_defect": float(self.max_defect),
             "opt/max_swing_rate_deg_s": float(np.rad2deg(np.max(np.abs(self.x[..., 3])))),
+            "opt/strategy": self.strategy,
         }
         if n > 1:
             m["opt/steps"] = n
@@ -1070,15 +1112,19 @@ class _Problem:
             interior = [X[:, j] for j in range(1, N)] + [Xc[:, j] for j in range(n_mid)]
             # Phase fraction of each interior sample, for the clearance profile 4 s (1 - s).
             frac = [j / N for j in range(1, N)] + [(j + 0.5) / N for j in range(n_mid)]
+            lead_before = pass_margin(transcription, N)
             for xs, s in zip(interior, frac):
                 if key.angle[k]:
-                    row = equal_leg_guard(xs)
+                    row = equal_leg_guard(xs, lead_before)
                 else:
                     lead = m.swing_foot_ahead(xs, p) / L_N
                     # Required clearance: zero at both strikes, ramped in with the lead
                     # (the equal-leg foot is at the slope as it passes the stance foot).
                     need = clearance * 4.0 * s * (1.0 - s) * ca.tanh(lead / _CLEARANCE_RAMP)
-                    row = m.guard(xs, p) / L_N - need + smooth_behind(lead - margin)
+                    # The pass margin in the foot's lead (lead / L ~ 2 delta), unless a
+                    # guard_margin deliberately lets the foot graze past the pass.
+                    before = ca.if_else(margin > 0, 0.0, 2 * lead_before)
+                    row = m.guard(xs, p) / L_N - need + smooth_behind(lead - margin + before)
                 # guard_on = 0 relaxes the row to "row + 10 >= 0".
                 early_rows.append(row + (1 - guard_on[k]) * 10.0)
             samples_x = [X[:, j] for j in range(N + 1)] + [Xc[:, j] for j in range(n_mid)]
@@ -1491,6 +1537,15 @@ def optimize_gait(
         raise ValueError(f"steps must be an integer in [1, {MAX_STEPS}], got {steps!r}")
     if opts.stability is not None:
         return _optimize_stable(params, slope, opts, initial, steps, first_stance)
+    if opts.strategy == "single" or initial is not None:
+        sol = _solve_single(params, slope, opts, initial, steps, first_stance)
+        return replace(sol, strategy=sol.stages[0] if sol.stages else "", attempts=(_attempt(sol, "single"),))
+    return _solve_auto(params, slope, opts, steps, first_stance)
+
+
+def _solve_single(params, slope: float, opts: GaitOptions, initial, steps: int, first_stance: str) -> GaitSolution:
+    """One solve of optimize_gait from ``initial`` or ``opts.seed`` (the staged
+    homotopy, the final solve and a cold retry), forward-checked."""
     stance = stances(first_stance, steps)
     walker = _gait_walker(params, steps)
     slope = check_slope(slope)
@@ -1577,6 +1632,203 @@ def optimize_gait(
             sol = replace(sol, success=False, status="Invalid_Step",
                           reason=f"IPOPT converged, but the step is not valid: {check.reason}")
     return sol
+
+
+# ----------------------------------------------------------------- the "auto" strategy
+
+# The pathologic limits (GaitOptions / SideLimits fields), each with the quantity it
+# bounds: (group of PATH_GROUPS, a function of the samples x (.., 4), u (.., 2)).
+_LIMIT_QUANTITY = {
+    "swing_rate_limit": lambda x, u: x[..., 3],
+    "ankle_torque_limit": lambda x, u: u[..., 0],
+    "hip_torque_limit": lambda x, u: u[..., 1],
+    "stance_angle_limits": lambda x, u: x[..., 0],
+    "swing_angle_limits": lambda x, u: x[..., 1],
+    "hip_angle_limits": lambda x, u: x[..., 1] - x[..., 0],
+}
+CONTINUATION_STEPS = 4  # limit values between the unconstrained gait and the target (geometric for magnitudes)
+PERIOD_RELAXATION = 1.5  # factor on the default step-period bound 2 pi sqrt(L/g) when it binds a failure
+
+
+def _attempt(sol: GaitSolution, label: str) -> str:
+    return f"{label}: {'ok' if sol.success else sol.status}, objective {sol.objective:.6g}"
+
+
+def _set_limits(opts: GaitOptions) -> list[str]:
+    """The pathologic limit fields that are set, flat or on a side."""
+    names = [f for f in _LIMIT_QUANTITY if getattr(opts, f) is not None]
+    for side in (opts.left, opts.right):
+        if side is not None:
+            names += [f for f in _LIMIT_QUANTITY if getattr(side, f) is not None and f not in names]
+    return names
+
+
+def _without_limits(opts: GaitOptions) -> GaitOptions:
+    return replace(opts, left=None, right=None, **{f: None for f in _LIMIT_QUANTITY})
+
+
+def _samples(sol: GaitSolution) -> tuple[np.ndarray, np.ndarray]:
+    """Every state (K, 4) and torque (K, 2) sample the NLP bounds: nodes and midpoints of all steps."""
+    x = np.concatenate([sol.x.reshape(-1, 4), sol.x_mid.reshape(-1, 4)])
+    u = np.concatenate([sol.u.reshape(-1, 2), sol.u_mid.reshape(-1, 2)])
+    return x, u
+
+
+def _between(target, free_extent: tuple[float, float], lam: float, magnitude: bool):
+    """A limit value a fraction lam in [0, 1] of the way from the unconstrained
+    gait's extent to the target: geometric for a magnitude limit, linear for each
+    end of a range (an end the free gait already respects is the target's)."""
+    if target is None:
+        return None
+    if magnitude:
+        free = max(abs(free_extent[0]), abs(free_extent[1]))
+        return float(target) if free <= target else float(free ** (1 - lam) * target**lam)
+    lo, hi = target
+    lo_free, hi_free = free_extent
+    lo_l = lo if lo_free >= lo else lo_free + lam * (lo - lo_free)
+    hi_l = hi if hi_free <= hi else hi_free + lam * (hi - hi_free)
+    return (float(lo_l), float(hi_l))
+
+
+def _limits_at(opts: GaitOptions, free: GaitSolution, lam: float) -> GaitOptions:
+    """opts with every set limit moved a fraction lam from the free gait's extent
+    (lam = 1: opts itself)."""
+    if lam >= 1.0:
+        return opts
+    x, u = _samples(free)
+    extent = {f: (float(np.min(q(x, u))), float(np.max(q(x, u)))) for f, q in _LIMIT_QUANTITY.items()}
+    magnitude = {f: f.endswith("_limit") for f in _LIMIT_QUANTITY}
+
+    def moved(owner) -> dict:
+        return {f: _between(getattr(owner, f), extent[f], lam, magnitude[f]) for f in _LIMIT_QUANTITY}
+
+    sides = {name: (None if getattr(opts, name) is None else SideLimits(**moved(getattr(opts, name))))
+             for name in ("left", "right")}
+    return replace(opts, **moved(opts), **sides)
+
+
+def _continuation(params, slope, opts, free: GaitSolution, steps, first_stance) -> tuple[GaitSolution, str]:
+    """Tighten the limits from the unconstrained gait ``free`` to the target in
+    CONTINUATION_STEPS warm-started solves; a step that fails is halved (twice at
+    most). Returns the last solve (the target's, or the failure) and a label."""
+    lam, prev, done, halvings = 0.0, free, 0, 0
+    step = 1.0 / CONTINUATION_STEPS
+    while lam < 1.0:
+        target = min(1.0, lam + step)
+        sol = _solve_single(params, slope, _limits_at(opts, free, target), prev, steps, first_stance)
+        converged = sol.success or sol.status == "Invalid_Step"  # IPOPT converged: a warm start for the next
+        if converged and (target < 1.0 or sol.success):
+            lam, prev, done = target, sol, done + 1
+            continue
+        if (target >= 1.0 and converged) or halvings >= 2:
+            return sol, f"continuation in {', '.join(_set_limits(opts))} ({done} steps, then {sol.status})"
+        step, halvings = step / 2, halvings + 1
+    return prev, f"continuation in {', '.join(_set_limits(opts))} ({done} steps) from the unconstrained gait"
+
+
+def _other_seeds(opts: GaitOptions, slope: float) -> list[str]:
+    order = ("passive", "paper_small", "paper_large") if slope > 0 else ("paper_small", "paper_large")
+    return [s for s in order if s != opts.seed]
+
+
+def _solve_auto(params, slope: float, opts: GaitOptions, steps: int, first_stance: str,
+                relaxed: str = "") -> GaitSolution:
+    """GaitOptions.strategy = "auto" (see there): the seed's solve, then for a
+    pathologic limit or a failure the continuation and the other seeds; the best
+    forward-checked success, or a failure whose reason names what binds."""
+    t0 = time.perf_counter()
+    tried: list[tuple[str, GaitSolution]] = []
+
+    def attempt(label: str, o: GaitOptions, initial=None) -> GaitSolution | None:
+        try:
+            sol = _solve_single(params, slope, o, initial, steps, first_stance)
+        except ValueError as err:  # e.g. seed "passive" where no passive gait exists
+            if "seed" not in str(err):
+                raise
+            return None
+        tried.append((label, sol))
+        return sol
+
+    first = attempt(f"seed {opts.seed}", opts)
+    limits = _set_limits(opts)
+    if first is not None and first.success and not limits:
+        return _finish(first, f"{first.stages[0]}".replace("seed: ", "seed "), tried, relaxed, t0)
+    if limits:
+        free = None
+        for seed in [opts.seed, *_other_seeds(opts, slope)]:
+            free = attempt(f"unconstrained gait from seed {seed}", replace(_without_limits(opts), seed=seed))
+            if free is not None and free.success:
+                break
+        if free is not None and free.success:
+            sol, label = _continuation(params, slope, opts, free, steps, first_stance)
+            tried.append((label, sol))
+    for seed in _other_seeds(opts, slope):
+        attempt(f"seed {seed}", replace(opts, seed=seed))
+    # Only solves of the requested problem count (the seed is not part of it).
+    at_target = [(label, sol) for label, sol in tried if replace(sol.options, seed=opts.seed) == opts]
+    ok = [(label, sol) for label, sol in at_target if sol.success]
+    if ok:
+        label, best = min(ok, key=lambda item: item[1].objective)
+        return _finish(best, label, tried, relaxed, t0)
+    failures = [sol for _, sol in at_target] or [sol for _, sol in tried]
+    worst = _best_failure(failures)
+    reason = (f"no valid gait found ({len(tried)} solves: {'; '.join(label for label, _ in tried)}); "
+              f"the closest: {worst.reason}{_binding(worst, opts)}")
+    binding = any(sol.active.get("max_step_period") for sol in failures)
+    if binding and opts.max_step_period is None and opts.step_period is None and not relaxed:
+        T_max = PERIOD_RELAXATION * 2 * math.pi * _gait_walker(params, steps).time_scale
+        note = f"max_step_period relaxed from {T_max / PERIOD_RELAXATION:.4g} s to {T_max:.4g} s"
+        again = _solve_auto(params, slope, replace(opts, max_step_period=T_max), steps, first_stance, relaxed=note)
+        attempts = tuple(_attempt(s, lab) for lab, s in tried) + again.attempts
+        if again.success:
+            return replace(again, attempts=attempts)
+        return replace(again, reason=f"{reason}. Then, with {note}: {again.reason}", attempts=attempts)
+    return _finish(replace(worst, reason=reason), "none succeeded", tried, relaxed, t0)
+
+
+def _best_failure(failures: list[GaitSolution]) -> GaitSolution:
+    """The most informative failure: a converged NLP whose step is invalid before an
+    infeasible one, the least objective among them."""
+    rank = {"Invalid_Step": 0, "Unstable_Solution": 0, "Stability_Not_Met": 0}
+    return min(failures, key=lambda s: (rank.get(s.status, 1), s.objective if math.isfinite(s.objective) else 1e300))
+
+
+def _binding(sol: GaitSolution, opts: GaitOptions) -> str:
+    """"; binding: ..." naming each active constraint with its bound and the
+    GaitOptions field to change, or ""."""
+    parts = []
+    if sol.active.get("max_step_period"):
+        hi = float(np.max(sol.step_periods))
+        parts.append(f"the step period sits at its bound {hi:.4g} s: raise GaitOptions.max_step_period (or lower "
+                     f"it, if the long step is the wrong local optimum)")
+    for name in _set_limits(opts):
+        group = name.removesuffix("_limits").removesuffix("_limit")
+        if sol.active.get(group):
+            value = getattr(opts, name)
+            if value is None:
+                shown = "per-side values"
+            elif name.endswith("_limit"):
+                unit = "deg/s" if name == "swing_rate_limit" else "N m"
+                shown = f"{math.degrees(value) if unit == 'deg/s' else value:.4g} {unit}"
+            else:
+                shown = f"({math.degrees(value[0]):.4g}, {math.degrees(value[1]):.4g}) deg"
+            parts.append(f"{group} is at its limit {shown}: relax GaitOptions.{name}")
+    return ("; binding: " + "; ".join(parts)) if parts else ""
+
+
+def _finish(sol: GaitSolution, label: str, tried, relaxed: str, t0: float) -> GaitSolution:
+    """The chosen solution with its strategy and every attempt; solve and build
+    times and iterations summed over the attempts."""
+    strategy = f"{label}; {relaxed}" if relaxed else label
+    sols = [s for _, s in tried]
+    return replace(
+        sol,
+        strategy=strategy,
+        attempts=tuple(_attempt(s, lab) for lab, s in tried),
+        solve_time=sum(s.solve_time for s in sols) if sols else sol.solve_time,
+        build_time=sum(s.build_time for s in sols) if sols else sol.build_time,
+        iterations=sum(s.iterations for s in sols) if sols else sol.iterations,
+    )
 
 
 def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: int, first_stance: str) -> GaitSolution:

@@ -389,18 +389,25 @@ def fire():
     sys.stderr.write(f"test-signal build {time.time():.6f}\\n"); sys.stderr.flush()
     os.kill(os.getpid(), signal.SIGINT)
 
-with interrupts.handling(), AtomicRunDir(sys.argv[1]) as tmp:
-    threading.Thread(target=fire, daemon=True).start()
-    t0 = time.perf_counter()
-    ca.nlpsol("S", "ipopt", {"x": x, "f": f, "g": g}, {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"})
-    sys.stderr.write(f"build finished after {time.perf_counter() - t0:.2f} s\\n")
+try:  # as experiments.cli does: an Interrupted that reaches the top is exit 130
+    with interrupts.handling(), AtomicRunDir(sys.argv[1]) as tmp:
+        threading.Thread(target=fire, daemon=True).start()
+        t0 = time.perf_counter()
+        ca.nlpsol("S", "ipopt", {"x": x, "f": f, "g": g},
+                  {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"})
+        sys.stderr.write(f"build finished after {time.perf_counter() - t0:.2f} s\\n")
+except KeyboardInterrupt:
+    sys.exit(interrupts.EXIT_INTERRUPTED)
 """
 
 
 @pytest.mark.slow
 def test_a_signal_inside_a_c_call_that_checks_none_still_ends_the_run_in_time(tmp_path):
-    """CasADi's solver build checks no signals; the watchdog (interrupts.DEADLINE_S)
-    renames the run .interrupted and exits 130 within the bound anyway."""
+    """CasADi's solver build mostly checks no signals; the watchdog
+    (interrupts.DEADLINE_S) renames the run .interrupted and exits 130 within the
+    bound anyway. (Seen on a loaded machine: the build did reach a signal check, and
+    the handler's Interrupted surfaced from nlpsol; the child then exits 130 the way
+    experiments.cli does, and the bound and the renaming must hold either way.)"""
     out = tmp_path / "r"
     proc = subprocess.Popen([sys.executable, "-c", _BUILD_CHILD, str(out)], cwd=REPO, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
