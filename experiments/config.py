@@ -265,6 +265,11 @@ class OptimizerSection:
     max_step_period_s: float | None = _key(
         None, "upper bound on the step period (null: the optimizer's documented default)", "s", 0.0, None, lo_open=True
     )
+    strategy: Literal["auto", "single"] = _key(
+        "auto", "auto: with a pathologic limit (or after a failure) also continuation in the limits from the "
+        "unconstrained gait and the other seeds, the best forward-checked success wins, and a binding default "
+        "step-period bound is relaxed once (reported); single: one solve from the seed"
+    )
     step_period_s: float | None = _key(None, "fixed step period (null: free)", "s", 0.0, None, lo_open=True)
     speed_m_s: float | None = _key(None, "target mean speed (null: free)", "m/s", 0.0, None, lo_open=True)
     stride_period_s: float | None = _key(
@@ -691,6 +696,7 @@ _HASH_OMIT_AT_DEFAULT: dict[str, Any] = {
     "optimizer.constraints.left": {k: None for k in LIMIT_KEYS},
     "optimizer.constraints.right": {k: None for k in LIMIT_KEYS},
     "steps": "auto",
+    "optimizer.strategy": "auto",
     "optimizer.stride_period_s": None,
     "optimizer.min_strike_rate_rad_s": 0.1,
     "expect.cascade": None,  # before "expect": a config that sets another expect key keeps its hash

@@ -488,7 +488,7 @@ def optimizer_options(cfg: ExperimentConfig, constrained: bool = True):
     o = cfg.optimizer
     kwargs: dict[str, Any] = dict(intervals=o.intervals, objective=o.objective, objective_form=o.objective_form,
                                   seed=o.seed, max_step_period=o.max_step_period_s, speed=o.speed_m_s,
-                                  stability=stability_options(cfg))
+                                  strategy=o.strategy, stability=stability_options(cfg))
     if cfg.n_steps == 2:
         for side in SIDES:
             kwargs[side] = st.SideLimits(**limits_si(o.constraints.side(side))) if constrained else st.SideLimits()
@@ -549,7 +549,7 @@ def solution_metrics(sol, prefix: str = "opt") -> Metrics:
     m: Metrics = {f"{prefix}/{k.split('/', 1)[1]}": v for k, v in sol.metrics().items()}
     m[f"{prefix}/build_time_s"] = float(sol.build_time)
     if not sol.success:
-        m[f"{prefix}/reason"] = sol.reason
+        m[f"{prefix}/reason"] = config_reason(sol.reason)
     m.update(stability_metrics(sol, prefix))
     x = np.asarray(sol.x[0])  # (N+1, 4) of the one step
     m.update({
@@ -582,7 +582,7 @@ def stride_solution_metrics(sol, prefix: str = "opt") -> Metrics:
         f"{prefix}/max_defect": float(max(sol.violations.get("dynamics", 0.0), sol.violations.get("impact", 0.0))),
     }
     if not sol.success:
-        m[f"{prefix}/reason"] = sol.reason
+        m[f"{prefix}/reason"] = config_reason(sol.reason)
     m.update(stability_metrics(sol, prefix))
     s = f"{prefix}/stride"
     m[f"{s}/stride_period_s"] = sol.stride_period
@@ -629,11 +629,31 @@ def _run_optimizer(cfg: ExperimentConfig, params, metrics: Metrics) -> tuple[Sta
     return optimizer_stage(sol, unconstrained), OptimizationResult(sol, unconstrained)
 
 
+# The GaitOptions fields a failure's reason may name, and the config key that sets each.
+_OPTION_KEYS = {
+    "GaitOptions.max_step_period": "optimizer.max_step_period_s",
+    "GaitOptions.swing_rate_limit": "optimizer.constraints.swing_rate_limit_deg_s",
+    "GaitOptions.stance_angle_limits": "optimizer.constraints.stance_angle_limits_deg",
+    "GaitOptions.swing_angle_limits": "optimizer.constraints.swing_angle_limits_deg",
+    "GaitOptions.hip_angle_limits": "optimizer.constraints.hip_angle_limits_deg",
+    "GaitOptions.ankle_torque_limit": "optimizer.constraints.ankle_torque_limit_nm",
+    "GaitOptions.hip_torque_limit": "optimizer.constraints.hip_torque_limit_nm",
+}
+
+
+def config_reason(reason: str) -> str:
+    """A walker.spacetime reason with the GaitOptions fields it names given as the
+    config keys a user changes (``optimizer.max_step_period_s``, ...)."""
+    for field_name, key in _OPTION_KEYS.items():
+        reason = reason.replace(field_name, f"`{key}`")
+    return reason
+
+
 def optimizer_stage(sol, unconstrained) -> Stage:
     """Failed with the solver's status as outcome, or "unconstrained_failed" when only
     the comparison without constraints failed (a GaitSolution)."""
     if not sol.success:
-        return failed_stage(sol.status, f"{sol.status}: {sol.reason}")
+        return failed_stage(sol.status, f"{sol.status}: {config_reason(sol.reason)}")
     if unconstrained is not None and not unconstrained.success:
         return failed_stage("unconstrained_failed", f"the comparison without constraints failed: "
                                                     f"{unconstrained.status}: {unconstrained.reason}")

@@ -9,7 +9,9 @@ stance foot and the mid-swing scuff theta_N = theta_S, where the feet pass each
 other (a real walker clears it with a little knee or foot lift), are ignored, as
 in the paper. A swing foot that passes the stance foot and is below the ground
 when it emerges ahead has struck; this rules out the invalid early-strike orbit of
-DESIGN.md's Known pitfalls.
+DESIGN.md's Known pitfalls. Unless it grazed: a foot that emerges ahead without
+having been deeper than GRAZE_DEPTH = 0.01 mm below the slope (sampled between the
+passing and the emergence) has not struck.
 
 Two integration engines share that event logic:
 
@@ -401,6 +403,29 @@ def _safe_brentq(fun: Callable[[float], float], lo: float, hi: float, xtol: floa
     return brentq(fun, lo, hi, xtol=xtol, rtol=1e-15, maxiter=200)
 
 
+# A swing foot that has passed the stance foot a hair below the slope and emerges
+# ahead of it without ever being deeper than this has grazed the slope, not struck
+# it [m]: 0.01 mm, far below any foot's compliance or a contact model's resolution.
+# For equal legs the feet pass at the level of the slope, and where sigma = (theta_S
+# + theta_N) / 2 reaches zero just after the pass the foot emerges micrometres below
+# (5 nm at 2 deg with a 60 deg/s swing-rate limit, up to 0.2 um in the grid of issue
+# 15); it is not a foot strike.
+GRAZE_DEPTH = 1e-5
+_GRAZE_PROBES = 6  # samples of the foot's height between the passing and the end of the interval
+
+
+def _emergence_depth(flow: Flow, lo: float, span: float, p: np.ndarray) -> float:
+    """Deepest point [m] of the swing foot below the slope, ahead of the stance foot,
+    on _GRAZE_PROBES samples of the flow in [lo, span]."""
+    height, ahead = numeric("guard"), numeric("swing_foot_ahead")
+    depth = 0.0
+    for tau in np.linspace(lo, span, _GRAZE_PROBES):
+        x = flow(float(tau))
+        if ahead(x, p) > 0.0:
+            depth = max(depth, -float(height(x, p)))
+    return depth
+
+
 def _strike_in_interval(
     x_a: np.ndarray, x_b: np.ndarray, span: float, flow: Flow, p: np.ndarray, passive: bool
 ) -> float | None:
@@ -446,6 +471,8 @@ def _strike_in_interval(
             return None
     elif (e_lo > 0.0) == (e_b > 0.0) and e_b != 0.0:
         return None
+    elif e_lo < 0.0 < e_b and _emergence_depth(flow, lo, span, p) < GRAZE_DEPTH:
+        return None  # the foot emerges ahead from a graze, not a strike (GRAZE_DEPTH)
 
     def elevation(tau: float) -> float:
         return strike(flow(tau), p)

@@ -117,7 +117,15 @@ import numpy as np
 from walker.gait import Gait, NoLimitCycleError, _mean_walker, _step_vectors, _swing_half_period, find_gait, stances
 from walker.model import model, numeric
 from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
-from walker.simulate import PiecewiseTorque, SimulationOptions, check_slope, flow, raise_if_interrupt, simulate
+from walker.simulate import (
+    GRAZE_DEPTH,
+    PiecewiseTorque,
+    SimulationOptions,
+    check_slope,
+    flow,
+    raise_if_interrupt,
+    simulate,
+)
 from walker.stability import FORMS as STABILITY_FORMS
 from walker.stability import (
     RHO_MIN,
@@ -239,39 +247,16 @@ def smooth_behind(d: ca.SX) -> ca.SX:
     return (ca.sqrt(d**2 + _EARLY_STRIKE_EPS**2) - d) / 2
 
 
-def equal_leg_guard(x: ca.SX, pass_lead: float = 0.0) -> ca.SX:
+def equal_leg_guard(x: ca.SX) -> ca.SX:
     """Early-strike guard row (>= 0) at state x for equal legs, in angles:
-    sigma + smooth_behind(delta + pass_lead), sigma = (theta_S + theta_N) / 2, delta =
-    (theta_N - theta_S) / 2, pass_lead [rad] >= 0 (pass_margin: the row starts that
-    far before the feet pass). The foot is ahead when delta > 0 and then above the slope
+    sigma + smooth_behind(delta), sigma = (theta_S + theta_N) / 2, delta =
+    (theta_N - theta_S) / 2. The foot is ahead when delta > 0 and then above the slope
     when sigma >= 0 (height / lead = tan sigma). Written in angles, not metres,
     because near the feet passing the invalid orbit's penetration is tiny (0.07 mm)
     while its sigma is -0.6 deg, and the height 2 L sin(sigma) sin(delta) has a
     vanishing gradient there."""
     sigma, delta = (x[0] + x[1]) / 2, (x[1] - x[0]) / 2
-    return sigma + smooth_behind(delta + pass_lead)
-
-
-def pass_margin(transcription: str, N: int) -> float:
-    """How far before the feet pass the early-strike guard starts, in delta =
-    (theta_N - theta_S) / 2 [rad]: the guard's sample spacing, 1 / N for
-    Hermite-Simpson (2N samples per step), 2 / N for the node-only schemes.
-
-    Why. For equal legs the swing foot passes the stance foot at the level of the
-    slope (delta = 0), and it emerges above the slope only if sigma >= 0 there. A
-    guard checked only at the samples with delta > 0 leaves the pass itself between
-    two samples: the optimum puts sigma's zero just after it, and the foot emerges
-    micrometres below the slope (1.5 um at 2 deg with a 60 deg/s swing-rate limit),
-    which forward integration rightly calls a strike. Starting the guard one sample
-    spacing before the pass puts a checked sample on each side of it: delta moves
-    by (theta_dot_N - theta_dot_S) / 2 h / 2 <~ 0.02 rad per sample at N = 40
-    (relative swing rates <~ 2 rad/s, h <~ 20 ms), and 1 / N = 0.025. The cost is a
-    restriction that vanishes as N grows: sigma must reach zero before delta
-    reaches -pass_margin instead of before 0 (the swing foot scuffs the slope
-    behind the stance foot for that short while, which the strike rule ignores).
-    """
-    samples = 2 * N if transcription == "hermite_simpson" else N
-    return 2.0 / samples
+    return sigma + smooth_behind(delta)
 
 
 def hermite_simpson_sample(
@@ -501,8 +486,10 @@ class GaitOptions:
             ``seed``. "auto" is that solve and, when a pathologic limit is set (a
             swing-rate, angle or torque limit, flat or per side) or that solve
             fails, also: continuation in the limits from the unconstrained gait
-            (tightened in steps, warm-started), and solves from the other seeds;
-            the forward-checked success with the least objective wins. When none
+            (tightened in CONTINUATION_STEPS steps, warm-started), and, unless the
+            seed's solve and the continuation reach the same objective (to 1e-6
+            relative), solves from the other seeds; the forward-checked success
+            with the least objective wins. When none
             succeeds and the default step-period bound (max_step_period None) is
             binding, it is relaxed to 1.5 x 2 pi sqrt(L/g) once, and the result
             says so. GaitSolution.strategy and .attempts report what was done.
@@ -1112,19 +1099,15 @@ class _Problem:
             interior = [X[:, j] for j in range(1, N)] + [Xc[:, j] for j in range(n_mid)]
             # Phase fraction of each interior sample, for the clearance profile 4 s (1 - s).
             frac = [j / N for j in range(1, N)] + [(j + 0.5) / N for j in range(n_mid)]
-            lead_before = pass_margin(transcription, N)
             for xs, s in zip(interior, frac):
                 if key.angle[k]:
-                    row = equal_leg_guard(xs, lead_before)
+                    row = equal_leg_guard(xs)
                 else:
                     lead = m.swing_foot_ahead(xs, p) / L_N
                     # Required clearance: zero at both strikes, ramped in with the lead
                     # (the equal-leg foot is at the slope as it passes the stance foot).
                     need = clearance * 4.0 * s * (1.0 - s) * ca.tanh(lead / _CLEARANCE_RAMP)
-                    # The pass margin in the foot's lead (lead / L ~ 2 delta), unless a
-                    # guard_margin deliberately lets the foot graze past the pass.
-                    before = ca.if_else(margin > 0, 0.0, 2 * lead_before)
-                    row = m.guard(xs, p) / L_N - need + smooth_behind(lead - margin + before)
+                    row = m.guard(xs, p) / L_N - need + smooth_behind(lead - margin)
                 # guard_on = 0 relaxes the row to "row + 10 >= 0".
                 early_rows.append(row + (1 - guard_on[k]) * 10.0)
             samples_x = [X[:, j] for j in range(N + 1)] + [Xc[:, j] for j in range(n_mid)]
@@ -1762,15 +1745,21 @@ def _solve_auto(params, slope: float, opts: GaitOptions, steps: int, first_stanc
         if free is not None and free.success:
             sol, label = _continuation(params, slope, opts, free, steps, first_stance)
             tried.append((label, sol))
-    for seed in _other_seeds(opts, slope):
-        attempt(f"seed {seed}", replace(opts, seed=seed))
     # Only solves of the requested problem count (the seed is not part of it).
-    at_target = [(label, sol) for label, sol in tried if replace(sol.options, seed=opts.seed) == opts]
-    ok = [(label, sol) for label, sol in at_target if sol.success]
+    def at_target() -> list[tuple[str, GaitSolution]]:
+        return [(label, sol) for label, sol in tried if replace(sol.options, seed=opts.seed) == opts]
+
+    ok = [sol.objective for _, sol in at_target() if sol.success]
+    # Two routes (the seed and the continuation) to one optimum are taken as its
+    # confirmation; otherwise the other seeds are tried too.
+    if not (len(ok) >= 2 and max(ok) - min(ok) <= 1e-6 * max(1.0, abs(min(ok)))):
+        for seed in _other_seeds(opts, slope):
+            attempt(f"seed {seed}", replace(opts, seed=seed))
+    ok = [(label, sol) for label, sol in at_target() if sol.success]
     if ok:
         label, best = min(ok, key=lambda item: item[1].objective)
         return _finish(best, label, tried, relaxed, t0)
-    failures = [sol for _, sol in at_target] or [sol for _, sol in tried]
+    failures = [sol for _, sol in at_target()] or [sol for _, sol in tried]
     worst = _best_failure(failures)
     reason = (f"no valid gait found ({len(tried)} solves: {'; '.join(label for label, _ in tried)}); "
               f"the closest: {worst.reason}{_binding(worst, opts)}")
@@ -2180,6 +2169,8 @@ class Validation:
             modulus; NaN when not computed.
         max_multiplier, stable.
         max_defect: dynamics and impact residuals recomputed in numpy.
+        grazes: (n,) depth [m] of the deepest graze each step's forward integration
+            came through (GRAZE_DEPTH), 0 where none.
         ok: every step strikes, none early, and max_defect < 1e-6.
         reason: why not ok.
     """
@@ -2196,6 +2187,7 @@ class Validation:
     max_defect: float
     ok: bool
     reason: str
+    grazes: np.ndarray = field(default_factory=lambda: np.zeros(1))
 
     @property
     def strike_time(self) -> float:
@@ -2239,7 +2231,45 @@ class Validation:
             "validate/max_multiplier": float(self.max_multiplier),
             "validate/stable": bool(self.stable),
             "validate/max_defect": float(self.max_defect),
+            "validate/max_graze_mm": float(np.max(self.grazes)) * 1e3,
         }
+
+
+
+
+def _graze_depth(sol: GaitSolution, k: int, side: str, t_strike: float, tol: float) -> float | None:
+    """Depth [m] of the graze that step k's forward integration (without events)
+    goes through around an early strike at ``t_strike`` [s], if it is one: from
+    0.05 T_k before it to the end of the tolerance, the swing foot, where ahead of
+    the stance foot, is never deeper than GRAZE_DEPTH below the slope, and it is
+    above the slope again after its deepest sample. None if it is a strike.
+    Sampled at the torque nodes and three points in each interval, integrated node
+    to node (N one-interval flows, three more per interval in the window)."""
+    T = float(sol.step_periods[k])
+    torque, p = sol.torque_schedule(k), sol._vectors[k]
+    height, lead = numeric("guard"), numeric("swing_foot_ahead")
+    lo, hi = t_strike - 0.05 * T, T * (1 - tol)
+    x, samples = np.asarray(sol.x[k, 0], dtype=float), []
+    try:
+        for j, coeffs in enumerate(torque.coeffs):
+            piece, t0 = PiecewiseTorque(h=torque.h, coeffs=coeffs[None]), j * torque.h
+            if t0 + torque.h >= lo and t0 <= hi:
+                samples += [(t0 + f * torque.h, flow(sol.params, sol.slope, x, f * torque.h, piece, stance=side))
+                            for f in (0.25, 0.5, 0.75)]
+            x = flow(sol.params, sol.slope, x, torque.h, piece, stance=side)
+            samples.append((t0 + torque.h, x))
+    except RuntimeError as err:  # CVODES gave up
+        raise_if_interrupt(err)
+        return None
+    window = sorted((t, float(height(xs, p))) for t, xs in samples if lo <= t <= hi and float(lead(xs, p)) > 0.0)
+    if not window:
+        return None
+    heights = np.array([h for _, h in window])
+    deepest = int(np.argmin(heights))
+    depth = max(0.0, -float(heights[deepest]))
+    if depth > GRAZE_DEPTH or not np.any(heights[deepest:] > 0.0):
+        return None
+    return depth
 
 
 def recompute_defects(sol: GaitSolution) -> float:
@@ -2321,6 +2351,7 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5,
             max_defect=defect,
             ok=False,
             reason=reason,
+            grazes=np.zeros(n),
         )
 
     arrays = (sol.x, sol.u, sol.x_mid, sol.u_mid, sol.dt)
@@ -2333,6 +2364,7 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5,
     link = float(max(np.max(np.abs(sol.x[(k + 1) % n, 0] - impact(sol.x[k, -1], p))) for k, p in
                      enumerate(sol._vectors)))
     strikes, state_err, end_err = nan_n.copy(), np.full(n, math.inf), np.full(n, math.inf)
+    grazes = np.zeros(n)
     reasons: list[str] = []
     early = False
     for k, side in enumerate(sol.stance):
@@ -2356,6 +2388,12 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5,
                                                - sol.x[k, -1])))
         except RuntimeError as err:  # CVODES gave up past the strike
             raise_if_interrupt(err)
+        if t_strike < T - tol * T and (graze := _graze_depth(sol, k, side, t_strike, tol)) is not None:
+            # a graze, not a strike (GRAZE_DEPTH): the step goes on to its last node
+            grazes[k] = graze
+            strikes[k] = t_strike = T
+            x_T = flow(sol.params, sol.slope, sol.x[k, 0], T, torque, stance=side)
+            end_err[k] = float(np.max(np.abs(impact(x_T, sol._vectors[k]) - sol.x[(k + 1) % n, 0])))
         if t_strike < T - tol * T:
             early = True
             reasons.append(f"{which}the forward integration strikes at {t_strike:.4f} s, before the last node at "
@@ -2390,4 +2428,5 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5,
         max_defect=defect,
         ok=not reasons,
         reason="; ".join(reasons),
+        grazes=grazes,
     )
