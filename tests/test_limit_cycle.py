@@ -163,10 +163,18 @@ def test_slope_sweep_trends_and_period_doubling(params):
 
 def test_strike_search_round_off_regression():
     """mu = 1.03, beta = 0.2 at 3.5 deg once raised a brentq ValueError from the
-    strike search (re-integration round-off at a bracket end). Now its long gait is
-    found (by the slope-continuation fallback) and is a valid first strike."""
+    strike search (re-integration round-off at a bracket end). The search must end
+    cleanly: a valid first strike, or NoLimitCycleError. (Until issue 15 it found a
+    "long" gait of 0.4288 s whose strike was the swing foot emerging ahead of the
+    stance foot from 0.33 um below the slope just after the feet passed: by the graze
+    rule, walker.simulate.GRAZE_DEPTH = 0.01 mm, that is not a strike, and no such
+    gait exists.)"""
     p = WalkerParams(mass_ratio=1.03, mass_distribution=0.2)
-    lc = find_limit_cycle(p, np.deg2rad(3.5))
+    try:
+        lc = find_limit_cycle(p, np.deg2rad(3.5))
+    except NoLimitCycleError as err:
+        assert "long-period" in str(err)
+        return
     sim = simulate(p, np.deg2rad(3.5), lc.state, 1)
-    assert lc.gait == "long" and sim.ok
+    assert sim.ok
     assert sim.strike_times[0] == pytest.approx(lc.step_period, abs=1e-8)  # as in the default-search test

@@ -58,8 +58,10 @@ def test_paper_transcription_downhill(params, slope, cycle, seed):
 
 def test_the_pitfall_orbit_is_never_a_success(params, slope):
     """DESIGN.md: without the early-strike guard and the staged solve, IPOPT goes from
-    the +-30 deg seed to the zero-torque orbit with T = 0.5819 s that strikes early."""
-    naive = GaitOptions(seed="paper_large", early_strike_guard=False, staged=False)
+    the +-30 deg seed to the zero-torque orbit with T = 0.5819 s that strikes early
+    (strategy "single": the "auto" strategy goes on to the passive seed and finds the
+    valid gait even without the guard)."""
+    naive = GaitOptions(seed="paper_large", early_strike_guard=False, staged=False, strategy="single")
     sol = optimize_gait(params, slope, naive)
     assert sol.step_period == pytest.approx(0.5819, abs=2e-3)
     assert not sol.success and sol.status == "Invalid_Step"
@@ -106,11 +108,12 @@ def test_uphill_powered_gait(params, uphill):
 
 
 def test_level_ground(params):
-    """eq. 14 on level ground: the optimum shrinks to a zero-length step (effort per
-    length vanishes with the step), which is reported as a failure, not a gait; with
-    a target speed the optimizer finds a powered level gait."""
+    """eq. 14 on level ground: the optimum shrinks to the minimum step (effort per
+    length vanishes with the step): a 1 cm shuffle at GaitOptions.min_step_lead (a
+    valid step by the graze rule, or a failure); with a target speed the optimizer
+    finds a powered level gait."""
     bare = optimize_gait(params, 0.0, GaitOptions(objective="effort_per_length", seed="paper_large"))
-    assert not bare.success
+    assert not bare.success or bare.step_length <= 0.0101 * params.leg_length
     paced = optimize_gait(params, 0.0, GaitOptions(objective="effort_per_length", seed="paper_large", speed=0.3))
     assert paced.success, paced.reason
     assert paced.speed == pytest.approx(0.3, abs=1e-6)

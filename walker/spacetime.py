@@ -1722,27 +1722,21 @@ def _solve_auto(params, slope: float, opts: GaitOptions, steps: int, first_stanc
     t0 = time.perf_counter()
     tried: list[tuple[str, GaitSolution]] = []
 
-    def attempt(label: str, o: GaitOptions, initial=None) -> GaitSolution | None:
-        try:
-            sol = _solve_single(params, slope, o, initial, steps, first_stance)
-        except ValueError as err:  # e.g. seed "passive" where no passive gait exists
-            if "seed" not in str(err):
-                raise
-            return None
+    def attempt(label: str, o: GaitOptions) -> GaitSolution:
+        sol = _solve_single(params, slope, o, None, steps, first_stance)
         tried.append((label, sol))
         return sol
 
     first = attempt(f"seed {opts.seed}", opts)
     limits = _set_limits(opts)
-    if first is not None and first.success and not limits:
+    if first.success and not limits:
         return _finish(first, f"{first.stages[0]}".replace("seed: ", "seed "), tried, relaxed, t0)
     if limits:
-        free = None
         for seed in [opts.seed, *_other_seeds(opts, slope)]:
             free = attempt(f"unconstrained gait from seed {seed}", replace(_without_limits(opts), seed=seed))
-            if free is not None and free.success:
+            if free.success:
                 break
-        if free is not None and free.success:
+        if free.success:
             sol, label = _continuation(params, slope, opts, free, steps, first_stance)
             tried.append((label, sol))
     # Only solves of the requested problem count (the seed is not part of it).

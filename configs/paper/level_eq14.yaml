@@ -1,13 +1,12 @@
 # Level ground with eq. 14 alone (the paper's level-ground claim). Measured: the optimum is the
-# degenerate minimum-lead shuffle, whose forward integration strikes early, so the optimizer
-# rejects it (status Invalid_Step). That failure is the result: it is declared in `expect`, so the
-# run is ok only if it happens (and validation, with no gait to validate, is skipped).
-description: "level ground, eq. 14 alone from the small seed (degenerates; failure recorded as data)"
+# degenerate minimum-lead shuffle (step length at the optimizer's minimum lead of 1 cm, eq. 14
+# ~3e-8). Its swing foot passes the stance foot at the slope and emerges a hair below it; until
+# issue 15 forward integration called that an early strike (Invalid_Step), and by the graze
+# rule (walker.simulate.GRAZE_DEPTH = 0.01 mm) it is a valid, degenerate, 1 cm shuffle.
+description: "level ground, eq. 14 alone from the small seed (degenerates to a 1 cm shuffle)"
 slope_deg: 0.0
 passive: {enabled: false}
 optimizer:
   objective: effort_per_length
   seed: paper_small
 validation: {multipliers: false}
-expect:
-  optimizer: Invalid_Step          # eq. 14 alone degenerates on level ground (REPRODUCTION.md)

@@ -179,8 +179,9 @@ def test_a_declared_failure_that_does_not_happen_exits_1(capsys, tmp_path):
 @pytest.mark.parametrize(
     ("config", "overrides", "stage", "head"),
     [
-        # level ground, eq. 14 alone: Invalid_Step (and an empty figures/ before)
-        ("paper/level_eq14.yaml", ["expect.optimizer=null"], "optimizer", "optimizer (Invalid_Step: "),
+        # a swing rate of 1 deg/s leaves no step: every route fails, the reason names the limit's key
+        ("spasticity.yaml", ["optimizer.constraints.swing_rate_limit_deg_s=1", "optimizer.compare_unconstrained=false"],
+         "optimizer", "optimizer (Invalid_Step: no valid gait found"),
         # the uphill open loop falls long before 400 steps (|multiplier| 1.65); 40 are enough to see it
         ("uphill.yaml", ["expect.mujoco.open_loop=null", "mujoco.modes=[open_loop]", "mujoco.steps=40",
                          "validation.multipliers=false"], "mujoco/open_loop", "mujoco/open_loop (fell after "),
@@ -196,6 +197,8 @@ def test_solver_and_replay_failures_print_failed(capsys, tmp_path, config, overr
     assert f": failed: {head}" in out.splitlines()[0]
     if stage.startswith("mujoco/"):
         assert m["mujoco/open_loop/steps_completed"] < 40
+    else:
+        assert "relax `optimizer.constraints.swing_rate_limit_deg_s`" in out.splitlines()[0]
 
 
 @pytest.mark.slow

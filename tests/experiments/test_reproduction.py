@@ -98,7 +98,8 @@ def test_paper_verdicts_hold(paper_runs):
     assert up["opt/torque_rms_ankle"] > 1.5 * up["opt/torque_rms_hip"]  # not within 14% (differs from paper)
     assert up["opt/step_period_s"] < 0.5 * 2 * math.pi  # not at the 2 pi sqrt(L/g) bound
     assert up["validate/max_multiplier"] > 1.0  # feedforward-only uphill gait: unstable (see REPRODUCTION.md)
-    assert m["level_eq14"]["opt/status"] == "Invalid_Step"  # eq. 14 alone degenerates on level ground
+    # eq. 14 alone degenerates on level ground: the step shrinks to the minimum lead (1 cm)
+    assert m["level_eq14"]["opt/step_length_m"] < 0.0101 and m["level_eq14"]["opt/objective"] < 1e-6
     sp = m["spasticity_3deg"]
     assert sp["opt/objective"] > sp["opt_unconstrained/objective"]
     assert sp["opt/step_period_s"] > sp["opt_unconstrained/step_period_s"]  # slower, as the paper
