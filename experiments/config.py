@@ -363,6 +363,53 @@ class SweepAxis:
 
 
 @dataclass(frozen=True)
+class SlopeCaseSection:
+    """Optimizer settings of the sweep points on one kind of slope (null: the
+    optimizer section's value)."""
+
+    objective: Literal["effort", "effort_per_length"] | None = _key(
+        None, "eq. 13 (effort) or eq. 14 (effort_per_length) at these points (null: optimizer.objective)"
+    )
+    seed: Literal["passive", "paper_small", "paper_large"] | None = _key(
+        None, "initial guess at these points; passive only downhill (null: optimizer.seed)"
+    )
+    speed_m_s: float | None = _key(
+        None, "target mean speed at these points (null: optimizer.speed_m_s)", "m/s", 0.0, None, lo_open=True
+    )
+
+    def resolve(self, optimizer: OptimizerSection) -> OptimizerSection:
+        """``optimizer`` with this case's non-null keys set."""
+        changes = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if getattr(self, f.name) is not None}
+        return dataclasses.replace(optimizer, **changes) if changes else optimizer
+
+
+@dataclass(frozen=True)
+class BySlopeSection:
+    """Optimizer settings chosen per sweep point by the sign of its slope, for sweeps
+    that cross level ground: the paper minimizes eq. 13 downhill (Fig. 4) and eq. 14
+    uphill (Fig. 3), where no passive gait (and so no passive seed) exists, and eq. 14
+    on level ground needs a target speed (without one it shuffles; configs/level.yaml)."""
+
+    downhill: SlopeCaseSection = _key(SlopeCaseSection, "points with slope_deg > 0")
+    level: SlopeCaseSection = _key(SlopeCaseSection, "points with slope_deg = 0")
+    uphill: SlopeCaseSection = _key(SlopeCaseSection, "points with slope_deg < 0")
+
+    def case(self, slope_deg: float) -> tuple[str, SlopeCaseSection]:
+        """(name, settings) of the case a slope [deg] falls in."""
+        if slope_deg > 0:
+            return "downhill", self.downhill
+        return ("level", self.level) if slope_deg == 0 else ("uphill", self.uphill)
+
+    def apply(self, cfg: ExperimentConfig) -> ExperimentConfig:
+        """A sweep point's config with its slope's optimizer settings."""
+        opt = self.case(cfg.slope_deg)[1].resolve(cfg.optimizer)
+        return cfg if opt is cfg.optimizer else dataclasses.replace(cfg, optimizer=opt)
+
+
+SweepBackend = Literal["serial", "local", "dask"]
+
+
+@dataclass(frozen=True)
 class SweepSection:
     """Vary one or more keys; each point reruns the chosen stages (the passive gait is
     continued from the previous point). Several axes are zipped (equal lengths)."""
@@ -383,6 +430,17 @@ class SweepSection:
     period_doubling_step_deg: float = _key(
         0.5, "scan step of that search, then bisection to 1e-6 rad", "deg", 0.0, 5.0, lo_open=True
     )
+    by_slope: BySlopeSection = _key(
+        BySlopeSection, "optimizer objective, seed and speed per point by the sign of its slope (null keys: the "
+        "optimizer section's)"
+    )
+    backend: SweepBackend | None = _key(
+        None, "`run` computes the points as chains (sweep.chain) on this backend of `experiments sweep` (serial: in "
+        "process, local: a process pool, dask: a LocalCluster); null: in process, each point warm-started from the "
+        "one before"
+    )
+    workers: int | None = _key(None, "processes of the local or dask backend (null: the CPU count)", "processes", 1,
+                               256)
 
     @property
     def enabled(self) -> bool:
@@ -702,6 +760,9 @@ _HASH_OMIT_AT_DEFAULT: dict[str, Any] = {
     "basin": dataclasses.asdict(BasinSection()),
     "price": {**dataclasses.asdict(PriceSection()), "cases": []},  # to_dict writes lists
     "optimizer.stability": dataclasses.asdict(StabilitySection()),
+    "sweep.by_slope": dataclasses.asdict(BySlopeSection()),
+    "sweep.backend": None,
+    "sweep.workers": None,
 }
 
 
@@ -1060,6 +1121,7 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
         errors.append(f"mujoco.steps: a perturbed replay (mujoco.perturbation_deg: {m.perturbation_deg:g}) needs at "
                       f"least {MIN_DECAY_STEPS} steps to fit its decay (the deviation must reach MuJoCo's floor and "
                       f"stay there for the last third of the walk), received {m.steps}")
+    errors.extend(_check_by_slope(cfg))
     errors.extend(_check_cascade(cfg))
     errors.extend(_check_stability(cfg))
     errors.extend(_check_price(cfg))
@@ -1071,6 +1133,34 @@ def _check_semantics(cfg: ExperimentConfig, data: dict) -> list[str]:
 # about 1e-4 in ln(1e-2) / ln(rho) steps: 9 at rho = 0.58, 21 at 0.8; the floor and
 # MuJoCo's own cycle are then estimated over the last third of the walk.
 MIN_DECAY_STEPS = 30
+
+
+def _check_by_slope(cfg: ExperimentConfig) -> list[str]:
+    """sweep.by_slope and sweep.workers: used only by a sweep (with the optimizer, for
+    by_slope); no passive seed at a level or uphill point, whether it comes from the
+    point's case or from optimizer.seed."""
+    sw = cfg.sweep
+    errors = []
+    if sw.workers is not None and sw.backend not in ("local", "dask"):
+        errors.append(f"sweep.workers: needs sweep.backend local or dask, received sweep.backend {sw.backend}")
+    if sw.by_slope == BySlopeSection():
+        return errors
+    if not sw.enabled or "optimizer" not in sw.stages:
+        errors.append("sweep.by_slope: sets optimizer options per sweep point, so it needs sweep.axes and the "
+                      f"optimizer in sweep.stages, received {len(sw.axes)} axes and stages {list(sw.stages)}")
+        return errors
+    slopes = next((a.points for a in sw.axes if a.key == "slope_deg"), (cfg.slope_deg,))
+    seen = set()
+    for slope in slopes:
+        name, case = sw.by_slope.case(slope)
+        seed = case.seed or cfg.optimizer.seed
+        if seed == "passive" and slope <= 0 and name not in seen:
+            seen.add(name)
+            source = f"sweep.by_slope.{name}.seed" if case.seed else "optimizer.seed"
+            errors.append(f"sweep.by_slope.{name}.seed: 'passive' needs a downhill slope, but the {name} sweep point "
+                          f"at slope_deg {slope:g} gets it from {source}; set sweep.by_slope.{name}.seed: "
+                          "paper_small or paper_large")
+    return errors
 
 
 def _check_price(cfg: ExperimentConfig) -> list[str]:
@@ -1466,6 +1556,21 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Exper
 def with_value(cfg: ExperimentConfig, path: str, value: Any) -> ExperimentConfig:
     """The config with one dotted key replaced (validated), e.g. for a sweep point."""
     data = set_dotted(cfg.to_dict(), path, value)
+    data["sweep"] = {}
+    return from_dict(data, default_name=cfg.name)
+
+
+def sweep_point(cfg: ExperimentConfig, keys: tuple[str, ...], row: tuple[float, ...]) -> ExperimentConfig:
+    """The validated config of one sweep point: each swept key set (an integer key
+    gets an integer), then its slope's sweep.by_slope settings, without the sweep."""
+    data = cfg.to_dict()
+    for key, v in zip(keys, row):
+        leaf = data
+        for part in key.split("."):
+            leaf = leaf[part]
+        data = set_dotted(data, key, int(v) if isinstance(leaf, int) and float(v).is_integer() else float(v))
+    case = cfg.sweep.by_slope.case(float(data["slope_deg"]))[1]
+    data["optimizer"].update({k: v for k, v in dataclasses.asdict(case).items() if v is not None})
     data["sweep"] = {}
     return from_dict(data, default_name=cfg.name)
 

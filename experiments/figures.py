@@ -8,7 +8,11 @@
                             step, constrained against unconstrained (paper Figs. 3, 4);
 * ``mujoco_vs_analytic.png``leg angles of each MuJoCo replay against the reference;
 * ``multipliers.png``       passive and optimized multipliers with the unit circle;
-* ``sweep.png``             metrics against the swept value;
+* ``sweep.png``             metrics against the swept value (a sweep of one key, or of
+                            zipped keys);
+* ``feasibility_map.png``   a two-axis grid sweep with the optimizer: success, effort,
+                            step period and open-loop max |multiplier| over the grid,
+                            failed points hatched (experiments.feasibility);
 * ``basin.png``             the open-loop basins of attraction (basin stage): per gait
                             (optimized, passive) the analytic map beside MuJoCo's over the
                             grid of post-impact stance angle and stance rate offsets,
@@ -294,6 +298,8 @@ SWEEP_PANELS = (
 def sweep(result, path: Path) -> Path | None:
     sw = result.sweep
     if sw is None or not len(sw.values):
+        return None
+    if len(sw.keys) > 1 and result.config.sweep.grid:  # curves over one key would mix the other's values
         return None
     x = sw.values[:, 0]
     key = sw.keys[0]
@@ -668,6 +674,16 @@ def stability_price(result, path: Path) -> Path | None:
     return price.figure(res, path, title=f"{result.config.name}: the price of open-loop stability")
 
 
+def feasibility_map(result, path: Path) -> Path | None:
+    """feasibility_map.png of a two-axis optimizer sweep (experiments.feasibility)."""
+    from experiments import feasibility
+
+    sw = result.sweep
+    if sw is None or not feasibility.applies(result.config):
+        return None
+    return feasibility.figure(sw.metrics, sw.keys, result.config, path)
+
+
 def write_all(result, out: Path) -> list[Path]:
     """Write every figure the run has data for into ``out``; returns the paths."""
     out.mkdir(parents=True, exist_ok=True)
@@ -678,7 +694,8 @@ def write_all(result, out: Path) -> list[Path]:
     else:
         figures = (("phase_portrait", phase_portrait), ("convergence", convergence), ("step", step_profiles),
                    ("mujoco_vs_analytic", mujoco_vs_analytic), ("multipliers", multipliers), ("sweep", sweep),
-                   ("bifurcation", bifurcation), ("basin", basin_maps), ("stability_price", stability_price))
+                   ("bifurcation", bifurcation), ("basin", basin_maps), ("stability_price", stability_price),
+                   ("feasibility_map", feasibility_map))
     made = []
     for name, fn in figures:
         path = fn(result, out / f"{name}.png")

@@ -69,8 +69,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from experiments import interrupts
-from experiments.config import LIMIT_KEYS, SIDES, ExperimentConfig, dump_yaml, with_value
+from experiments import feasibility, interrupts
+from experiments.config import LIMIT_KEYS, SIDES, ExperimentConfig, dump_yaml, sweep_point
 from experiments.outcome import Metrics, Stage, failed_stage, outcome_metrics
 from experiments.rundir import AtomicRunDir, provenance
 from walker import Gait, LimitCycle, NoLimitCycleError, SimulationResult, WalkerParams, continue_slope, find_limit_cycle
@@ -566,6 +566,20 @@ def solution_metrics(sol, prefix: str = "opt") -> Metrics:
     return m
 
 
+def sweep_solution_metrics(cfg: ExperimentConfig, sol, prefix: str = "opt") -> Metrics:
+    """A sweep point's one-step solution: solution_metrics, the objective it minimized
+    (``objective_name``: effort, eq. 13, or effort_per_length, eq. 14; sweep.by_slope
+    may change it from point to point) and, for a successful solve, ``max_multiplier``:
+    max |multiplier| of the transcription's open-loop step map under the feedforward
+    torques (GaitSolution.max_multiplier, a few ms; validate's forward-integration
+    multipliers cost 0.2 s more) [-]."""
+    m = solution_metrics(sol, prefix)
+    m[f"{prefix}/objective_name"] = cfg.optimizer.objective
+    if sol.success:
+        m[f"{prefix}/max_multiplier"] = float(sol.max_multiplier)
+    return m
+
+
 def stride_solution_metrics(sol, prefix: str = "opt") -> Metrics:
     """A two-step GaitSolution: status, objective and timings under ``prefix``, the stride
     under ``prefix/stride``, constraint violations under ``prefix/violation``."""
@@ -894,7 +908,7 @@ def _sweep_point(cfg: ExperimentConfig, stages: tuple[str, ...], previous: Limit
             sol = optimize(cfg, params, cfg.slope_rad, opts, initial=warm)
         if sol is None or not sol.success:
             sol = optimize(cfg, params, cfg.slope_rad, opts)
-        m.update(solution_metrics(sol, "opt"))
+        m.update(sweep_solution_metrics(cfg, sol, "opt"))
         if "validation" in stages and sol.success:
             val = _spacetime().validate(sol, multipliers=cfg.validation.multipliers)
             m.update(validation_metrics(val))
@@ -903,20 +917,61 @@ def _sweep_point(cfg: ExperimentConfig, stages: tuple[str, ...], previous: Limit
 
 
 def _sweep_configs(cfg: ExperimentConfig, keys: tuple[str, ...], values: np.ndarray) -> list[ExperimentConfig]:
-    """The validated config of every sweep point."""
-    points = []
-    for row in values:
-        point = cfg
-        for key, v in zip(keys, row):
-            leaf = point.to_dict()
-            for part in key.split("."):
-                leaf = leaf[part]
-            point = with_value(point, key, int(v) if isinstance(leaf, int) and float(v).is_integer() else float(v))
-        points.append(point)
-    return points
+    """The validated config of every sweep point (with its slope's sweep.by_slope settings)."""
+    return [sweep_point(cfg, keys, tuple(row)) for row in values]
+
+
+def point_status(m: Metrics) -> tuple[str, str]:
+    """(status, reason) of an in-process sweep point from its metrics, as
+    experiments.sweeps records them: failed when no passive gait exists, the
+    optimizer failed or validation rejected the gait."""
+    if m.get("passive/status") == "failed":
+        return "failed", str(m.get("passive/reason", "no passive gait"))
+    if m.get("opt/success") is False:
+        return "failed", f"optimizer: {m.get('opt/status')}: {m.get('opt/reason', '')}"
+    if m.get("validate/ok") is False:
+        return "failed", f"validation: {m.get('validate/reason', '')}"
+    return "ok", ""
+
+
+def _run_sweep_jobs(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResult]:
+    """The sweep as experiments.sweeps computes it (``sweep.backend``): chains along
+    ``sweep.chain``, each point warm-started from the chain's previous successful
+    one, the chains in parallel. The point records go to a temporary folder (the
+    run directory gets sweep.csv); a chain whose job was lost leaves its points
+    ``missing``, and the stage then fails with outcome ``failed`` (not a result)."""
+    import shutil
+    import tempfile
+
+    from experiments import sweeps
+
+    store = tempfile.mkdtemp(prefix="sweep-points-")
+    try:
+        res = sweeps.run_sweep(cfg, Path(store) / "sweep", backend=cfg.sweep.backend, workers=cfg.sweep.workers,
+                               progress=progress, write_outputs=False)
+    finally:
+        shutil.rmtree(store, ignore_errors=True)
+    keys = tuple(a.key for a in cfg.sweep.axes)
+    hidden = {"point", "chain", "seed", "config_hash"}
+    rows = tuple({k: v for k, v in r.items() if k not in hidden} for r in res.table)
+    values = np.array([[float(r[k]) for k in keys] for r in res.table], dtype=float).reshape(-1, len(keys))
+    summary: Metrics = {"points": res.points, "failed_points": res.failed + res.missing, "missing_points": res.missing}
+    if sweeps._is_slope_continuation(cfg, keys):
+        pd = sweeps.slope_sweep_period_doubling(sweeps.plan(cfg), list(res.table))
+        summary["period_doubling_slope_deg"] = _deg(pd)
+    if res.errors:
+        summary["errors"] = "; ".join(res.errors)
+    result = SweepResult(keys=keys, values=values, metrics=rows, summary=summary)
+    if res.errors or res.missing:
+        why = "; ".join(res.errors) or f"{res.missing} sweep points were not computed"
+        return failed_stage("failed", why), result
+    why = f"{summary['failed_points']} of {res.points} sweep points failed"
+    return (failed_stage("points_failed", why) if summary["failed_points"] else Stage("ok")), result
 
 
 def _run_sweep(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResult]:
+    if cfg.sweep.backend is not None:
+        return _run_sweep_jobs(cfg, progress)
     axes = cfg.sweep.axes
     keys = tuple(a.key for a in axes)
     values = np.array(cfg.sweep.rows(), dtype=float).reshape(-1, len(axes))  # (n, n_axes)
@@ -942,7 +997,9 @@ def _run_sweep(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResul
             pm, cycle, warm = _sweep_point(point, rest, previous, warm)
             previous = cycle or previous
             m.update(pm)
-    failed = sum(1 for m in point_metrics if m.get("passive/status") == "failed" or m.get("opt/success") is False)
+    for m in point_metrics:
+        m["status"], m["reason"] = point_status(m)
+    failed = sum(1 for m in point_metrics if m["status"] != "ok")
     summary = {"points": len(values), "failed_points": failed, **extra}
     result = SweepResult(keys=keys, values=values, metrics=tuple(point_metrics), summary=summary)
     why = f"{failed} of {len(values)} sweep points failed"
@@ -1103,6 +1160,8 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
                 stages[name], sweep = out
                 for key, v in sweep.summary.items():
                     metrics[f"sweep/{key}"] = v
+                if feasibility.applies(cfg):
+                    metrics.update(feasibility.metrics(sweep.metrics, sweep.keys))
                 for k, pm in enumerate(sweep.metrics):
                     for key, v in pm.items():
                         metrics[f"sweep/{k:02d}/{key}"] = v

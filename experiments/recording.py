@@ -29,6 +29,9 @@ Entity layout (degrees in logged values, as at every report boundary):
                              encoded image), and ``basin/<gait>/<engine>`` each map as an
                              image, one pixel per grid point coloured by class (stance
                              angle offset up, stance rate offset to the right);
+* ``map/figure``             the feasibility map of a two-axis optimizer sweep
+                             (feasibility_map.png, experiments.feasibility) as an
+                             encoded image;
 * ``metrics/<name>``         every numeric metric of metrics.json (static Scalars);
 * ``summary``                markdown summary.
 
@@ -375,6 +378,9 @@ def blueprint(result) -> rrb.Blueprint:
     ]
     if getattr(result, "basins", None):
         right.append(rrb.Spatial2DView(origin="basin/figure", name="basins of attraction: analytic | MuJoCo"))
+    if _has_map(result):
+        right.append(rrb.Spatial2DView(origin="map/figure", name="feasibility map: success, effort, period, "
+                                                                 "max |multiplier|"))
     if has_sweep:
         right.append(rrb.TimeSeriesView(origin="sweep", name="sweep metrics (timeline sweep_value_x1000)",
                                         plot_legend=hidden))
@@ -454,6 +460,27 @@ def _log_basins(rec: rr.RecordingStream, result) -> None:
         for engine, m in res.maps.items():
             # row 0 of an image is its top: the largest stance angle offset first
             rec.log(f"basin/{gait}/{engine}", rr.Image(palette[m.outcome[::-1]]), static=True)
+
+
+def _has_map(result) -> bool:
+    from experiments import feasibility
+
+    return result.sweep is not None and feasibility.applies(result.config)
+
+
+def _log_map(rec: rr.RecordingStream, result) -> None:
+    """The feasibility map figure (feasibility_map.png) as PNG bytes, ``map/figure``."""
+    import io
+
+    from experiments import feasibility, figures
+
+    fig = feasibility.make_figure(result.sweep.metrics, result.sweep.keys, result.config)
+    if fig is None:
+        return
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=feasibility.DPI)
+    figures.plt.close(fig)
+    rec.log("map/figure", rr.EncodedImage(contents=buf.getvalue(), media_type="image/png"), static=True)
 
 
 def write_recording(result, path: Path) -> Path:
@@ -594,6 +621,8 @@ def write_recording(result, path: Path) -> Path:
 
     if getattr(result, "basins", None):
         _log_basins(rec, result)
+    if _has_map(result):
+        _log_map(rec, result)
 
     # Every numeric metric, under the same names as metrics.json.
     for name, v in result.metrics.items():

@@ -64,7 +64,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from experiments import backends, interrupts
+from experiments import backends, feasibility, interrupts
 from experiments.config import ExperimentConfig, SweepSection, dump_yaml
 from experiments.pipeline import (
     SweepResult,
@@ -73,7 +73,7 @@ from experiments.pipeline import (
     optimizer_options,
     params_of,
     passive_metrics,
-    solution_metrics,
+    sweep_solution_metrics,
     validation_metrics,
 )
 from experiments.rundir import provenance
@@ -195,7 +195,7 @@ def compute_point(point: Point, stages: tuple[str, ...], warm: dict | None = Non
                 sol = st.optimize_gait(params, cfg.slope_rad, opts, initial=opt_warm)
             if sol is None or not sol.success:
                 sol = st.optimize_gait(params, cfg.slope_rad, opts)
-            metrics.update(solution_metrics(sol, "opt"))
+            metrics.update(sweep_solution_metrics(cfg, sol, "opt"))
             if not sol.success and status == "ok":
                 status, reason = "failed", f"optimizer: {sol.status}: {sol.reason}"
             if "validation" in stages and sol.success:
@@ -388,7 +388,7 @@ def plan(cfg: ExperimentConfig) -> Plan:
     keys = tuple(a.key for a in cfg.sweep.axes)
     rows = cfg.sweep.rows()
     base = dataclasses.replace(cfg, sweep=SweepSection())
-    configs = [_with_values(base, keys, row) for row in rows]
+    configs = [cfg.sweep.by_slope.apply(_with_values(base, keys, row)) for row in rows]  # config._check_by_slope
     chain_of: dict[tuple, int] = {}
     raw = []
     for i, (row, pc) in enumerate(zip(rows, configs)):
@@ -614,6 +614,10 @@ def write_outputs_of(pl: Plan, outcome: SweepOutcome) -> None:
     if cfg.outputs.figures and len(pl.keys) >= 2:
         write_maps(pl, table, out / "maps")
     extra = {}
+    if feasibility.applies(cfg):
+        extra.update(feasibility.metrics(table, pl.keys))
+        if cfg.outputs.figures:
+            feasibility.figure(table, pl.keys, cfg, out / "maps" / "feasibility_map.png")
     if _is_slope_continuation(cfg, pl.keys):
         extra["sweep/period_doubling_slope_deg"] = _clean(math.degrees(slope_sweep_period_doubling(pl, table)))
     if cfg.outputs.figures and len(pl.keys) == 1:
@@ -728,7 +732,8 @@ MAPS = {  # metric -> (title, colorbar label)
 }
 LABELS = {"walker.mass_ratio": "mass ratio μ = m_L / M_H [-]",
           "walker.mass_distribution": "mass distribution β = d_CM / L [-]",
-          "slope_deg": "slope γ [deg]"}
+          "slope_deg": "slope γ [deg]",
+          "optimizer.constraints.swing_rate_limit_deg_s": "swing-rate limit |θ̇_N| ≤ [deg/s]"}
 
 
 def _facet_label(key: str, v: float) -> str:
@@ -779,7 +784,9 @@ def write_maps(pl: Plan, table: list[dict], folder: Path) -> list[Path]:
                 if f is not None and per_point and r[rest[0]] != f:
                     continue
                 v = r.get(metric)
-                if isinstance(v, (int, float)) and v is not None and r["status"] != "missing":
+                # a failed point's optimizer numbers are its last iterate's: hatched, not coloured
+                if isinstance(v, (int, float)) and v is not None and r["status"] != "missing" and (
+                        r["status"] == "ok" or not metric.startswith("opt/")):
                     Z[ys.index(r[xy[1]]), xs.index(r[xy[0]])] = float(v)
             grids.append(Z)
         early_cells = {(xs.index(r[xy[0]]), ys.index(r[xy[1]])) for r in table
@@ -823,7 +830,8 @@ def write_maps(pl: Plan, table: list[dict], folder: Path) -> list[Path]:
         if metric == "passive/max_multiplier":
             ticks = [t for t in (0.1, 0.2, 0.3, 0.5, 0.7, 1, 1.5, 2, 3, 5, 10, 20, 50) if lo <= t <= hi]
             cb.set_ticks([math.log10(t) for t in ticks], labels=[f"{t:g}" for t in ticks])
-        missing_label = "no long-period gait found" if per_point else "gait lost (or none) without a period doubling"
+        missing_label = ("no valid gait (failed point)" if metric.startswith("opt/") else "no long-period gait found"
+                         ) if per_point else "gait lost (or none) without a period doubling"
         handles = [mpatches.Patch(facecolor="#e0e0e0", hatch="///", edgecolor="#8c8c8c", label=missing_label)]
         if not per_point and early_cells:
             lo_deg = pl.config.sweep.period_doubling_deg[0] if pl.config.sweep.period_doubling_deg else 0

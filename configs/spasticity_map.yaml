@@ -1,0 +1,53 @@
+# Issue 15, deliverable 4: the spasticity feasibility map. Hamstring spasticity (paper
+# Fig. 4: the swing leg may not rotate faster than a limit) over the terrain: a 9 x 7
+# grid of slope (-2 to 6 deg, > 0 downhill) against the swing-rate limit (30 to 150
+# deg/s), one optimized step per cell. Where the compensation gets expensive (effort)
+# and where it gets unstable (open-loop max |multiplier| of the step map under the
+# feedforward torques alone, GaitSolution.max_multiplier), with success and the step
+# period: figures/feasibility_map.png (experiments.feasibility), map/* metrics.
+#
+# Objective by slope (sweep.by_slope), as in the paper: eq. 13 (effort) downhill from
+# the passive gait, eq. 14 (effort per step length) uphill from the paper's small seed,
+# where no passive gait exists. Level ground is treated like uphill (eq. 14, small
+# seed) at level.yaml's target speed of 0.3 m/s: eq. 14 alone there collapses to a 1 cm
+# shuffle that strikes early (Invalid_Step at every limit, measured); 0.3 m/s is also
+# about the speed eq. 14 picks freely at 1-2 deg uphill (0.31-0.32 m/s). The effort
+# map so has two colour bars (eq. 13 and eq. 14 are different quantities).
+#
+# Each slope is one chain walked from the loosest limit to the tightest (the limit
+# values descend), each solve warm-started from the chain's last valid gait with a
+# cold retry (experiments.sweeps); the 9 chains run on a local pool (sweep.backend).
+# A point is a success only if the optimizer found a valid step and its forward
+# integration (validation, without the 0.2 s multipliers) agrees; failed points are
+# drawn hatched in every panel and counted (map/status/<reason>).
+# Measured (December 2026, 2 cores): see README, "Sweeps at scale". Many points fail
+# today (Invalid_Step: the forward integration strikes early), declared in `expect`:
+# they are the map's honest result until the optimizer handles them.
+description: "spasticity feasibility map: slope -2..6 deg x swing-rate limit 30..150 deg/s; success, effort, step period, open-loop max |multiplier|"
+slope_deg: 3.0
+passive: {enabled: false}
+optimizer:
+  enabled: false                 # the sweep runs it per point (sweep.stages)
+  transcription: hermite_simpson
+  intervals: 40
+  objective: effort              # eq. 13 downhill (sweep.by_slope below)
+  seed: passive
+  compare_unconstrained: false   # the 150 deg/s row is (close to) the gait without the limit
+validation:
+  multipliers: false             # the map's max |multiplier| is the optimizer's own (opt/max_multiplier)
+sweep:
+  grid: true
+  chain: optimizer.constraints.swing_rate_limit_deg_s
+  stages: [optimizer, validation]
+  backend: local
+  axes:
+    - key: slope_deg
+      range: {start: -2.0, stop: 6.0, num: 9}
+    - key: optimizer.constraints.swing_rate_limit_deg_s
+      values: [150.0, 130.0, 110.0, 90.0, 70.0, 50.0, 30.0]
+  by_slope:
+    downhill: {objective: effort, seed: passive}                                  # eq. 13
+    level: {objective: effort_per_length, seed: paper_small, speed_m_s: 0.3}      # eq. 14 at 0.3 m/s
+    uphill: {objective: effort_per_length, seed: paper_small}                     # eq. 14
+expect:
+  sweep: points_failed           # infeasible or failed cells are the map's result
