@@ -1,7 +1,7 @@
 # Issue 15, deliverable 4: the spasticity feasibility map. Hamstring spasticity (paper
-# Fig. 4: the swing leg may not rotate faster than a limit) over the terrain: a 9 x 7
-# grid of slope (-2 to 6 deg, > 0 downhill) against the swing-rate limit (30 to 150
-# deg/s), one optimized step per cell. Where the compensation gets expensive (effort)
+# Fig. 4: the swing leg may not rotate faster than a limit) over the terrain: a 9 x 13
+# grid of slope (-2 to 6 deg, > 0 downhill) against the swing-rate limit (150 down to
+# 30 deg/s), one optimized step per cell. Where the compensation gets expensive (effort)
 # and where it gets unstable (open-loop max |multiplier| of the step map under the
 # feedforward torques alone, GaitSolution.max_multiplier), with success and the step
 # period: figures/feasibility_map.png (experiments.feasibility), map/* metrics.
@@ -10,9 +10,10 @@
 # the passive gait, eq. 14 (effort per step length) uphill from the paper's small seed,
 # where no passive gait exists. Level ground is treated like uphill (eq. 14, small
 # seed) at level.yaml's target speed of 0.3 m/s: eq. 14 alone there collapses to a 1 cm
-# shuffle that strikes early (Invalid_Step at every limit, measured); 0.3 m/s is also
-# about the speed eq. 14 picks freely at 1-2 deg uphill (0.31-0.32 m/s). The effort
-# map so has two colour bars (eq. 13 and eq. 14 are different quantities).
+# shuffle that strikes early (Invalid_Step at each of the 13 limits, measured); 0.3 m/s
+# lies between the speeds eq. 14 picks freely at 1 and 2 deg uphill (0.22-0.27 and
+# 0.29-0.32 m/s over the limits). The effort map so has two colour bars (eq. 13 and
+# eq. 14 are different quantities).
 #
 # Each slope is one chain walked from the loosest limit to the tightest (the limit
 # values descend), each solve warm-started from the chain's last valid gait with a
@@ -20,9 +21,9 @@
 # A point is a success only if the optimizer found a valid step and its forward
 # integration (validation, without the 0.2 s multipliers) agrees; failed points are
 # drawn hatched in every panel and counted (map/status/<reason>).
-# Measured (December 2026, 2 cores): see README, "Sweeps at scale". Many points fail
-# today (Invalid_Step: the forward integration strikes early), declared in `expect`:
-# they are the map's honest result until the optimizer handles them.
+# A failed point is data here (sweep.allow_failed_points): the run fails only for a
+# point that raised or was not computed. Measured (December 2026, 2 cores): see
+# README, "Sweeps at scale".
 description: "spasticity feasibility map: slope -2..6 deg x swing-rate limit 30..150 deg/s; success, effort, step period, open-loop max |multiplier|"
 slope_deg: 3.0
 passive: {enabled: false}
@@ -40,14 +41,13 @@ sweep:
   chain: optimizer.constraints.swing_rate_limit_deg_s
   stages: [optimizer, validation]
   backend: local
+  allow_failed_points: true      # infeasible or failed cells are the map's result
   axes:
     - key: slope_deg
       range: {start: -2.0, stop: 6.0, num: 9}
     - key: optimizer.constraints.swing_rate_limit_deg_s
-      values: [150.0, 130.0, 110.0, 90.0, 70.0, 50.0, 30.0]
+      range: {start: 150.0, stop: 30.0, num: 13}   # descending: the continuation tightens the limit
   by_slope:
     downhill: {objective: effort, seed: passive}                                  # eq. 13
     level: {objective: effort_per_length, seed: paper_small, speed_m_s: 0.3}      # eq. 14 at 0.3 m/s
     uphill: {objective: effort_per_length, seed: paper_small}                     # eq. 14
-expect:
-  sweep: points_failed           # infeasible or failed cells are the map's result

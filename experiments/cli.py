@@ -218,7 +218,8 @@ SUMMARY_KEYS = ("passive/step_period_s", "passive/least_period", "passive/period
                 "passive/stride/exists",
                 "passive/stride/lost_discrepancy_lo", "passive/sim/status", "opt/status", "opt/step_period_s",
                 "opt/step_length_m", "opt/stride/step_length_symmetry_index", "opt/stride/step_period_symmetry_index",
-                "validate/ok")
+                "validate/ok", "map/points", "map/succeeded", "map/failed", "map/open_loop_stable",
+                "map/open_loop_unstable")
 MODES = ("passive", "open_loop", "tracking")
 # With optimizer.stability: the NLP's own max |multiplier| (validate's is printed with
 # the validation verdict), their difference, and the price of stability.

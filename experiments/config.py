@@ -441,6 +441,11 @@ class SweepSection:
     )
     workers: int | None = _key(None, "processes of the local or dask backend (null: the CPU count)", "processes", 1,
                                256)
+    allow_failed_points: bool = _key(
+        False, "points without a gait (no passive cycle, a failed solve, a rejected validation) are the sweep's data, "
+        "as in a feasibility map: the stage fails only for points that raised or were not computed; false: any "
+        "failed point fails the stage (outcome points_failed, which expect.sweep can declare)"
+    )
 
     @property
     def enabled(self) -> bool:
@@ -763,6 +768,7 @@ _HASH_OMIT_AT_DEFAULT: dict[str, Any] = {
     "sweep.by_slope": dataclasses.asdict(BySlopeSection()),
     "sweep.backend": None,
     "sweep.workers": None,
+    "sweep.allow_failed_points": False,
 }
 
 

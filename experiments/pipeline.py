@@ -965,8 +965,22 @@ def _run_sweep_jobs(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, Sweep
     if res.errors or res.missing:
         why = "; ".join(res.errors) or f"{res.missing} sweep points were not computed"
         return failed_stage("failed", why), result
-    why = f"{summary['failed_points']} of {res.points} sweep points failed"
-    return (failed_stage("points_failed", why) if summary["failed_points"] else Stage("ok")), result
+    return _sweep_stage(cfg, rows), result
+
+
+def _sweep_stage(cfg: ExperimentConfig, points: tuple[Metrics, ...] | list[Metrics]) -> Stage:
+    """ok, or points_failed when a point failed; with sweep.allow_failed_points a point
+    without a gait is data, and only a point that raised (status error) fails the
+    stage (outcome failed: a bug, not a result)."""
+    bad = [m for m in points if m.get("status") != "ok"]
+    if not bad:
+        return Stage("ok")
+    if cfg.sweep.allow_failed_points:
+        raised = [m for m in bad if m.get("status") == "error"]
+        if not raised:
+            return Stage("ok")
+        return failed_stage("failed", f"{len(raised)} sweep points raised; the first: {raised[0].get('reason', '')}")
+    return failed_stage("points_failed", f"{len(bad)} of {len(points)} sweep points failed")
 
 
 def _run_sweep(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResult]:
@@ -1002,9 +1016,7 @@ def _run_sweep(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResul
     failed = sum(1 for m in point_metrics if m["status"] != "ok")
     summary = {"points": len(values), "failed_points": failed, **extra}
     result = SweepResult(keys=keys, values=values, metrics=tuple(point_metrics), summary=summary)
-    why = f"{failed} of {len(values)} sweep points failed"
-    stage = failed_stage("points_failed", why) if failed else Stage("ok")
-    return stage, result
+    return _sweep_stage(cfg, point_metrics), result
 
 
 def _run_cascade(cfg: ExperimentConfig, params: WalkerParams, metrics: Metrics, progress: bool):

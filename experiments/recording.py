@@ -283,9 +283,12 @@ def _slope_word(deg: float) -> str:
 
 def _summary(result) -> str:
     cfg, m = result.config, result.metrics
+    swept = next((a.points for a in cfg.sweep.axes if a.key == "slope_deg"), None)
+    slope = (f"Slope swept over {min(swept):g} to {max(swept):g} deg" if swept else
+             f"Slope {cfg.slope_deg:g} deg ({_slope_word(cfg.slope_deg)})")
     lines = [f"# Run `{cfg.name}`", "", f"{cfg.description}", "",
              f"**Status: {verdict(m)}**", "",
-             f"Slope {cfg.slope_deg:g} deg ({_slope_word(cfg.slope_deg)}),"
+             f"{slope},"
              f" walker mu = {cfg.walker.mass_ratio:g}, beta = {cfg.walker.mass_distribution:g}, "
              f"L = {cfg.walker.leg_length:g} m, M_H = {cfg.walker.hip_mass:g} kg.", "",
              "| stage | status | note |", "| --- | --- | --- |"]
@@ -397,6 +400,22 @@ def blueprint(result) -> rrb.Blueprint:
     )
 
 
+def map_blueprint() -> rrb.Blueprint:
+    """A feasibility-map run (a two-axis optimizer sweep and nothing else): the map
+    figure large, beside the summary. (The sweep/<metric> series stay in the
+    recording; over the point index, which runs through the grid row by row, their
+    curves mix the cells of different slopes, so they get no view of their own.)"""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin="map/figure", name="feasibility map: success, effort, step period, "
+                                                         "open-loop max |multiplier|"),
+            rrb.TextDocumentView(origin="summary", name="summary"),
+            column_shares=[3, 1]),
+        rrb.TimePanel(timeline="sweep_index", expanded=False),
+        collapse_panels=True,
+    )
+
+
 def cascade_blueprint() -> rrb.Blueprint:
     """The bifurcation diagram (theta_S+ against slope x 1000) over the distinct
     counts and falls, beside the doublings table and the summary."""
@@ -489,7 +508,9 @@ def write_recording(result, path: Path) -> Path:
     slope = cfg.slope_rad
     rec = rr.RecordingStream("spacetime_gait", recording_id=f"{cfg.name}-{cfg.config_hash()[:12]}")
     only_cascade = result.cascade is not None and result.passive is None and result.optimization is None
-    rec.save(str(path), default_blueprint=cascade_blueprint() if only_cascade else blueprint(result))
+    only_map = _has_map(result) and result.passive is None and result.optimization is None
+    bp = cascade_blueprint() if only_cascade else map_blueprint() if only_map else blueprint(result)
+    rec.save(str(path), default_blueprint=bp)
     if result.cascade is not None:
         _log_cascade(rec, result.cascade)
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
