@@ -69,14 +69,28 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from experiments import feasibility, interrupts
-from experiments.config import LIMIT_KEYS, SIDES, ExperimentConfig, dump_yaml, sweep_point
+from experiments import feasibility, interrupts, sweeps
+from experiments.config import SIDES, ExperimentConfig, dump_yaml, sweep_point
+from experiments.metrics import (
+    _clean,
+    _deg,
+    _multiplier_metrics,
+    _orbit_metrics,
+    multiplier_gap_metrics,
+    passive_metrics,
+    solution_metrics,
+    stability_metrics,
+    sweep_solution_metrics,
+    validation_metrics,
+)
+from experiments.options import _spacetime, optimizer_options, params_of
 from experiments.outcome import Metrics, Stage, failed_stage, outcome_metrics
 from experiments.rundir import AtomicRunDir, provenance
+from experiments.sweeps import SweepResult
 from walker import Gait, LimitCycle, NoLimitCycleError, SimulationResult, WalkerParams, continue_slope, find_limit_cycle
 from walker import simulate as simulate_walker
 from walker.gait import LegHomotopy, PeriodicOrbit, find_gait, flip_margin, follow_leg_homotopy, section_state
-from walker.params import LEGS, AsymmetricWalkerParams, LegParams, as_asymmetric
+from walker.params import LEGS, AsymmetricWalkerParams, as_asymmetric
 
 log = logging.getLogger("experiments")
 
@@ -124,14 +138,6 @@ class OptimizationResult:
 
 
 @dataclass(frozen=True)
-class SweepResult:
-    keys: tuple[str, ...]
-    values: np.ndarray  # (n, n_axes) swept values in config units
-    metrics: tuple[Metrics, ...]  # per point, names without the sweep/<k>/ prefix
-    summary: Metrics  # points, failed_points, period_doubling_slope_deg (slope sweeps)
-
-
-@dataclass(frozen=True)
 class RunResult:
     config: ExperimentConfig
     params: WalkerParams | AsymmetricWalkerParams
@@ -162,68 +168,7 @@ class RunResult:
         return self.steps == 2
 
 
-def params_of(cfg: ExperimentConfig) -> WalkerParams | AsymmetricWalkerParams:
-    """WalkerParams for equal legs (every per-leg key null or equal), else
-    AsymmetricWalkerParams with the per-leg values resolved."""
-    w = cfg.walker
-    if not w.symmetric:
-        return AsymmetricWalkerParams(left=LegParams(**w.leg("left")), right=LegParams(**w.leg("right")),
-                                      hip_mass=w.hip_mass, gravity=w.gravity)
-    return WalkerParams(
-        mass_ratio=w.mass_ratio,
-        mass_distribution=w.mass_distribution,
-        leg_length=w.leg_length,
-        hip_mass=w.hip_mass,
-        gravity=w.gravity,
-    )
-
-
-def _deg(x: float) -> float:
-    return float(np.rad2deg(x))
-
-
-def _clean(value: Any) -> Any:
-    """JSON-safe scalar: numpy scalars to Python, non-finite floats to None."""
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    return value if value is None else str(value)
-
-
-def _multiplier_metrics(z: np.ndarray, prefix: str) -> Metrics:
-    """``prefix/multiplier_<i>_re`` and ``_im`` of the multipliers z (4,) complex."""
-    m: Metrics = {}
-    for i, zi in enumerate(z):
-        m[f"{prefix}/multiplier_{i}_re"] = float(zi.real)
-        m[f"{prefix}/multiplier_{i}_im"] = float(zi.imag)
-    return m
-
-
-def _orbit_metrics(gait: Gait, prefix: str) -> Metrics:
-    """Stability of a passive gait under ``prefix``: max |multiplier|, stable, the
-    multipliers [-], and the Newton iterations that found it."""
-    return {f"{prefix}/max_multiplier": gait.max_multiplier, f"{prefix}/stable": gait.stable,
-            f"{prefix}/newton_iterations": gait.newton_iterations, **_multiplier_metrics(gait.multipliers, prefix)}
-
-
 # ----------------------------------------------------------------------------- passive
-
-
-def passive_metrics(cycle: LimitCycle) -> Metrics:
-    """A one-step gait (n = 1): its figures under ``passive/``."""
-    m: Metrics = {
-        "passive/step_period_s": cycle.step_period,
-        "passive/theta_s_deg": _deg(cycle.state[0]),
-        "passive/rate_s_deg_s": _deg(cycle.state[2]),
-        "passive/rate_n_deg_s": _deg(cycle.state[3]),
-        "passive/step_length_m": cycle.step_length,
-        "passive/speed_m_s": cycle.speed,
-    }
-    return {**m, **_orbit_metrics(cycle, "passive")}
 
 
 def stride_cycle_metrics(cycle, prefix: str) -> Metrics:
@@ -442,60 +387,8 @@ def simulation_stage(cfg: ExperimentConfig, sim: SimulationResult | None) -> Sta
 # ----------------------------------------------------------------------------- optimizer
 #
 # One optimizer for every n (walker.spacetime): optimizer_options (config ->
-# options), optimize (the call), optimizer_metrics (solution -> metrics).
-
-
-def _spacetime():
-    from walker import spacetime
-
-    return spacetime
-
-
-def limits_si(values: dict[str, Any]) -> dict[str, Any]:
-    """Pathologic limits of the config (the LIMIT_KEYS, in deg, deg/s and N m) as the
-    keyword arguments of GaitOptions and SideLimits (rad, rad/s, N m; None stays None)."""
-
-    def rad(pair):
-        return None if pair is None else (math.radians(pair[0]), math.radians(pair[1]))
-
-    rate = values["swing_rate_limit_deg_s"]
-    return {
-        "swing_rate_limit": None if rate is None else math.radians(rate),
-        "stance_angle_limits": rad(values["stance_angle_limits_deg"]),
-        "swing_angle_limits": rad(values["swing_angle_limits_deg"]),
-        "hip_angle_limits": rad(values["hip_angle_limits_deg"]),
-        "ankle_torque_limit": values["ankle_torque_limit_nm"],
-        "hip_torque_limit": values["hip_torque_limit_nm"],
-    }
-
-
-def stability_options(cfg: ExperimentConfig):
-    """walker.spacetime.StabilityOptions from optimizer.stability, or None when it is off."""
-    s = cfg.optimizer.stability
-    if not s.enabled:
-        return None
-    return _spacetime().StabilityOptions(max_multiplier=s.max_multiplier, minimize=s.minimize,
-                                         effort_budget=s.effort_budget, max_torque_rate=s.max_torque_rate_n_m_s,
-                                         max_gain=s.max_gain, form=s.form, steps=s.steps)
-
-
-def optimizer_options(cfg: ExperimentConfig, constrained: bool = True):
-    """walker.spacetime.GaitOptions from the config (degrees -> radians here): the
-    shared limits, and for a stride each leg's SideLimits (its own limits, else the
-    shared ones); optimizer.stability in both (``constrained`` is about the
-    pathologic limits only)."""
-    st = _spacetime()
-    o = cfg.optimizer
-    kwargs: dict[str, Any] = dict(intervals=o.intervals, objective=o.objective, objective_form=o.objective_form,
-                                  seed=o.seed, max_step_period=o.max_step_period_s, speed=o.speed_m_s,
-                                  stability=stability_options(cfg))
-    if cfg.n_steps == 2:
-        for side in SIDES:
-            kwargs[side] = st.SideLimits(**limits_si(o.constraints.side(side))) if constrained else st.SideLimits()
-        return st.GaitOptions(**kwargs, period=o.stride_period_s, min_strike_rate=o.min_strike_rate_rad_s)
-    if constrained:
-        kwargs.update(limits_si({k: getattr(o.constraints, k) for k in LIMIT_KEYS}))
-    return st.GaitOptions(**kwargs, transcription=o.transcription, step_period=o.step_period_s)
+# options, experiments.options), optimize (the call), optimizer_metrics (solution ->
+# metrics; the one-step ones in experiments.metrics).
 
 
 def optimize(cfg: ExperimentConfig, params, slope: float, options, initial=None):
@@ -507,77 +400,6 @@ def optimize(cfg: ExperimentConfig, params, slope: float, options, initial=None)
 def has_constraints(cfg: ExperimentConfig) -> bool:
     """A pathologic limit is set, shared or on one leg."""
     return cfg.optimizer.constraints.any
-
-
-def stability_metrics(sol, prefix: str = "opt") -> Metrics:
-    """Metrics of a solve with optimizer.stability under ``prefix/stability`` (none
-    without it): StabilityReport.metrics() (DESIGN.md: max_multiplier, the NLP's own
-    from its sensitivity variables; bound (NaN when minimizing); effort_ratio, the
-    price of stability, effort with the bound over effort without it [-]; rho;
-    unconstrained_objective, the effort of the same problem without the bound, and
-    unconstrained_max_multiplier; rho_dual, d effort / d rho at a fixed bound), plus
-    ``effort`` (eq. 13 or 14, in the units of opt/objective), ``solves`` (the
-    warm-started solves in rho that succeeded), the NLP's multipliers
-    ``multiplier_<i>_re|_im`` [-], and ``recomputed_max_multiplier``, max |multiplier|
-    of the map Jacobian recomputed in numpy from the solution's arrays
-    (GaitSolution.max_multiplier; against which the bound is finally checked)."""
-    rep = getattr(sol, "stability", None)
-    if rep is None:
-        return {}
-    s = f"{prefix}/stability"
-    m: Metrics = dict(rep.metrics(prefix=s))
-    m[f"{s}/effort"] = float(rep.effort)
-    m[f"{s}/solves"] = len(rep.path)
-    m[f"{s}/recomputed_max_multiplier"] = float(sol.max_multiplier)
-    m.update(_multiplier_metrics(rep.multipliers, s))
-    return m
-
-
-def multiplier_gap_metrics(sol, validate_max: float, prefix: str = "opt") -> Metrics:
-    """``prefix/stability/multiplier_gap``: validate's max |multiplier| (central
-    differences of forward-integrated steps) minus the NLP's own [-], when both exist;
-    > 0 means the independent check finds the gait less stable than the NLP."""
-    rep = getattr(sol, "stability", None)
-    if rep is None or not math.isfinite(validate_max):
-        return {}
-    return {f"{prefix}/stability/multiplier_gap": float(validate_max) - float(rep.max_multiplier)}
-
-
-def solution_metrics(sol, prefix: str = "opt") -> Metrics:
-    """A one-step GaitSolution: GaitSolution.metrics() (DESIGN names) plus the initial
-    state, peaks and constraint violations, under ``prefix``."""
-    m: Metrics = {f"{prefix}/{k.split('/', 1)[1]}": v for k, v in sol.metrics().items()}
-    m[f"{prefix}/build_time_s"] = float(sol.build_time)
-    if not sol.success:
-        m[f"{prefix}/reason"] = sol.reason
-    m.update(stability_metrics(sol, prefix))
-    x = np.asarray(sol.x[0])  # (N+1, 4) of the one step
-    m.update({
-        f"{prefix}/theta_s_deg": _deg(x[0, 0]),
-        f"{prefix}/rate_s_deg_s": _deg(x[0, 2]),
-        f"{prefix}/rate_n_deg_s": _deg(x[0, 3]),
-        f"{prefix}/max_abs_torque_ankle_nm": float(np.max(np.abs(sol.u[..., 0]))),
-        f"{prefix}/max_abs_torque_hip_nm": float(np.max(np.abs(sol.u[..., 1]))),
-    })
-    for name, v in sorted(getattr(sol, "violations", {}).items()):
-        m[f"{prefix}/violation/{name}"] = float(v)
-    for name, v in sorted(getattr(sol, "active", {}).items()):
-        m[f"{prefix}/active/{name}"] = bool(v)
-    return m
-
-
-def sweep_solution_metrics(cfg: ExperimentConfig, sol, prefix: str = "opt") -> Metrics:
-    """A sweep point's one-step solution: solution_metrics, the objective it minimized
-    (``objective_name``: effort, eq. 13, or effort_per_length, eq. 14; sweep.by_slope
-    may change it from point to point) and, for a successful solve, ``max_multiplier``:
-    max |multiplier| of the transcription's open-loop step map under the feedforward
-    torques (GaitSolution.max_multiplier, a few ms; validate's forward-integration
-    multipliers cost 0.2 s more) [-]."""
-    m = solution_metrics(sol, prefix)
-    m[f"{prefix}/objective_name"] = cfg.optimizer.objective
-    if sol.success:
-        m[f"{prefix}/max_multiplier"] = float(sol.max_multiplier)
-    return m
 
 
 def stride_solution_metrics(sol, prefix: str = "opt") -> Metrics:
@@ -658,17 +480,6 @@ def optimizer_stage(sol, unconstrained) -> Stage:
 #
 # walker.spacetime.validate for every n (forward integration and the open-loop
 # multipliers by central differences); a stride reports it under its own metric names.
-
-
-def validation_metrics(val, prefix: str = "validate") -> Metrics:
-    """A one-step walker.spacetime.Validation under ``prefix``."""
-    m = {f"{prefix}/{k.split('/', 1)[1]}": v for k, v in val.metrics().items()}
-    if not np.all(np.isfinite(val.multipliers)):  # not computed (validation.multipliers: false)
-        m.pop(f"{prefix}/max_multiplier", None)
-        m.pop(f"{prefix}/stable", None)
-    if not val.ok:
-        m[f"{prefix}/reason"] = val.reason
-    return m
 
 
 @dataclass(frozen=True)
@@ -942,8 +753,6 @@ def _run_sweep_jobs(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, Sweep
     ``missing``, and the stage then fails with outcome ``failed`` (not a result)."""
     import shutil
     import tempfile
-
-    from experiments import sweeps
 
     store = tempfile.mkdtemp(prefix="sweep-points-")
     try:

@@ -66,16 +66,15 @@ from threadpoolctl import threadpool_limits
 
 from experiments import backends, feasibility, interrupts
 from experiments.config import ExperimentConfig, SweepSection, dump_yaml
-from experiments.pipeline import (
-    SweepResult,
+from experiments.metrics import (
     _clean,
     multiplier_gap_metrics,
-    optimizer_options,
-    params_of,
     passive_metrics,
     sweep_solution_metrics,
     validation_metrics,
 )
+from experiments.options import optimizer_options, params_of
+from experiments.outcome import Metrics
 from experiments.rundir import provenance
 from experiments.scheduler import check_scheduler
 from walker import NoLimitCycleError, find_limit_cycle
@@ -87,6 +86,18 @@ Record = dict[str, Any]
 
 
 # ----------------------------------------------------------------------------- jobs
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """A sweep's points as the run reports them (experiments.pipeline): the swept keys,
+    their values, each point's metrics and the summary."""
+
+    keys: tuple[str, ...]
+    values: np.ndarray  # (n, n_axes) swept values in config units
+    metrics: tuple[Metrics, ...]  # per point, names without the sweep/<k>/ prefix
+    summary: Metrics  # points, failed_points, period_doubling_slope_deg (slope sweeps)
+
 
 
 @dataclass(frozen=True)
