@@ -786,6 +786,8 @@ def write_maps(pl: Plan, table: list[dict], folder: Path) -> list[Path]:
     for metric, (title, clabel) in MAPS.items():
         if not any(isinstance(r.get(metric), float) for r in table):
             continue
+        if metric.startswith("opt/") and feasibility.applies(pl.config):
+            continue  # feasibility_map.png draws it, one colour bar per objective
         per_point = metric != "passive/period_doubling_slope_deg"
         panels = facets if per_point else facets[:1]
         grids = []
@@ -831,7 +833,7 @@ def write_maps(pl: Plan, table: list[dict], folder: Path) -> list[Path]:
                 ax.contour(xs, ys, np.log10(Z), levels=[0.0], colors="k", linewidths=1.6)
             ax.set_xlabel(LABELS.get(xy[0], xy[0]))
             ax.set_title(_facet_label(rest[0], f) if (f is not None and per_point)
-                         else "per walker, scanned up the slope",
+                         else "" if per_point else "per walker, scanned up the slope",
                          fontsize=10)
             ax.set_xlim(X[0], X[-1])
             ax.set_ylim(Y[0], Y[-1])
