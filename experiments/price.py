@@ -81,7 +81,7 @@ class PriceResult:
 
 
 def jobs_of(cfg: ExperimentConfig, walker, base, store: str | None, driver_pid: int | None) -> list[PriceJob]:
-    """One job per case, from ``base`` (the run's GaitOptions, experiments.pipeline.optimizer_options)."""
+    """One job per case, from ``base`` (the run's GaitOptions, experiments.options.optimizer_options)."""
     st = _stability_template(cfg)
     jobs = []
     for k, case in enumerate(cfg.price.cases):
@@ -178,7 +178,7 @@ def _path(job: PriceJob, on_record) -> list[Record]:
 
 def compute(cfg: ExperimentConfig, walker, base, progress: bool = False) -> PriceResult:
     """Run every case on ``price.backend`` (the records of each, in order); ``base``
-    the run's GaitOptions (experiments.pipeline.optimizer_options), which each case
+    the run's GaitOptions (experiments.options.optimizer_options), which each case
     changes in slope, objective and seed."""
     pr = cfg.price
     store = tempfile.mkdtemp(prefix="price-progress-")
