@@ -16,8 +16,11 @@
 # eq. 14 are different quantities).
 #
 # Each slope is one chain walked from the loosest limit to the tightest (the limit
-# values descend), each solve warm-started from the chain's last valid gait with a
-# cold retry (experiments.sweeps); the 9 chains run on a local pool (sweep.backend).
+# values descend): its first cell is solved with the optimizer's auto strategy, every
+# later one warm-started from the chain's last valid gait, with the auto strategy as
+# the retry (experiments.sweeps); the 9 chains run on a local pool (sweep.backend).
+# Each cell is so the gait reached as the limit tightens; `--set sweep.chain=null`
+# solves every cell on its own with the auto strategy instead (about 5x slower).
 # A point is a success only if the optimizer found a valid step and its forward
 # integration (validation, without the 0.2 s multipliers) agrees; failed points are
 # drawn hatched in every panel and counted (map/status/<reason>).
