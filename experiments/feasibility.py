@@ -15,9 +15,9 @@ of a failed solve (its last iterate's objective, say) is ever coloured.
 Panels of ``feasibility_map.png`` (x: the first swept key, y: the second):
 
 * **success**: ok cells green (dark where the swept limit is active at the
-  optimum, light where the optimum does not reach it, i.e. the gait without the
-  limit), failed cells by their reason (the optimizer's status, a validation
-  rejection, an exception, not computed), hatched;
+  optimum, light where the optimum does not reach it: a gait of the problem
+  without the limit too), failed cells by their reason (the optimizer's status, a
+  validation rejection, an exception, not computed), hatched;
 * **effort**: the objective at the optimum, one colour bar per objective (eq. 13
   effort and eq. 14 effort per step length are different quantities;
   sweep.by_slope picks one per slope), with a dashed line where it changes;
@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from experiments.config import ExperimentConfig
+from experiments.config import BySlopeSection, ExperimentConfig
 
 Row = dict[str, Any]
 
@@ -124,8 +124,9 @@ def metrics(rows: Sequence[Row], keys: Sequence[str]) -> dict[str, Any]:
     for token, count in sorted(Counter(t for t in tokens if t != "ok").items()):
         m[f"map/status/{token}"] = count
     if "slope_deg" in keys:
+        cases = BySlopeSection()  # only its slope -> case rule
         for case in ("downhill", "level", "uphill"):
-            inside = [t for r, t in zip(rows, tokens) if _slope_case(float(r["slope_deg"])) == case]
+            inside = [t for r, t in zip(rows, tokens) if cases.case(float(r["slope_deg"]))[0] == case]
             if inside:
                 m[f"map/{case}/points"] = len(inside)
                 m[f"map/{case}/succeeded"] = sum(t == "ok" for t in inside)
@@ -136,11 +137,6 @@ def metrics(rows: Sequence[Row], keys: Sequence[str]) -> dict[str, Any]:
     m["map/open_loop_stable"] = int(np.sum(rho < 1.0))
     m["map/open_loop_unstable"] = int(np.sum(rho >= 1.0))
     return m
-
-
-def _slope_case(slope_deg: float) -> str:
-    # as config.BySlopeSection.case
-    return "downhill" if slope_deg > 0 else "level" if slope_deg == 0 else "uphill"
 
 
 def _edges(v: Sequence[float]) -> np.ndarray:
