@@ -185,13 +185,17 @@ def _case_note(cfg: ExperimentConfig, names: set[str]) -> str:
     """Which objective each slope case minimizes, for the effort panel's title."""
     if "slope_deg" not in [a.key for a in cfg.sweep.axes] or len(names) < 2:
         return " / ".join(OBJECTIVES.get(n, (n,))[0] for n in sorted(names))
-    parts = []
+    groups: list[tuple[list[str], str]] = []  # neighbouring cases with the same setting share one entry
     for case in ("uphill", "level", "downhill"):
         c = getattr(cfg.sweep.by_slope, case)
         obj = OBJECTIVES.get(c.objective or cfg.optimizer.objective, ("?",))[0]
         speed = c.speed_m_s if c.speed_m_s is not None else cfg.optimizer.speed_m_s
-        parts.append(f"{case} {obj}" + (f" at {speed:g} m/s" if speed is not None else ""))
-    return ", ".join(parts)
+        what = obj + (f" at {speed:g} m/s" if speed is not None else "")
+        if groups and groups[-1][1] == what:
+            groups[-1][0].append(case)
+        else:
+            groups.append(([case], what))
+    return ", ".join(f"{' and '.join(cases)} {what}" for cases, what in groups)
 
 
 def figure(rows: Sequence[Row], keys: Sequence[str], cfg: ExperimentConfig, path: Path) -> Path | None:
@@ -366,8 +370,10 @@ def make_figure(rows: Sequence[Row], keys: Sequence[str], cfg: ExperimentConfig)
     frame(ax_rho, "where it gets unstable: open-loop max |multiplier| (feedforward torques alone)",
           [mpatches.Patch(color=plt.get_cmap("RdBu_r")(0.15), label="open-loop stable (< 1)"),
            mpatches.Patch(color=plt.get_cmap("RdBu_r")(0.85), label="open-loop unstable (> 1)")])
-    shared = [fail_patch] + ([switch_line] if switches else []) + ([bound_patch] if bound_cells else [])
-    fig.legend(handles=shared, loc="outside lower center", ncol=len(shared), fontsize=8.5, frameon=False)
+    shared = ([fail_patch] if failures else []) + ([switch_line] if switches else []) + (
+        [bound_patch] if bound_cells else [])
+    if shared:
+        fig.legend(handles=shared, loc="outside lower center", ncol=len(shared), fontsize=8.5, frameon=False)
 
     what = " against ".join(LABELS.get(k, k).split(" [")[0] for k in reversed(keys))
     fig.suptitle(f"{cfg.name}: {what}, one optimized step per cell; {n_ok} of {n_all} points give a valid gait",
