@@ -29,6 +29,9 @@ Entity layout (degrees in logged values, as at every report boundary):
                              encoded image), and ``basin/<gait>/<engine>`` each map as an
                              image, one pixel per grid point coloured by class (stance
                              angle offset up, stance rate offset to the right);
+* ``map/figure``             the feasibility map of a two-axis optimizer sweep
+                             (feasibility_map.png, experiments.feasibility) as an
+                             encoded image;
 * ``metrics/<name>``         every numeric metric of metrics.json (static Scalars);
 * ``summary``                markdown summary.
 
@@ -280,9 +283,12 @@ def _slope_word(deg: float) -> str:
 
 def _summary(result) -> str:
     cfg, m = result.config, result.metrics
+    swept = next((a.points for a in cfg.sweep.axes if a.key == "slope_deg"), None)
+    slope = (f"Slope swept over {min(swept):g} to {max(swept):g} deg" if swept else
+             f"Slope {cfg.slope_deg:g} deg ({_slope_word(cfg.slope_deg)})")
     lines = [f"# Run `{cfg.name}`", "", f"{cfg.description}", "",
              f"**Status: {verdict(m)}**", "",
-             f"Slope {cfg.slope_deg:g} deg ({_slope_word(cfg.slope_deg)}),"
+             f"{slope},"
              f" walker mu = {cfg.walker.mass_ratio:g}, beta = {cfg.walker.mass_distribution:g}, "
              f"L = {cfg.walker.leg_length:g} m, M_H = {cfg.walker.hip_mass:g} kg.", "",
              "| stage | status | note |", "| --- | --- | --- |"]
@@ -375,6 +381,9 @@ def blueprint(result) -> rrb.Blueprint:
     ]
     if getattr(result, "basins", None):
         right.append(rrb.Spatial2DView(origin="basin/figure", name="basins of attraction: analytic | MuJoCo"))
+    if _has_map(result):
+        right.append(rrb.Spatial2DView(origin="map/figure", name="feasibility map: success, effort, period, "
+                                                                 "max |multiplier|"))
     if has_sweep:
         right.append(rrb.TimeSeriesView(origin="sweep", name="sweep metrics (timeline sweep_value_x1000)",
                                         plot_legend=hidden))
@@ -387,6 +396,22 @@ def blueprint(result) -> rrb.Blueprint:
         rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 2]), rrb.Vertical(*middle), rrb.Vertical(*right),
                        column_shares=[3, 2, 2]),
         rrb.TimePanel(timeline="sim_time", expanded=False),
+        collapse_panels=True,
+    )
+
+
+def map_blueprint() -> rrb.Blueprint:
+    """A feasibility-map run (a two-axis optimizer sweep and nothing else): the map
+    figure large, beside the summary. (The sweep/<metric> series stay in the
+    recording; over the point index, which runs through the grid row by row, their
+    curves mix the cells of different slopes, so they get no view of their own.)"""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin="map/figure", name="feasibility map: success, effort, step period, "
+                                                         "open-loop max |multiplier|"),
+            rrb.TextDocumentView(origin="summary", name="summary"),
+            column_shares=[3, 1]),
+        rrb.TimePanel(timeline="sweep_index", expanded=False),
         collapse_panels=True,
     )
 
@@ -456,13 +481,36 @@ def _log_basins(rec: rr.RecordingStream, result) -> None:
             rec.log(f"basin/{gait}/{engine}", rr.Image(palette[m.outcome[::-1]]), static=True)
 
 
+def _has_map(result) -> bool:
+    from experiments import feasibility
+
+    return result.sweep is not None and feasibility.applies(result.config)
+
+
+def _log_map(rec: rr.RecordingStream, result) -> None:
+    """The feasibility map figure (feasibility_map.png) as PNG bytes, ``map/figure``."""
+    import io
+
+    from experiments import feasibility, figures
+
+    fig = feasibility.make_figure(result.sweep.metrics, result.sweep.keys, result.config)
+    if fig is None:
+        return
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=feasibility.DPI)
+    figures.plt.close(fig)
+    rec.log("map/figure", rr.EncodedImage(contents=buf.getvalue(), media_type="image/png"), static=True)
+
+
 def write_recording(result, path: Path) -> Path:
     """Log the run into ``path`` (an .rrd with the blueprint inside)."""
     cfg, params = result.config, result.params
     slope = cfg.slope_rad
     rec = rr.RecordingStream("spacetime_gait", recording_id=f"{cfg.name}-{cfg.config_hash()[:12]}")
     only_cascade = result.cascade is not None and result.passive is None and result.optimization is None
-    rec.save(str(path), default_blueprint=cascade_blueprint() if only_cascade else blueprint(result))
+    only_map = _has_map(result) and result.passive is None and result.optimization is None
+    bp = cascade_blueprint() if only_cascade else map_blueprint() if only_map else blueprint(result)
+    rec.save(str(path), default_blueprint=bp)
     if result.cascade is not None:
         _log_cascade(rec, result.cascade)
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -594,6 +642,8 @@ def write_recording(result, path: Path) -> Path:
 
     if getattr(result, "basins", None):
         _log_basins(rec, result)
+    if _has_map(result):
+        _log_map(rec, result)
 
     # Every numeric metric, under the same names as metrics.json.
     for name, v in result.metrics.items():

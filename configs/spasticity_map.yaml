@@ -1,0 +1,57 @@
+# Issue 15, deliverable 4: the spasticity feasibility map. Hamstring spasticity (paper
+# Fig. 4: the swing leg may not rotate faster than a limit) over the terrain: a 9 x 13
+# grid of slope (-2 to 6 deg, > 0 downhill) against the swing-rate limit (150 down to
+# 30 deg/s), one optimized step per cell. Where the compensation gets expensive (effort)
+# and where it gets unstable (open-loop max |multiplier| of the step map under the
+# feedforward torques alone, GaitSolution.max_multiplier), with success and the step
+# period: figures/feasibility_map.png (experiments.feasibility), map/* metrics.
+#
+# Objective by slope (sweep.by_slope), as in the paper: eq. 13 (effort) downhill from
+# the passive gait, eq. 14 (effort per step length) uphill from the paper's small seed,
+# where no passive gait exists. Level ground is treated like uphill (eq. 14, small
+# seed, free speed). Before the optimizer's early-strike guard and auto strategy (main,
+# 8bba134) eq. 14 alone on level ground collapsed to a 1 cm shuffle that strikes early
+# (Invalid_Step at each of the 13 limits, measured), and a target speed (level.yaml's
+# 0.3 m/s: sweep.by_slope.level.speed_m_s) was needed; now it finds a 0.21 m step at
+# 0.28 m/s (150 deg/s). The effort map has two colour bars (eq. 13 and eq. 14 are different
+# quantities).
+#
+# Each slope is one chain walked from the loosest limit to the tightest (the limit
+# values descend): its first cell is solved with the optimizer's auto strategy, every
+# later one warm-started from the chain's last valid gait, with the auto strategy as
+# the retry (experiments.sweeps); the 9 chains run on a local pool (sweep.backend).
+# Each cell is so the gait reached as the limit tightens; `--set sweep.chain=null`
+# solves every cell on its own with the auto strategy instead (about 5x slower).
+# A point is a success only if the optimizer found a valid step and its forward
+# integration (validation, without the 0.2 s multipliers) agrees; failed points are
+# drawn hatched in every panel and counted (map/status/<reason>).
+# A failed point is data here (sweep.allow_failed_points): the run fails only for a
+# point that raised or was not computed. Measured (December 2026, 2 cores): see
+# README, "Sweeps at scale".
+description: "spasticity feasibility map: slope -2..6 deg x swing-rate limit 30..150 deg/s; success, effort, step period, open-loop max |multiplier|"
+slope_deg: 3.0
+passive: {enabled: false}
+optimizer:
+  enabled: false                 # the sweep runs it per point (sweep.stages)
+  transcription: hermite_simpson
+  intervals: 40
+  objective: effort              # eq. 13 downhill (sweep.by_slope below)
+  seed: passive
+  compare_unconstrained: false   # the 150 deg/s row is (close to) the gait without the limit
+validation:
+  multipliers: false             # the map's max |multiplier| is the optimizer's own (opt/max_multiplier)
+sweep:
+  grid: true
+  chain: optimizer.constraints.swing_rate_limit_deg_s
+  stages: [optimizer, validation]
+  backend: local
+  allow_failed_points: true      # infeasible or failed cells are the map's result
+  axes:
+    - key: slope_deg
+      range: {start: -2.0, stop: 6.0, num: 9}
+    - key: optimizer.constraints.swing_rate_limit_deg_s
+      range: {start: 150.0, stop: 30.0, num: 13}   # descending: the continuation tightens the limit
+  by_slope:
+    downhill: {objective: effort, seed: passive}                                  # eq. 13
+    level: {objective: effort_per_length, seed: paper_small}                      # eq. 14, as uphill
+    uphill: {objective: effort_per_length, seed: paper_small}                     # eq. 14
