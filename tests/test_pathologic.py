@@ -56,9 +56,15 @@ def check_case(sol, objective: str, slope_deg: int, group: str) -> None:
     assert check.ok, check.reason
     independent_strike_ok(sol)
     free = unconstrained(objective, slope_deg)
-    if not sol.active.get(group):
-        # an inactive limit leaves the unconstrained gait
-        assert abs(sol.objective - free) <= COST_TOL * max(1.0, abs(free)), (sol.objective, free)
+    if not sol.active.get(group) and abs(sol.objective - free) > COST_TOL * max(1.0, abs(free)):
+        # An inactive limit leaves an optimum of the unconstrained problem: the
+        # global one, or (non-convex: at 4 deg and 120 deg/s the passive gait breaks
+        # the limit, and the cheapest gait within it is the torque-assisted
+        # short-step gait, T = 0.58 s) a local one, which the unconstrained
+        # problem started from it keeps.
+        again = optimize_gait(WALKER, math.radians(slope_deg), GaitOptions(objective=objective), initial=sol)
+        assert again.success and abs(again.objective - sol.objective) <= COST_TOL * max(1.0, abs(sol.objective)), (
+            sol.objective, again.objective, free)
     # a limit never makes the gait cheaper than without it
     assert sol.objective >= free - COST_TOL * max(1.0, abs(free))
 

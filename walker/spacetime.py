@@ -1630,6 +1630,7 @@ _LIMIT_QUANTITY = {
     "hip_angle_limits": lambda x, u: x[..., 1] - x[..., 0],
 }
 CONTINUATION_STEPS = 4  # limit values between the unconstrained gait and the target (geometric for magnitudes)
+OVERSHOOT = (0.85, 0.7, 0.55)  # limits tightened past the target, each then released back to it (_overshoot)
 PERIOD_RELAXATION = 1.5  # factor on the default step-period bound 2 pi sqrt(L/g) when it binds a failure
 
 
@@ -1709,6 +1710,46 @@ def _continuation(params, slope, opts, free: GaitSolution, steps, first_stance) 
     return prev, f"continuation in {', '.join(_set_limits(opts))} ({done} steps) from the unconstrained gait"
 
 
+def _tightened(opts: GaitOptions, factor: float) -> GaitOptions:
+    """opts with every set limit tightened by ``factor`` in (0, 1): a magnitude
+    scaled, a range shrunk towards its middle."""
+    def shrink(owner) -> dict:
+        out = {}
+        for f in _LIMIT_QUANTITY:
+            v = getattr(owner, f)
+            if v is None:
+                out[f] = None
+            elif f.endswith("_limit"):
+                out[f] = factor * v
+            else:
+                mid = 0.5 * (v[0] + v[1])
+                out[f] = (mid + factor * (v[0] - mid), mid + factor * (v[1] - mid))
+        return out
+
+    sides = {name: (None if getattr(opts, name) is None else SideLimits(**shrink(getattr(opts, name))))
+             for name in ("left", "right")}
+    return replace(opts, **shrink(opts), **sides)
+
+
+def _overshoot(params, slope, opts, start: GaitSolution, steps, first_stance) -> list[GaitSolution]:
+    """Tighten the limits past the target in the OVERSHOOT factors (each solve
+    warm-started from the last that converged, from ``start``), and from each of
+    them solve the target again, warm-started. A tighter limit's gait is feasible
+    at the target, so this reaches branches that the continuation from above
+    misses: at 4 deg, eq. 13, the continuation to 120 deg/s ends on the long-step
+    branch (0.0567), while the short-step one (T = 0.58 s, 0.0059) appears below
+    112 deg/s; at 50 deg/s the slow step at the period bound (11.84 against 12.58)
+    appears from 40 deg/s. Returns the target's solves."""
+    prev, back = start, []
+    for factor in OVERSHOOT:
+        sol = _solve_single(params, slope, _tightened(opts, factor), prev, steps, first_stance)
+        if not (sol.success or sol.status == "Invalid_Step"):
+            break
+        prev = sol
+        back.append(_solve_single(params, slope, opts, prev, steps, first_stance))
+    return back
+
+
 def _other_seeds(opts: GaitOptions, slope: float) -> list[str]:
     order = ("passive", "paper_small", "paper_large") if slope > 0 else ("paper_small", "paper_large")
     return [s for s in order if s != opts.seed]
@@ -1739,6 +1780,9 @@ def _solve_auto(params, slope: float, opts: GaitOptions, steps: int, first_stanc
         if free.success:
             sol, label = _continuation(params, slope, opts, free, steps, first_stance)
             tried.append((label, sol))
+            if sol.success or sol.status == "Invalid_Step":
+                for factor, back in zip(OVERSHOOT, _overshoot(params, slope, opts, sol, steps, first_stance)):
+                    tried.append((f"continuation past the limit (to {factor:g} of it) and back", back))
     # Only solves of the requested problem count (the seed is not part of it).
     def at_target() -> list[tuple[str, GaitSolution]]:
         return [(label, sol) for label, sol in tried if replace(sol.options, seed=opts.seed) == opts]
