@@ -27,6 +27,7 @@ from walker.replay import (
     passive_reference,
     pinned_dynamics,
     replay,
+    resolved_gains,
     swing_phase,
     verify_model,
 )
@@ -301,9 +302,8 @@ def test_zero_stance_rate_is_a_reported_fall(params, slope, cycle):
 
 @pytest.mark.slow
 def test_wrong_torque_sign_is_a_reported_failure(params, slope, reference):
-    flipped = ReplayOptions(
-        n_steps=10, kp=tuple(-k for k in ReplayOptions().kp), kd=tuple(-k for k in ReplayOptions().kd)
-    )
+    kp, kd = resolved_gains(params)  # the scaled defaults, (2, 2) per stance leg (equal legs: equal rows)
+    flipped = ReplayOptions(n_steps=10, kp=tuple(-kp[0]), kd=tuple(-kd[0]))
     res = replay(params, slope, "tracking", reference=reference, options=flipped)
     assert res.status in ("fell", "slipped")
     assert res.reason

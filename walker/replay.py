@@ -121,6 +121,7 @@ from scipy.interpolate import CubicHermiteSpline
 
 import mjcf
 from walker.decay import MAX_OFFSET, DecayFit, deviation_weights, onto_section, perturbed_state, walk_decay
+from walker.gains import tracking_gains
 from walker.gait import Gait, PatternMatch, match_pattern
 from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, NumericFunction, numeric
 from walker.params import LEGS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
@@ -349,10 +350,24 @@ class ReplayOptions:
             rad for Euler over one step).
         contact: "contact" (feet on the floor; the primary cross-check) or "pinned"
             (stance foot held by an equality constraint, no contact).
-        kp: (ankle on θ_S, hip on θ_N - θ_S) PD stiffness [N m/rad], tracking only.
-            The defaults suit the reference walker (M_H L² = 10 kg m²): the ankle
-            gain beats the toppling stiffness (M_H + 2 m_L) g L ≈ 200 N m/rad.
-        kd: (ankle, hip) PD damping [N m s/rad], tracking only.
+        kp: (ankle on θ_S, hip on θ_N - θ_S) PD stiffness [N m/rad], tracking
+            only; None (default): scaled with the walker, walker.gains.tracking_gains.
+            The rule: each loop of the walker's linearization about the vertical
+            gets a closed-loop natural frequency and damping ratio, the ankle loop
+            (the walker tipping about the stance foot, inertia I_A, toppling
+            stiffness G_A) 1.5 sqrt(g/L) and 0.5, the hip loop (the swing leg about
+            the hip, I_H, its gravity stiffness G_H) 3 sqrt(g/L) and 0.4:
+            kp_A = G_A + I_A ω_A², kd_A = 2 ζ_A I_A ω_A, kp_H = I_H ω_H² - G_H,
+            kd_H = 2 ζ_H I_H ω_H. For equal legs I_A = (M_H + 2 m_L (1-β)²) L²,
+            G_A = (M_H + 2 m_L (1-β)) g L, I_H = m_L β² L², G_H = m_L β g L, so kp
+            scales with M_H g L and kd with M_H L² sqrt(g/L). The reference walker
+            (μ = β = 0.5, M_H = 10 kg, L = 1 m) gets (423, 86) N m/rad and
+            (59, 9.4) N m s/rad (the fixed defaults before were (400, 100) and
+            (60, 10)). With unequal legs each stance leg gets its own gains.
+            ``resolved_gains`` gives the gains a replay uses.
+        kd: (ankle, hip) PD damping [N m s/rad], tracking only; None (default):
+            scaled with the walker, as kp. kp and kd are resolved separately, so
+            either can be given alone.
         control_interval: how long the reference sample and the ctrl are held [s];
             rounded to a multiple of timestep.
         log_interval: spacing of the log [s], rounded up to a multiple of the
@@ -386,8 +401,8 @@ class ReplayOptions:
     n_steps: int = 50
     integrator: str | None = None
     contact: str = "contact"
-    kp: tuple[float, float] = (400.0, 100.0)
-    kd: tuple[float, float] = (60.0, 10.0)
+    kp: tuple[float, float] | None = None
+    kd: tuple[float, float] | None = None
     control_interval: float = 1e-3
     log_interval: float = 1e-2
     foot_radius: float = 5e-4
@@ -423,7 +438,9 @@ class ReplayOptions:
             raise ValueError(f"ReplayOptions.contact must be one of {CONTACTS}, got {self.contact!r}")
         for name in ("kp", "kd", "contact_solref"):
             value = getattr(self, name)
-            if len(value) != 2 or not all(math.isfinite(v) for v in value):
+            if value is None and name != "contact_solref":
+                continue  # kp, kd: scaled with the walker (resolved_gains)
+            if len(value) != 2 or not all(real(v) and math.isfinite(v) for v in value):
                 raise ValueError(f"ReplayOptions.{name} must be two finite numbers, got {value!r}")
         if not self.control_interval >= self.timestep:
             raise ValueError(f"ReplayOptions.control_interval must be >= timestep, got {self.control_interval!r} s")
@@ -489,6 +506,9 @@ class ReplayResult:
         first_step: the pattern step that step 0 replayed.
         initial_offset: ReplayOptions.initial_offset [rad].
         weights: (4,) walker.decay.deviation_weights of the walker.
+        kp: (2, 2) PD stiffness used [N m/rad]: row = physical stance leg (0 left,
+            1 right), columns (ankle, hip); zeros in passive and open_loop mode.
+        kd: (2, 2) PD damping used [N m s/rad], the same layout.
     """
 
     mode: str
@@ -518,6 +538,8 @@ class ReplayResult:
     first_step: int
     initial_offset: float
     weights: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
 
     @property
     def steps_completed(self) -> int:
@@ -608,7 +630,10 @@ class ReplayResult:
         post_impact_rate_error (max relative, see rate_errors); foot_slip_m (max);
         feedback_torque_fraction (RMS u_fb / RMS u_ff, NaN when RMS u_ff < 1e-6 N m);
         feedback_torque_rms_nm, feedforward_torque_rms_nm [N m];
-        fall_time_s (NaN when completed); status; reason. Started off the cycle
+        fall_time_s (NaN when completed); status; reason. In tracking mode also the
+        gains used, kp_ankle_nm_per_rad, kp_hip_nm_per_rad, kd_ankle_nm_s_per_rad,
+        kd_hip_nm_s_per_rad (with unequal legs per stance leg, ..._left_stance_...
+        and ..._right_stance_...). Started off the cycle
         (initial_offset != 0) with a reference, also decay_rate (``decay()``'s
         per-step ratio [-], NaN without a window), decay_rate_stderr (its ln's
         standard error [-]) and decay_fit_steps (the window's steps). For an asymmetric replay
@@ -638,6 +663,8 @@ class ReplayResult:
             "status": self.status,
             "reason": self.reason,
         }
+        if self.mode == "tracking":
+            values.update(_gain_metrics(self.kp, self.kd))
         if self.initial_offset != 0.0 and len(self.cycle_states):
             fit = self.decay()
             values["decay_rate"] = fit.rate
@@ -651,6 +678,38 @@ class ReplayResult:
                 values[f"{name}_right_{unit}"] = right
                 values[f"{name}_symmetry_index"] = symmetry_index(left, right)
         return {prefix + k: v for k, v in values.items()}
+
+
+def _gain_metrics(kp: np.ndarray, kd: np.ndarray) -> dict[str, float]:
+    """kp_ankle_nm_per_rad, ... of ReplayResult.metrics: one set when both stance
+    legs have the same gains, else one per stance leg."""
+    legs = [""] if np.array_equal(kp[0], kp[1]) and np.array_equal(kd[0], kd[1]) else ["_left_stance", "_right_stance"]
+    values: dict[str, float] = {}
+    for row, side in enumerate(legs):
+        for col, joint in enumerate(("ankle", "hip")):
+            values[f"kp_{joint}{side}_nm_per_rad"] = float(kp[row, col])
+            values[f"kd_{joint}{side}_nm_s_per_rad"] = float(kd[row, col])
+    return values
+
+
+def resolved_gains(
+    params: WalkerParams | AsymmetricWalkerParams, options: ReplayOptions | None = None, mode: str = "tracking"
+) -> tuple[np.ndarray, np.ndarray]:
+    """The PD gains a replay in ``mode`` uses: options.kp / options.kd where given,
+    else walker.gains.tracking_gains of the walker (each resolved on its own);
+    zeros outside tracking mode.
+
+    Returns:
+        (kp (2, 2) [N m/rad], kd (2, 2) [N m s/rad]): row = physical stance leg
+        (0 left, 1 right), columns (ankle, hip).
+    """
+    opts = options or ReplayOptions()
+    if mode != "tracking":
+        return np.zeros((2, 2)), np.zeros((2, 2))
+    scaled = [tracking_gains(params, side) for side in LEGS] if opts.kp is None or opts.kd is None else None
+    kp = np.array([opts.kp if opts.kp is not None else scaled[leg].kp for leg in range(2)], dtype=float)
+    kd = np.array([opts.kd if opts.kd is not None else scaled[leg].kd for leg in range(2)], dtype=float)
+    return kp, kd
 
 
 @dataclass(frozen=True)
@@ -987,7 +1046,8 @@ def replay(
             the left leg, leg_1 the right one).
         slope: γ [rad], > 0 downhill.
         mode: "passive" (no torque), "open_loop" (reference torques) or "tracking"
-            (reference torques plus PD on the reference, gains options.kp/kd).
+            (reference torques plus PD on the reference, gains options.kp/kd,
+            by default scaled with the walker: resolved_gains).
         x0: (4,) post-impact state (θ_S, θ_N, θ̇_S, θ̇_N) [rad, rad/s] of the first
             step, whose stance leg is ``first_stance``; default: the reference's
             state at t = 0 of pattern step ``first_step``.
@@ -1084,8 +1144,7 @@ def _run(
     # every control interval.
     batched = mode == "passive"
     _disable_unused(m, mode, opts.contact)
-    kp = opts.kp if mode == "tracking" else (0.0, 0.0)
-    kd = opts.kd if mode == "tracking" else (0.0, 0.0)
+    kp_of, kd_of = resolved_gains(params, opts, mode)  # per physical stance leg
     use_ff = mode != "passive"
     longest = float(np.max(reference.periods)) if reference.reference is not None else 0.0
     max_step_time = opts.max_step_time or max(6.0 * params.time_scale, 2.0 * longest)
@@ -1098,6 +1157,7 @@ def _run(
     step = 0  # replayed step; it replays reference step (first_step + step) mod n
     period = reference.period(step)
     w.place(stance, x0)
+    kp, kd = kp_of[stance], kd_of[stance]
     w.set_gains(stance, kp, kd)
     armed = False  # is the swing foot's contact (or strike test) on?
     t_strike = 0.0
@@ -1240,6 +1300,7 @@ def _run(
             step += 1
             period = reference.period(step)
             armed = False
+            kp, kd = kp_of[stance], kd_of[stance]
             w.set_gains(stance, kp, kd)
             if use_ff:
                 x_ref, u = reference.sample(step, 0.5 * dt)
@@ -1303,7 +1364,7 @@ def _run(
     rec.slips.append(slip_max)
     if rec.t[-1] != d.time:
         log()
-    return _result(w, mode, opts, rec, status, reason, fall_time, asymmetric, reference, params)
+    return _result(w, mode, opts, rec, status, reason, fall_time, asymmetric, reference, params, (kp_of, kd_of))
 
 
 def _post_impact(rec: _Record, w: _Walker, stance: int, t_strike: float, dyn: NumericFunction, p: np.ndarray) -> None:
@@ -1355,8 +1416,10 @@ def _result(
     asymmetric: bool,
     pattern: _Pattern,
     params: AsymmetricWalkerParams,
+    gains: tuple[np.ndarray, np.ndarray],
 ) -> ReplayResult:
-    """Turn the raw per-leg logs into role arrays."""
+    """Turn the raw per-leg logs into role arrays; ``gains`` = (kp, kd) (2, 2) per
+    physical stance leg."""
     ref = pattern.reference
     cycle = np.array([ref.sample(k, 0.0)[0] for k in range(pattern.n)]) if ref is not None else np.zeros((0, 4))
     Q, V = np.array(rec.q), np.array(rec.v)
@@ -1397,6 +1460,8 @@ def _result(
         first_step=int(pattern.first_step),
         initial_offset=float(opts.initial_offset),
         weights=deviation_weights(params),
+        kp=np.array(gains[0], dtype=float),
+        kd=np.array(gains[1], dtype=float),
     )
 
 
