@@ -70,6 +70,9 @@ Contact handling (LIBRARY-NOTES, MuJoCo section):
   again, so the old stance foot takes no share of the impulse (without this, the
   step is about 5% too long). The impact step is found by redoing the advance in
   which the strike showed up, one control interval and then one step at a time.
+  The log skips the end of the impact step itself (its actuator force is that of
+  the step's start: the new step's PD against the pre-impact rates), taking that
+  sample one control interval later.
 * Batches (speed): torque modes advance one control interval per mj_step call
   (nstep), since the ctrl changes between them. Passive mode advances to the next
   log time (``log_interval``, 10 ms) in one call, keeping Python out of the step
@@ -1322,7 +1325,17 @@ def _run(
             slip_anchor = w.rolling_anchor(stance, d.qpos[w.hinge_q[stance]])
             if len(rec.strikes) >= opts.n_steps:
                 break
-        if d.time >= next_log - 0.5 * dt:
+        # No log sample right after the impact step: MuJoCo's actuator force of a
+        # step is evaluated at the step's start, here the new step's reference
+        # against the pre-impact rates, so its D term is kd times the impact's rate
+        # jump (measured: 430 N m of feedback at M_H = 60 kg, L = 0.8 m, while the
+        # force at the step's end, which implicitfast's implicit damping applies,
+        # is 50 N m, back to 1 N m one control interval later), and one sample
+        # stands for a whole log interval of the torque RMS. It made the feedback
+        # fraction depend on whether a log time fell on a strike (0.60 against
+        # 0.02 there, 0.57 against 0.03 for configs/spasticity.yaml's 10 steps).
+        # The sample is taken one control interval later.
+        if d.time >= next_log - 0.5 * dt and not struck:
             log()
             next_log = d.time + log_every * dt
         # MuJoCo resets the data (time -> 0) after a bad state; full warning scans
