@@ -305,10 +305,14 @@ class MujocoSection:
     timestep_s: float = _key(1e-4, "MuJoCo timestep (contact is unstable at >= 5e-4)", "s", 0.0, 1e-3, lo_open=True)
     steps: int = _key(10, "foot strikes to replay", "steps", 1, 1000)
     kp: Range | None = _key(
-        None, "tracking PD stiffness (ankle on theta_S, hip on theta_N - theta_S); null: replay default",
-        "N m/rad", 0.0, None,
+        None, "tracking PD stiffness (ankle on theta_S, hip on theta_N - theta_S); null: scaled with the walker "
+        "(walker.gains: ankle loop at 1.5 sqrt(g/L) with damping ratio 0.5, hip loop at 3 sqrt(g/L) with 0.4; "
+        "(423, 86) for the reference walker)", "N m/rad", 0.0, None,
     )
-    kd: Range | None = _key(None, "tracking PD damping (ankle, hip); null: replay default", "N m s/rad", 0.0, None)
+    kd: Range | None = _key(
+        None, "tracking PD damping (ankle, hip); null: scaled with the walker, as kp ((59, 9.4) for the reference "
+        "walker)", "N m s/rad", 0.0, None,
+    )
     contact: Literal["contact", "pinned"] = _key(
         "contact", "feet on the floor with stiff contact, or the stance foot pinned by an equality constraint"
     )
