@@ -5,8 +5,9 @@ feedforward torques: τ_A = u_A + kp_A (θ_S,ref - θ_S) + kd_A (θ̇_S,ref - θ
 ankle and τ_H = u_H + kp_H (φ_ref - φ) + kd_H (φ̇_ref - φ̇) at the hip, φ = θ_N - θ_S.
 Fixed gains suit one walker only: torques scale with M_H g L and rates with the
 pendulum frequency ω₀ = sqrt(g/L), so a heavier, shorter walker needs stiffer gains
-(at M_H = 60 kg, L = 0.8 m the toppling stiffness alone is 940 N m/rad, above the
-ankle gain of 400 that suits the reference walker, and tracking fell).
+(at M_H = 60 kg, L = 0.8 m the toppling stiffness G_A below is 706 N m/rad, above
+the fixed ankle gain of 400 N m/rad that suits the reference walker, and the
+tracking replay of the uphill gait fell after 19 steps).
 
 The rule: each feedback loop is a second-order system in the walker's linearization
 about the gravity vertical (walker.model's mass matrix and gravity torques at q = 0,
@@ -32,25 +33,35 @@ over M_H g L) for every M_H, L and g, as the gait itself is.
 The targets (ω_A, ζ_A) = (1.5 ω₀, 0.5) and (ω_H, ζ_H) = (3 ω₀, 0.4):
 
 * the ankle loop must beat the toppling, kp_A > G_A; at 1.5 ω₀ it is 1.4 times
-  faster than the walker topples (sqrt(G_A/I_A) = 1.09 ω₀ at μ = β = 0.5) and 5-8
-  times faster than the unstable feedforward-only uphill cycle diverges
-  (|multiplier| 1.65 a step of 2.7 time units: ln 1.65 / 2.7 = 0.19 ω₀);
+  faster than the walker topples (sqrt(G_A/I_A) = 1.09 ω₀ at μ = β = 0.5), and it
+  decays (ζ_A ω_A = 0.75 ω₀) four times faster than the unstable feedforward-only
+  uphill cycle diverges (|multiplier| 1.65 a step of 2.7 time units:
+  ln 1.65 / 2.7 = 0.19 ω₀);
 * the hip loop is twice as fast as the ankle loop, so that the ankle loop sees a
   held inter-leg angle (the separation the two loops' design assumes), and its
-  period (2.1 time units) is shorter than the swing (a step is 2.7);
+  period (2.1 time units) is shorter than a step (2.3-2.7);
 * both are far below the replay's control rate (1 kHz: ω_H Δt = 0.009 at L = 1 m,
   0.013 at L = 0.5 m), so holding the reference for a control interval costs
-  nothing, and the damping ratios 0.4-0.5 let the loops settle within a step
-  (e-folding time 1/(ζ ω) = 1.3 and 0.8 time units) without the damping term
-  reacting strongly to the velocity jump at each impact;
+  little, and the damping ratios 0.4-0.5 settle each loop within a step
+  (e-folding times 1/(ζ ω) of 1.3 and 0.8 time units);
+* measured on the 2 deg uphill gait (benchmarks/bench_tracking_gains.py, 50 steps,
+  the 3x3 grid of M_H 5-80 kg and L 0.5-1.5 m): the RMS tracking error hardly
+  depends on the targets (0.0038-0.0051 deg with the ankle loop at 1 ω₀, 0.0030-0.0042
+  at 2 ω₀, 0.0028-0.0038 at 3 ω₀ with the hip at 4 ω₀), while the feedback fraction
+  grows with the gains (0.011-0.019, 0.020-0.033, 0.038-0.063): the error's floor
+  is not the gains' (it is MuJoCo's model against the analytic one). The targets
+  sit in the middle, near the gains used before;
 * on the reference walker (μ = β = 0.5, M_H = 10 kg, L = 1 m, g = 9.81) they give
   kp = (423, 86) N m/rad, kd = (59, 9.4) N m s/rad, within 15% of the fixed gains
   used before, (400, 100) and (60, 10), which correspond to (1.44 ω₀, 0.53) and
-  (3.19 ω₀, 0.40): the same design with rounded targets.
+  (3.19 ω₀, 0.40): the same design with rounded targets. They track its uphill
+  gait within 0.0045 deg RMS (0.0048 with the fixed gains), the feedback supplying
+  1.8% of the torque (1.8%).
 
 The coupled linearized closed loop (both loops at once, with the hip torque's
-reaction on the stance leg) is checked in tests/test_gains.py: stable, with damping
-ratios of 0.3-0.6 for μ, β over their usual ranges.
+reaction on the stance leg) is checked in tests/test_gains.py: stable, and at least
+half as damped as the less damped loop's target, for μ in [0.05, 2], β in [0.1, 1]
+(measured there: damping ratios 0.39-0.61).
 """
 
 from __future__ import annotations
