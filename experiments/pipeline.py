@@ -69,14 +69,28 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from experiments import interrupts
-from experiments.config import LIMIT_KEYS, SIDES, ExperimentConfig, dump_yaml, with_value
+from experiments import feasibility, interrupts, sweeps
+from experiments.config import SIDES, ExperimentConfig, dump_yaml, sweep_point
+from experiments.metrics import (
+    _clean,
+    _deg,
+    _multiplier_metrics,
+    _orbit_metrics,
+    multiplier_gap_metrics,
+    passive_metrics,
+    solution_metrics,
+    stability_metrics,
+    sweep_solution_metrics,
+    validation_metrics,
+)
+from experiments.options import _spacetime, config_reason, optimizer_options, params_of
 from experiments.outcome import Metrics, Stage, failed_stage, outcome_metrics
 from experiments.rundir import AtomicRunDir, provenance
+from experiments.sweeps import SweepResult
 from walker import Gait, LimitCycle, NoLimitCycleError, SimulationResult, WalkerParams, continue_slope, find_limit_cycle
 from walker import simulate as simulate_walker
 from walker.gait import LegHomotopy, PeriodicOrbit, find_gait, flip_margin, follow_leg_homotopy, section_state
-from walker.params import LEGS, AsymmetricWalkerParams, LegParams, as_asymmetric
+from walker.params import LEGS, AsymmetricWalkerParams, as_asymmetric
 
 log = logging.getLogger("experiments")
 
@@ -124,14 +138,6 @@ class OptimizationResult:
 
 
 @dataclass(frozen=True)
-class SweepResult:
-    keys: tuple[str, ...]
-    values: np.ndarray  # (n, n_axes) swept values in config units
-    metrics: tuple[Metrics, ...]  # per point, names without the sweep/<k>/ prefix
-    summary: Metrics  # points, failed_points, period_doubling_slope_deg (slope sweeps)
-
-
-@dataclass(frozen=True)
 class RunResult:
     config: ExperimentConfig
     params: WalkerParams | AsymmetricWalkerParams
@@ -162,68 +168,7 @@ class RunResult:
         return self.steps == 2
 
 
-def params_of(cfg: ExperimentConfig) -> WalkerParams | AsymmetricWalkerParams:
-    """WalkerParams for equal legs (every per-leg key null or equal), else
-    AsymmetricWalkerParams with the per-leg values resolved."""
-    w = cfg.walker
-    if not w.symmetric:
-        return AsymmetricWalkerParams(left=LegParams(**w.leg("left")), right=LegParams(**w.leg("right")),
-                                      hip_mass=w.hip_mass, gravity=w.gravity)
-    return WalkerParams(
-        mass_ratio=w.mass_ratio,
-        mass_distribution=w.mass_distribution,
-        leg_length=w.leg_length,
-        hip_mass=w.hip_mass,
-        gravity=w.gravity,
-    )
-
-
-def _deg(x: float) -> float:
-    return float(np.rad2deg(x))
-
-
-def _clean(value: Any) -> Any:
-    """JSON-safe scalar: numpy scalars to Python, non-finite floats to None."""
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    return value if value is None else str(value)
-
-
-def _multiplier_metrics(z: np.ndarray, prefix: str) -> Metrics:
-    """``prefix/multiplier_<i>_re`` and ``_im`` of the multipliers z (4,) complex."""
-    m: Metrics = {}
-    for i, zi in enumerate(z):
-        m[f"{prefix}/multiplier_{i}_re"] = float(zi.real)
-        m[f"{prefix}/multiplier_{i}_im"] = float(zi.imag)
-    return m
-
-
-def _orbit_metrics(gait: Gait, prefix: str) -> Metrics:
-    """Stability of a passive gait under ``prefix``: max |multiplier|, stable, the
-    multipliers [-], and the Newton iterations that found it."""
-    return {f"{prefix}/max_multiplier": gait.max_multiplier, f"{prefix}/stable": gait.stable,
-            f"{prefix}/newton_iterations": gait.newton_iterations, **_multiplier_metrics(gait.multipliers, prefix)}
-
-
 # ----------------------------------------------------------------------------- passive
-
-
-def passive_metrics(cycle: LimitCycle) -> Metrics:
-    """A one-step gait (n = 1): its figures under ``passive/``."""
-    m: Metrics = {
-        "passive/step_period_s": cycle.step_period,
-        "passive/theta_s_deg": _deg(cycle.state[0]),
-        "passive/rate_s_deg_s": _deg(cycle.state[2]),
-        "passive/rate_n_deg_s": _deg(cycle.state[3]),
-        "passive/step_length_m": cycle.step_length,
-        "passive/speed_m_s": cycle.speed,
-    }
-    return {**m, **_orbit_metrics(cycle, "passive")}
 
 
 def stride_cycle_metrics(cycle, prefix: str) -> Metrics:
@@ -442,60 +387,8 @@ def simulation_stage(cfg: ExperimentConfig, sim: SimulationResult | None) -> Sta
 # ----------------------------------------------------------------------------- optimizer
 #
 # One optimizer for every n (walker.spacetime): optimizer_options (config ->
-# options), optimize (the call), optimizer_metrics (solution -> metrics).
-
-
-def _spacetime():
-    from walker import spacetime
-
-    return spacetime
-
-
-def limits_si(values: dict[str, Any]) -> dict[str, Any]:
-    """Pathologic limits of the config (the LIMIT_KEYS, in deg, deg/s and N m) as the
-    keyword arguments of GaitOptions and SideLimits (rad, rad/s, N m; None stays None)."""
-
-    def rad(pair):
-        return None if pair is None else (math.radians(pair[0]), math.radians(pair[1]))
-
-    rate = values["swing_rate_limit_deg_s"]
-    return {
-        "swing_rate_limit": None if rate is None else math.radians(rate),
-        "stance_angle_limits": rad(values["stance_angle_limits_deg"]),
-        "swing_angle_limits": rad(values["swing_angle_limits_deg"]),
-        "hip_angle_limits": rad(values["hip_angle_limits_deg"]),
-        "ankle_torque_limit": values["ankle_torque_limit_nm"],
-        "hip_torque_limit": values["hip_torque_limit_nm"],
-    }
-
-
-def stability_options(cfg: ExperimentConfig):
-    """walker.spacetime.StabilityOptions from optimizer.stability, or None when it is off."""
-    s = cfg.optimizer.stability
-    if not s.enabled:
-        return None
-    return _spacetime().StabilityOptions(max_multiplier=s.max_multiplier, minimize=s.minimize,
-                                         effort_budget=s.effort_budget, max_torque_rate=s.max_torque_rate_n_m_s,
-                                         max_gain=s.max_gain, form=s.form, steps=s.steps)
-
-
-def optimizer_options(cfg: ExperimentConfig, constrained: bool = True):
-    """walker.spacetime.GaitOptions from the config (degrees -> radians here): the
-    shared limits, and for a stride each leg's SideLimits (its own limits, else the
-    shared ones); optimizer.stability in both (``constrained`` is about the
-    pathologic limits only)."""
-    st = _spacetime()
-    o = cfg.optimizer
-    kwargs: dict[str, Any] = dict(intervals=o.intervals, objective=o.objective, objective_form=o.objective_form,
-                                  seed=o.seed, max_step_period=o.max_step_period_s, speed=o.speed_m_s,
-                                  stability=stability_options(cfg))
-    if cfg.n_steps == 2:
-        for side in SIDES:
-            kwargs[side] = st.SideLimits(**limits_si(o.constraints.side(side))) if constrained else st.SideLimits()
-        return st.GaitOptions(**kwargs, period=o.stride_period_s, min_strike_rate=o.min_strike_rate_rad_s)
-    if constrained:
-        kwargs.update(limits_si({k: getattr(o.constraints, k) for k in LIMIT_KEYS}))
-    return st.GaitOptions(**kwargs, transcription=o.transcription, step_period=o.step_period_s)
+# options, experiments.options), optimize (the call), optimizer_metrics (solution ->
+# metrics; the one-step ones in experiments.metrics).
 
 
 def optimize(cfg: ExperimentConfig, params, slope: float, options, initial=None):
@@ -507,63 +400,6 @@ def optimize(cfg: ExperimentConfig, params, slope: float, options, initial=None)
 def has_constraints(cfg: ExperimentConfig) -> bool:
     """A pathologic limit is set, shared or on one leg."""
     return cfg.optimizer.constraints.any
-
-
-def stability_metrics(sol, prefix: str = "opt") -> Metrics:
-    """Metrics of a solve with optimizer.stability under ``prefix/stability`` (none
-    without it): StabilityReport.metrics() (DESIGN.md: max_multiplier, the NLP's own
-    from its sensitivity variables; bound (NaN when minimizing); effort_ratio, the
-    price of stability, effort with the bound over effort without it [-]; rho;
-    unconstrained_objective, the effort of the same problem without the bound, and
-    unconstrained_max_multiplier; rho_dual, d effort / d rho at a fixed bound), plus
-    ``effort`` (eq. 13 or 14, in the units of opt/objective), ``solves`` (the
-    warm-started solves in rho that succeeded), the NLP's multipliers
-    ``multiplier_<i>_re|_im`` [-], and ``recomputed_max_multiplier``, max |multiplier|
-    of the map Jacobian recomputed in numpy from the solution's arrays
-    (GaitSolution.max_multiplier; against which the bound is finally checked)."""
-    rep = getattr(sol, "stability", None)
-    if rep is None:
-        return {}
-    s = f"{prefix}/stability"
-    m: Metrics = dict(rep.metrics(prefix=s))
-    m[f"{s}/effort"] = float(rep.effort)
-    m[f"{s}/solves"] = len(rep.path)
-    m[f"{s}/recomputed_max_multiplier"] = float(sol.max_multiplier)
-    m.update(_multiplier_metrics(rep.multipliers, s))
-    return m
-
-
-def multiplier_gap_metrics(sol, validate_max: float, prefix: str = "opt") -> Metrics:
-    """``prefix/stability/multiplier_gap``: validate's max |multiplier| (central
-    differences of forward-integrated steps) minus the NLP's own [-], when both exist;
-    > 0 means the independent check finds the gait less stable than the NLP."""
-    rep = getattr(sol, "stability", None)
-    if rep is None or not math.isfinite(validate_max):
-        return {}
-    return {f"{prefix}/stability/multiplier_gap": float(validate_max) - float(rep.max_multiplier)}
-
-
-def solution_metrics(sol, prefix: str = "opt") -> Metrics:
-    """A one-step GaitSolution: GaitSolution.metrics() (DESIGN names) plus the initial
-    state, peaks and constraint violations, under ``prefix``."""
-    m: Metrics = {f"{prefix}/{k.split('/', 1)[1]}": v for k, v in sol.metrics().items()}
-    m[f"{prefix}/build_time_s"] = float(sol.build_time)
-    if not sol.success:
-        m[f"{prefix}/reason"] = sol.reason
-    m.update(stability_metrics(sol, prefix))
-    x = np.asarray(sol.x[0])  # (N+1, 4) of the one step
-    m.update({
-        f"{prefix}/theta_s_deg": _deg(x[0, 0]),
-        f"{prefix}/rate_s_deg_s": _deg(x[0, 2]),
-        f"{prefix}/rate_n_deg_s": _deg(x[0, 3]),
-        f"{prefix}/max_abs_torque_ankle_nm": float(np.max(np.abs(sol.u[..., 0]))),
-        f"{prefix}/max_abs_torque_hip_nm": float(np.max(np.abs(sol.u[..., 1]))),
-    })
-    for name, v in sorted(getattr(sol, "violations", {}).items()):
-        m[f"{prefix}/violation/{name}"] = float(v)
-    for name, v in sorted(getattr(sol, "active", {}).items()):
-        m[f"{prefix}/active/{name}"] = bool(v)
-    return m
 
 
 def stride_solution_metrics(sol, prefix: str = "opt") -> Metrics:
@@ -582,7 +418,7 @@ def stride_solution_metrics(sol, prefix: str = "opt") -> Metrics:
         f"{prefix}/max_defect": float(max(sol.violations.get("dynamics", 0.0), sol.violations.get("impact", 0.0))),
     }
     if not sol.success:
-        m[f"{prefix}/reason"] = sol.reason
+        m[f"{prefix}/reason"] = config_reason(sol.reason)
     m.update(stability_metrics(sol, prefix))
     s = f"{prefix}/stride"
     m[f"{s}/stride_period_s"] = sol.stride_period
@@ -633,7 +469,7 @@ def optimizer_stage(sol, unconstrained) -> Stage:
     """Failed with the solver's status as outcome, or "unconstrained_failed" when only
     the comparison without constraints failed (a GaitSolution)."""
     if not sol.success:
-        return failed_stage(sol.status, f"{sol.status}: {sol.reason}")
+        return failed_stage(sol.status, f"{sol.status}: {config_reason(sol.reason)}")
     if unconstrained is not None and not unconstrained.success:
         return failed_stage("unconstrained_failed", f"the comparison without constraints failed: "
                                                     f"{unconstrained.status}: {unconstrained.reason}")
@@ -644,17 +480,6 @@ def optimizer_stage(sol, unconstrained) -> Stage:
 #
 # walker.spacetime.validate for every n (forward integration and the open-loop
 # multipliers by central differences); a stride reports it under its own metric names.
-
-
-def validation_metrics(val, prefix: str = "validate") -> Metrics:
-    """A one-step walker.spacetime.Validation under ``prefix``."""
-    m = {f"{prefix}/{k.split('/', 1)[1]}": v for k, v in val.metrics().items()}
-    if not np.all(np.isfinite(val.multipliers)):  # not computed (validation.multipliers: false)
-        m.pop(f"{prefix}/max_multiplier", None)
-        m.pop(f"{prefix}/stable", None)
-    if not val.ok:
-        m[f"{prefix}/reason"] = val.reason
-    return m
 
 
 @dataclass(frozen=True)
@@ -894,7 +719,7 @@ def _sweep_point(cfg: ExperimentConfig, stages: tuple[str, ...], previous: Limit
             sol = optimize(cfg, params, cfg.slope_rad, opts, initial=warm)
         if sol is None or not sol.success:
             sol = optimize(cfg, params, cfg.slope_rad, opts)
-        m.update(solution_metrics(sol, "opt"))
+        m.update(sweep_solution_metrics(cfg, sol, "opt"))
         if "validation" in stages and sol.success:
             val = _spacetime().validate(sol, multipliers=cfg.validation.multipliers)
             m.update(validation_metrics(val))
@@ -903,20 +728,73 @@ def _sweep_point(cfg: ExperimentConfig, stages: tuple[str, ...], previous: Limit
 
 
 def _sweep_configs(cfg: ExperimentConfig, keys: tuple[str, ...], values: np.ndarray) -> list[ExperimentConfig]:
-    """The validated config of every sweep point."""
-    points = []
-    for row in values:
-        point = cfg
-        for key, v in zip(keys, row):
-            leaf = point.to_dict()
-            for part in key.split("."):
-                leaf = leaf[part]
-            point = with_value(point, key, int(v) if isinstance(leaf, int) and float(v).is_integer() else float(v))
-        points.append(point)
-    return points
+    """The validated config of every sweep point (with its slope's sweep.by_slope settings)."""
+    return [sweep_point(cfg, keys, tuple(row)) for row in values]
+
+
+def point_status(m: Metrics) -> tuple[str, str]:
+    """(status, reason) of an in-process sweep point from its metrics, as
+    experiments.sweeps records them: failed when no passive gait exists, the
+    optimizer failed or validation rejected the gait."""
+    if m.get("passive/status") == "failed":
+        return "failed", str(m.get("passive/reason", "no passive gait"))
+    if m.get("opt/success") is False:
+        return "failed", f"optimizer: {m.get('opt/status')}: {m.get('opt/reason', '')}"
+    if m.get("validate/ok") is False:
+        return "failed", f"validation: {m.get('validate/reason', '')}"
+    return "ok", ""
+
+
+def _run_sweep_jobs(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResult]:
+    """The sweep as experiments.sweeps computes it (``sweep.backend``): chains along
+    ``sweep.chain``, each point warm-started from the chain's previous successful
+    one, the chains in parallel. The point records go to a temporary folder (the
+    run directory gets sweep.csv); a chain whose job was lost leaves its points
+    ``missing``, and the stage then fails with outcome ``failed`` (not a result)."""
+    import shutil
+    import tempfile
+
+    store = tempfile.mkdtemp(prefix="sweep-points-")
+    try:
+        res = sweeps.run_sweep(cfg, Path(store) / "sweep", backend=cfg.sweep.backend, workers=cfg.sweep.workers,
+                               progress=progress, write_outputs=False)
+    finally:
+        shutil.rmtree(store, ignore_errors=True)
+    keys = tuple(a.key for a in cfg.sweep.axes)
+    hidden = {"point", "chain", "seed", "config_hash"}
+    rows = tuple({k: v for k, v in r.items() if k not in hidden} for r in res.table)
+    values = np.array([[float(r[k]) for k in keys] for r in res.table], dtype=float).reshape(-1, len(keys))
+    summary: Metrics = {"points": res.points, "failed_points": res.failed + res.missing, "missing_points": res.missing}
+    if sweeps._is_slope_continuation(cfg, keys):
+        pd = sweeps.slope_sweep_period_doubling(sweeps.plan(cfg), list(res.table))
+        summary["period_doubling_slope_deg"] = _deg(pd)
+    if res.errors:
+        summary["errors"] = "; ".join(res.errors)
+    result = SweepResult(keys=keys, values=values, metrics=rows, summary=summary)
+    if res.errors or res.missing:
+        why = "; ".join(res.errors) or f"{res.missing} sweep points were not computed"
+        return failed_stage("failed", why), result
+    return _sweep_stage(cfg, rows), result
+
+
+def _sweep_stage(cfg: ExperimentConfig, points: tuple[Metrics, ...] | list[Metrics]) -> Stage:
+    """ok, or points_failed when a point failed; with sweep.allow_failed_points a point
+    without a gait is data, and only a point that raised (status error) fails the
+    stage (outcome failed: a bug, not a result)."""
+    bad = [m for m in points if m.get("status") != "ok"]
+    if not bad:
+        return Stage("ok")
+    if cfg.sweep.allow_failed_points:
+        raised = [m for m in bad if m.get("status") == "error"]
+        if not raised:
+            return Stage("ok")
+        return failed_stage("failed", f"{len(raised)} sweep points raised; the first: {raised[0].get('reason', '')}")
+    return failed_stage("points_failed", f"{len(bad)} of {len(points)} sweep points failed")
 
 
 def _run_sweep(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResult]:
+    if cfg.sweep.backend is not None:
+        return _run_sweep_jobs(cfg, progress)
     axes = cfg.sweep.axes
     keys = tuple(a.key for a in axes)
     values = np.array(cfg.sweep.rows(), dtype=float).reshape(-1, len(axes))  # (n, n_axes)
@@ -942,12 +820,12 @@ def _run_sweep(cfg: ExperimentConfig, progress: bool) -> tuple[Stage, SweepResul
             pm, cycle, warm = _sweep_point(point, rest, previous, warm)
             previous = cycle or previous
             m.update(pm)
-    failed = sum(1 for m in point_metrics if m.get("passive/status") == "failed" or m.get("opt/success") is False)
+    for m in point_metrics:
+        m["status"], m["reason"] = point_status(m)
+    failed = sum(1 for m in point_metrics if m["status"] != "ok")
     summary = {"points": len(values), "failed_points": failed, **extra}
     result = SweepResult(keys=keys, values=values, metrics=tuple(point_metrics), summary=summary)
-    why = f"{failed} of {len(values)} sweep points failed"
-    stage = failed_stage("points_failed", why) if failed else Stage("ok")
-    return stage, result
+    return _sweep_stage(cfg, point_metrics), result
 
 
 def _run_cascade(cfg: ExperimentConfig, params: WalkerParams, metrics: Metrics, progress: bool):
@@ -1103,6 +981,8 @@ def compute(cfg: ExperimentConfig, progress: bool = False) -> RunResult:
                 stages[name], sweep = out
                 for key, v in sweep.summary.items():
                     metrics[f"sweep/{key}"] = v
+                if feasibility.applies(cfg):
+                    metrics.update(feasibility.metrics(sweep.metrics, sweep.keys))
                 for k, pm in enumerate(sweep.metrics):
                     for key, v in pm.items():
                         metrics[f"sweep/{k:02d}/{key}"] = v

@@ -117,7 +117,15 @@ import numpy as np
 from walker.gait import Gait, NoLimitCycleError, _mean_walker, _step_vectors, _swing_half_period, find_gait, stances
 from walker.model import model, numeric
 from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
-from walker.simulate import PiecewiseTorque, SimulationOptions, check_slope, flow, raise_if_interrupt, simulate
+from walker.simulate import (
+    GRAZE_DEPTH,
+    PiecewiseTorque,
+    SimulationOptions,
+    check_slope,
+    flow,
+    raise_if_interrupt,
+    simulate,
+)
 from walker.stability import FORMS as STABILITY_FORMS
 from walker.stability import (
     RHO_MIN,
@@ -137,6 +145,7 @@ TRANSCRIPTIONS = ("paper", "trapezoidal", "hermite_simpson")
 OBJECTIVES = ("effort", "effort_per_length")
 OBJECTIVE_FORMS = ("sum", "integral")
 SEEDS = ("paper_small", "paper_large", "passive")
+STRATEGIES = ("auto", "single")
 # Constraint groups reported in GaitSolution.violations (and .active for the
 # pathologic/user ones).
 PATH_GROUPS = ("stance_angle", "swing_angle", "hip_angle", "swing_rate", "ankle_torque", "hip_torque")
@@ -473,6 +482,17 @@ class GaitOptions:
         early_strike_guard: keep the swing foot out of the ground once it is ahead
             (see the module docstring). Turn off only to reproduce the pitfall.
         staged: the homotopy on the step periods (module docstring).
+        strategy: "auto" (default) or "single". "single" is one solve from
+            ``seed``. "auto" is that solve and, when a pathologic limit is set (a
+            swing-rate, angle or torque limit, flat or per side) or that solve
+            fails, also: continuation in the limits from the unconstrained gait
+            (tightened in CONTINUATION_STEPS steps, warm-started), and, unless the
+            seed's solve and the continuation reach the same objective (to 1e-6
+            relative), solves from the other seeds; the forward-checked success
+            with the least objective wins. When none
+            succeeds and the default step-period bound (max_step_period None) is
+            binding, it is relaxed to 1.5 x 2 pi sqrt(L/g) once, and the result
+            says so. GaitSolution.strategy and .attempts report what was done.
         tol: IPOPT tolerance, in (0, 1]. max_iter: IPOPT iteration limit, in
             [0, 10000].
         max_solve_time: wall-time limit of each IPOPT call [s] (ipopt
@@ -509,6 +529,7 @@ class GaitOptions:
     stability: StabilityOptions | None = None
     early_strike_guard: bool = True
     staged: bool = True
+    strategy: str = "auto"
     tol: float = 1e-10
     max_iter: int = 1000
     max_solve_time: float = 300.0
@@ -523,6 +544,7 @@ class GaitOptions:
         choice("objective", OBJECTIVES)
         choice("objective_form", OBJECTIVE_FORMS)
         choice("seed", SEEDS)
+        choice("strategy", STRATEGIES)
         check_intervals(self)
         check_ipopt_settings(self)
         check_positive_or_none(
@@ -683,7 +705,11 @@ class GaitSolution(TwoStepGait):
             early_strike, bounds and each path group).
         active: for each pathologic / user constraint that was set, whether it is
             active (at its bound) in some step at the solution.
-        stages: the seed and the solve stages.
+        stages: the seed and the solve stages (of the solve that produced it).
+        strategy: which strategy of GaitOptions.strategy produced it, e.g. "seed
+            passive limit cycle" or "continuation in swing_rate_limit (4 steps)
+            from the unconstrained gait"; attempts: every solve tried, with its
+            status and objective ("auto" strategy).
     """
 
     params: WalkerParams | AsymmetricWalkerParams
@@ -712,6 +738,8 @@ class GaitSolution(TwoStepGait):
     stages: tuple[str, ...]
     warm: dict[str, np.ndarray] = field(repr=False, default_factory=dict)  # x, lam_x, lam_g for warm starts
     stability: StabilityReport | None = None
+    strategy: str = ""
+    attempts: tuple[str, ...] = ()
 
     @cached_property
     def multipliers(self) -> np.ndarray:
@@ -895,6 +923,7 @@ class GaitSolution(TwoStepGait):
             "opt/torque_rms_hip": float(rms[1]),
             "opt/max_defect": float(self.max_defect),
             "opt/max_swing_rate_deg_s": float(np.rad2deg(np.max(np.abs(self.x[..., 3])))),
+            "opt/strategy": self.strategy,
         }
         if n > 1:
             m["opt/steps"] = n
@@ -1491,6 +1520,15 @@ def optimize_gait(
         raise ValueError(f"steps must be an integer in [1, {MAX_STEPS}], got {steps!r}")
     if opts.stability is not None:
         return _optimize_stable(params, slope, opts, initial, steps, first_stance)
+    if opts.strategy == "single" or initial is not None:
+        sol = _solve_single(params, slope, opts, initial, steps, first_stance)
+        return replace(sol, strategy=sol.stages[0] if sol.stages else "", attempts=(_attempt(sol, "single"),))
+    return _solve_auto(params, slope, opts, steps, first_stance)
+
+
+def _solve_single(params, slope: float, opts: GaitOptions, initial, steps: int, first_stance: str) -> GaitSolution:
+    """One solve of optimize_gait from ``initial`` or ``opts.seed`` (the staged
+    homotopy, the final solve and a cold retry), forward-checked."""
     stance = stances(first_stance, steps)
     walker = _gait_walker(params, steps)
     slope = check_slope(slope)
@@ -1577,6 +1615,203 @@ def optimize_gait(
             sol = replace(sol, success=False, status="Invalid_Step",
                           reason=f"IPOPT converged, but the step is not valid: {check.reason}")
     return sol
+
+
+# ----------------------------------------------------------------- the "auto" strategy
+
+# The pathologic limits (GaitOptions / SideLimits fields), each with the quantity it
+# bounds: (group of PATH_GROUPS, a function of the samples x (.., 4), u (.., 2)).
+_LIMIT_QUANTITY = {
+    "swing_rate_limit": lambda x, u: x[..., 3],
+    "ankle_torque_limit": lambda x, u: u[..., 0],
+    "hip_torque_limit": lambda x, u: u[..., 1],
+    "stance_angle_limits": lambda x, u: x[..., 0],
+    "swing_angle_limits": lambda x, u: x[..., 1],
+    "hip_angle_limits": lambda x, u: x[..., 1] - x[..., 0],
+}
+CONTINUATION_STEPS = 4  # limit values between the unconstrained gait and the target (geometric for magnitudes)
+PERIOD_RELAXATION = 1.5  # factor on the default step-period bound 2 pi sqrt(L/g) when it binds a failure
+
+
+def _attempt(sol: GaitSolution, label: str) -> str:
+    return f"{label}: {'ok' if sol.success else sol.status}, objective {sol.objective:.6g}"
+
+
+def _set_limits(opts: GaitOptions) -> list[str]:
+    """The pathologic limit fields that are set, flat or on a side."""
+    names = [f for f in _LIMIT_QUANTITY if getattr(opts, f) is not None]
+    for side in (opts.left, opts.right):
+        if side is not None:
+            names += [f for f in _LIMIT_QUANTITY if getattr(side, f) is not None and f not in names]
+    return names
+
+
+def _without_limits(opts: GaitOptions) -> GaitOptions:
+    return replace(opts, left=None, right=None, **{f: None for f in _LIMIT_QUANTITY})
+
+
+def _samples(sol: GaitSolution) -> tuple[np.ndarray, np.ndarray]:
+    """Every state (K, 4) and torque (K, 2) sample the NLP bounds: nodes and midpoints of all steps."""
+    x = np.concatenate([sol.x.reshape(-1, 4), sol.x_mid.reshape(-1, 4)])
+    u = np.concatenate([sol.u.reshape(-1, 2), sol.u_mid.reshape(-1, 2)])
+    return x, u
+
+
+def _between(target, free_extent: tuple[float, float], lam: float, magnitude: bool):
+    """A limit value a fraction lam in [0, 1] of the way from the unconstrained
+    gait's extent to the target: geometric for a magnitude limit, linear for each
+    end of a range (an end the free gait already respects is the target's)."""
+    if target is None:
+        return None
+    if magnitude:
+        free = max(abs(free_extent[0]), abs(free_extent[1]))
+        return float(target) if free <= target else float(free ** (1 - lam) * target**lam)
+    lo, hi = target
+    lo_free, hi_free = free_extent
+    lo_l = lo if lo_free >= lo else lo_free + lam * (lo - lo_free)
+    hi_l = hi if hi_free <= hi else hi_free + lam * (hi - hi_free)
+    return (float(lo_l), float(hi_l))
+
+
+def _limits_at(opts: GaitOptions, free: GaitSolution, lam: float) -> GaitOptions:
+    """opts with every set limit moved a fraction lam from the free gait's extent
+    (lam = 1: opts itself)."""
+    if lam >= 1.0:
+        return opts
+    x, u = _samples(free)
+    extent = {f: (float(np.min(q(x, u))), float(np.max(q(x, u)))) for f, q in _LIMIT_QUANTITY.items()}
+    magnitude = {f: f.endswith("_limit") for f in _LIMIT_QUANTITY}
+
+    def moved(owner) -> dict:
+        return {f: _between(getattr(owner, f), extent[f], lam, magnitude[f]) for f in _LIMIT_QUANTITY}
+
+    sides = {name: (None if getattr(opts, name) is None else SideLimits(**moved(getattr(opts, name))))
+             for name in ("left", "right")}
+    return replace(opts, **moved(opts), **sides)
+
+
+def _continuation(params, slope, opts, free: GaitSolution, steps, first_stance) -> tuple[GaitSolution, str]:
+    """Tighten the limits from the unconstrained gait ``free`` to the target in
+    CONTINUATION_STEPS warm-started solves; a step that fails is halved (twice at
+    most). Returns the last solve (the target's, or the failure) and a label."""
+    lam, prev, done, halvings = 0.0, free, 0, 0
+    step = 1.0 / CONTINUATION_STEPS
+    while lam < 1.0:
+        target = min(1.0, lam + step)
+        sol = _solve_single(params, slope, _limits_at(opts, free, target), prev, steps, first_stance)
+        converged = sol.success or sol.status == "Invalid_Step"  # IPOPT converged: a warm start for the next
+        if converged and (target < 1.0 or sol.success):
+            lam, prev, done = target, sol, done + 1
+            continue
+        if (target >= 1.0 and converged) or halvings >= 2:
+            return sol, f"continuation in {', '.join(_set_limits(opts))} ({done} steps, then {sol.status})"
+        step, halvings = step / 2, halvings + 1
+    return prev, f"continuation in {', '.join(_set_limits(opts))} ({done} steps) from the unconstrained gait"
+
+
+def _other_seeds(opts: GaitOptions, slope: float) -> list[str]:
+    order = ("passive", "paper_small", "paper_large") if slope > 0 else ("paper_small", "paper_large")
+    return [s for s in order if s != opts.seed]
+
+
+def _solve_auto(params, slope: float, opts: GaitOptions, steps: int, first_stance: str,
+                relaxed: str = "") -> GaitSolution:
+    """GaitOptions.strategy = "auto" (see there): the seed's solve, then for a
+    pathologic limit or a failure the continuation and the other seeds; the best
+    forward-checked success, or a failure whose reason names what binds."""
+    t0 = time.perf_counter()
+    tried: list[tuple[str, GaitSolution]] = []
+
+    def attempt(label: str, o: GaitOptions) -> GaitSolution:
+        sol = _solve_single(params, slope, o, None, steps, first_stance)
+        tried.append((label, sol))
+        return sol
+
+    first = attempt(f"seed {opts.seed}", opts)
+    limits = _set_limits(opts)
+    if first.success and not limits:
+        return _finish(first, f"{first.stages[0]}".replace("seed: ", "seed "), tried, relaxed, t0)
+    if limits:
+        for seed in [opts.seed, *_other_seeds(opts, slope)]:
+            free = attempt(f"unconstrained gait from seed {seed}", replace(_without_limits(opts), seed=seed))
+            if free.success:
+                break
+        if free.success:
+            sol, label = _continuation(params, slope, opts, free, steps, first_stance)
+            tried.append((label, sol))
+    # Only solves of the requested problem count (the seed is not part of it).
+    def at_target() -> list[tuple[str, GaitSolution]]:
+        return [(label, sol) for label, sol in tried if replace(sol.options, seed=opts.seed) == opts]
+
+    ok = [sol.objective for _, sol in at_target() if sol.success]
+    # Two routes (the seed and the continuation) to one optimum are taken as its
+    # confirmation; otherwise the other seeds are tried too.
+    if not (len(ok) >= 2 and max(ok) - min(ok) <= 1e-6 * max(1.0, abs(min(ok)))):
+        for seed in _other_seeds(opts, slope):
+            attempt(f"seed {seed}", replace(opts, seed=seed))
+    ok = [(label, sol) for label, sol in at_target() if sol.success]
+    if ok:
+        label, best = min(ok, key=lambda item: item[1].objective)
+        return _finish(best, label, tried, relaxed, t0)
+    failures = [sol for _, sol in at_target()] or [sol for _, sol in tried]
+    worst = _best_failure(failures)
+    reason = (f"no valid gait found ({len(tried)} solves: {'; '.join(label for label, _ in tried)}); "
+              f"the closest: {worst.reason}{_binding(worst, opts)}")
+    binding = any(sol.active.get("max_step_period") for sol in failures)
+    if binding and opts.max_step_period is None and opts.step_period is None and not relaxed:
+        T_max = PERIOD_RELAXATION * 2 * math.pi * _gait_walker(params, steps).time_scale
+        note = f"max_step_period relaxed from {T_max / PERIOD_RELAXATION:.4g} s to {T_max:.4g} s"
+        again = _solve_auto(params, slope, replace(opts, max_step_period=T_max), steps, first_stance, relaxed=note)
+        attempts = tuple(_attempt(s, lab) for lab, s in tried) + again.attempts
+        if again.success:
+            return replace(again, attempts=attempts)
+        return replace(again, reason=f"{reason}. Then, with {note}: {again.reason}", attempts=attempts)
+    return _finish(replace(worst, reason=reason), "none succeeded", tried, relaxed, t0)
+
+
+def _best_failure(failures: list[GaitSolution]) -> GaitSolution:
+    """The most informative failure: a converged NLP whose step is invalid before an
+    infeasible one, the least objective among them."""
+    rank = {"Invalid_Step": 0, "Unstable_Solution": 0, "Stability_Not_Met": 0}
+    return min(failures, key=lambda s: (rank.get(s.status, 1), s.objective if math.isfinite(s.objective) else 1e300))
+
+
+def _binding(sol: GaitSolution, opts: GaitOptions) -> str:
+    """"; binding: ..." naming each active constraint with its bound and the
+    GaitOptions field to change, or ""."""
+    parts = []
+    if sol.active.get("max_step_period"):
+        hi = float(np.max(sol.step_periods))
+        parts.append(f"the step period sits at its bound {hi:.4g} s: raise GaitOptions.max_step_period (or lower "
+                     f"it, if the long step is the wrong local optimum)")
+    for name in _set_limits(opts):
+        group = name.removesuffix("_limits").removesuffix("_limit")
+        if sol.active.get(group):
+            value = getattr(opts, name)
+            if value is None:
+                shown = "per-side values"
+            elif name.endswith("_limit"):
+                unit = "deg/s" if name == "swing_rate_limit" else "N m"
+                shown = f"{math.degrees(value) if unit == 'deg/s' else value:.4g} {unit}"
+            else:
+                shown = f"({math.degrees(value[0]):.4g}, {math.degrees(value[1]):.4g}) deg"
+            parts.append(f"{group} is at its limit {shown}: relax GaitOptions.{name}")
+    return ("; binding: " + "; ".join(parts)) if parts else ""
+
+
+def _finish(sol: GaitSolution, label: str, tried, relaxed: str, t0: float) -> GaitSolution:
+    """The chosen solution with its strategy and every attempt; solve and build
+    times and iterations summed over the attempts."""
+    strategy = f"{label}; {relaxed}" if relaxed else label
+    sols = [s for _, s in tried]
+    return replace(
+        sol,
+        strategy=strategy,
+        attempts=tuple(_attempt(s, lab) for lab, s in tried),
+        solve_time=sum(s.solve_time for s in sols) if sols else sol.solve_time,
+        build_time=sum(s.build_time for s in sols) if sols else sol.build_time,
+        iterations=sum(s.iterations for s in sols) if sols else sol.iterations,
+    )
 
 
 def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: int, first_stance: str) -> GaitSolution:
@@ -1928,6 +2163,8 @@ class Validation:
             modulus; NaN when not computed.
         max_multiplier, stable.
         max_defect: dynamics and impact residuals recomputed in numpy.
+        grazes: (n,) depth [m] of the deepest graze each step's forward integration
+            came through (GRAZE_DEPTH), 0 where none.
         ok: every step strikes, none early, and max_defect < 1e-6.
         reason: why not ok.
     """
@@ -1944,6 +2181,7 @@ class Validation:
     max_defect: float
     ok: bool
     reason: str
+    grazes: np.ndarray = field(default_factory=lambda: np.zeros(1))
 
     @property
     def strike_time(self) -> float:
@@ -1987,7 +2225,45 @@ class Validation:
             "validate/max_multiplier": float(self.max_multiplier),
             "validate/stable": bool(self.stable),
             "validate/max_defect": float(self.max_defect),
+            "validate/max_graze_mm": float(np.max(self.grazes)) * 1e3,
         }
+
+
+
+
+def _graze_depth(sol: GaitSolution, k: int, side: str, t_strike: float, tol: float) -> float | None:
+    """Depth [m] of the graze that step k's forward integration (without events)
+    goes through around an early strike at ``t_strike`` [s], if it is one: from
+    0.05 T_k before it to the end of the tolerance, the swing foot, where ahead of
+    the stance foot, is never deeper than GRAZE_DEPTH below the slope, and it is
+    above the slope again after its deepest sample. None if it is a strike.
+    Sampled at the torque nodes and three points in each interval, integrated node
+    to node (N one-interval flows, three more per interval in the window)."""
+    T = float(sol.step_periods[k])
+    torque, p = sol.torque_schedule(k), sol._vectors[k]
+    height, lead = numeric("guard"), numeric("swing_foot_ahead")
+    lo, hi = t_strike - 0.05 * T, T * (1 - tol)
+    x, samples = np.asarray(sol.x[k, 0], dtype=float), []
+    try:
+        for j, coeffs in enumerate(torque.coeffs):
+            piece, t0 = PiecewiseTorque(h=torque.h, coeffs=coeffs[None]), j * torque.h
+            if t0 + torque.h >= lo and t0 <= hi:
+                samples += [(t0 + f * torque.h, flow(sol.params, sol.slope, x, f * torque.h, piece, stance=side))
+                            for f in (0.25, 0.5, 0.75)]
+            x = flow(sol.params, sol.slope, x, torque.h, piece, stance=side)
+            samples.append((t0 + torque.h, x))
+    except RuntimeError as err:  # CVODES gave up
+        raise_if_interrupt(err)
+        return None
+    window = sorted((t, float(height(xs, p))) for t, xs in samples if lo <= t <= hi and float(lead(xs, p)) > 0.0)
+    if not window:
+        return None
+    heights = np.array([h for _, h in window])
+    deepest = int(np.argmin(heights))
+    depth = max(0.0, -float(heights[deepest]))
+    if depth > GRAZE_DEPTH or not np.any(heights[deepest:] > 0.0):
+        return None
+    return depth
 
 
 def recompute_defects(sol: GaitSolution) -> float:
@@ -2069,6 +2345,7 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5,
             max_defect=defect,
             ok=False,
             reason=reason,
+            grazes=np.zeros(n),
         )
 
     arrays = (sol.x, sol.u, sol.x_mid, sol.u_mid, sol.dt)
@@ -2081,6 +2358,7 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5,
     link = float(max(np.max(np.abs(sol.x[(k + 1) % n, 0] - impact(sol.x[k, -1], p))) for k, p in
                      enumerate(sol._vectors)))
     strikes, state_err, end_err = nan_n.copy(), np.full(n, math.inf), np.full(n, math.inf)
+    grazes = np.zeros(n)
     reasons: list[str] = []
     early = False
     for k, side in enumerate(sol.stance):
@@ -2104,6 +2382,12 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5,
                                                - sol.x[k, -1])))
         except RuntimeError as err:  # CVODES gave up past the strike
             raise_if_interrupt(err)
+        if t_strike < T - tol * T and (graze := _graze_depth(sol, k, side, t_strike, tol)) is not None:
+            # a graze, not a strike (GRAZE_DEPTH): the step goes on to its last node
+            grazes[k] = graze
+            strikes[k] = t_strike = T
+            x_T = flow(sol.params, sol.slope, sol.x[k, 0], T, torque, stance=side)
+            end_err[k] = float(np.max(np.abs(impact(x_T, sol._vectors[k]) - sol.x[(k + 1) % n, 0])))
         if t_strike < T - tol * T:
             early = True
             reasons.append(f"{which}the forward integration strikes at {t_strike:.4f} s, before the last node at "
@@ -2138,4 +2422,5 @@ def validate(sol: GaitSolution, multipliers: bool = True, fd_step: float = 1e-5,
         max_defect=defect,
         ok=not reasons,
         reason="; ".join(reasons),
+        grazes=grazes,
     )
