@@ -1630,7 +1630,7 @@ _LIMIT_QUANTITY = {
     "hip_angle_limits": lambda x, u: x[..., 1] - x[..., 0],
 }
 CONTINUATION_STEPS = 4  # limit values between the unconstrained gait and the target (geometric for magnitudes)
-OVERSHOOT = (0.85, 0.7, 0.55)  # limits tightened past the target, each then released back to it (_overshoot)
+OVERSHOOT = (0.85,)  # limits tightened past the target, each then released back to it (_overshoot)
 PERIOD_RELAXATION = 1.5  # factor on the default step-period bound 2 pi sqrt(L/g) when it binds a failure
 
 
@@ -1732,14 +1732,18 @@ def _tightened(opts: GaitOptions, factor: float) -> GaitOptions:
 
 
 def _overshoot(params, slope, opts, start: GaitSolution, steps, first_stance) -> list[GaitSolution]:
-    """Tighten the limits past the target in the OVERSHOOT factors (each solve
+    """Tighten the limits past the target by the OVERSHOOT factors (each solve
     warm-started from the last that converged, from ``start``), and from each of
     them solve the target again, warm-started. A tighter limit's gait is feasible
-    at the target, so this reaches branches that the continuation from above
+    at the target, so this reaches a branch that the continuation from above
     misses: at 4 deg, eq. 13, the continuation to 120 deg/s ends on the long-step
     branch (0.0567), while the short-step one (T = 0.58 s, 0.0059) appears below
-    112 deg/s; at 50 deg/s the slow step at the period bound (11.84 against 12.58)
-    appears from 40 deg/s. Returns the target's solves."""
+    112 deg/s. One factor, 0.85, measured against deeper ones (0.85, 0.7, 0.55):
+    those also reach, at 40-50 deg/s, creeping steps at the 2.006 s period bound
+    (3 deg, 50 deg/s: 7.34 against 8.55 at 0.83 s) that skim the slope for most of
+    the step, and that MuJoCo tracking does not follow (RMS 4.6-7 deg, feedback 5-7
+    times the feedforward); with 0.85 the grid of issue 15 is monotone and tracks
+    within 0.004 deg. Returns the target's solves."""
     prev, back = start, []
     for factor in OVERSHOOT:
         sol = _solve_single(params, slope, _tightened(opts, factor), prev, steps, first_stance)
