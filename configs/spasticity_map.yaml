@@ -8,12 +8,10 @@
 #
 # Objective by slope (sweep.by_slope), as in the paper: eq. 13 (effort) downhill from
 # the passive gait, eq. 14 (effort per step length) uphill from the paper's small seed,
-# where no passive gait exists. Level ground is treated like uphill (eq. 14, small
-# seed, free speed). Before the optimizer's early-strike guard and auto strategy (main,
-# 8bba134) eq. 14 alone on level ground collapsed to a 1 cm shuffle that strikes early
-# (Invalid_Step at each of the 13 limits, measured), and a target speed (level.yaml's
-# 0.3 m/s: sweep.by_slope.level.speed_m_s) was needed; now it finds a 0.21 m step at
-# 0.28 m/s (150 deg/s). The effort map has two colour bars (eq. 13 and eq. 14 are different
+# where no passive gait exists, and on level ground at level.yaml's target speed of 0.3 m/s
+# (sweep.by_slope.level.speed_m_s): eq. 14 alone there is the degenerate 1 cm shuffle
+# (REPRODUCTION.md 9c), a valid step by the graze rule (walker.simulate.GRAZE_DEPTH) but
+# no gait. The effort map has two colour bars (eq. 13 and eq. 14 are different
 # quantities).
 #
 # Each slope is one chain walked from the loosest limit to the tightest (the limit
@@ -53,5 +51,5 @@ sweep:
       range: {start: 150.0, stop: 30.0, num: 13}   # descending: the continuation tightens the limit
   by_slope:
     downhill: {objective: effort, seed: passive}                                  # eq. 13
-    level: {objective: effort_per_length, seed: paper_small}                      # eq. 14, as uphill
+    level: {objective: effort_per_length, seed: paper_small, speed_m_s: 0.3}      # eq. 14 at level.yaml's speed
     uphill: {objective: effort_per_length, seed: paper_small}                     # eq. 14

@@ -137,12 +137,15 @@ def test_spasticity_limit_is_active_and_costs_effort(params, slope_deg):
 
 
 def test_infeasible_requests_fail_clearly(params, slope):
-    rate = optimize_gait(params, slope, GaitOptions(seed="paper_large", swing_rate_limit=1 * DEG))
+    """One solve each (strategy "single"; the "auto" routes of an impossible limit are
+    tests/test_pathologic.py's)."""
+    rate = optimize_gait(params, slope, GaitOptions(seed="paper_large", swing_rate_limit=1 * DEG, strategy="single"))
     assert not rate.success and rate.status and rate.reason
     torque = optimize_gait(
         params,
         -2 * DEG,
-        GaitOptions(objective="effort_per_length", seed="paper_large", ankle_torque_limit=1e-3, hip_torque_limit=1e-3),
+        GaitOptions(objective="effort_per_length", seed="paper_large", ankle_torque_limit=1e-3, hip_torque_limit=1e-3,
+                    strategy="single"),
     )
     assert not torque.success
     assert "Infeasible" in torque.status or "violation" in torque.reason

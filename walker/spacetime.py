@@ -1631,6 +1631,8 @@ _LIMIT_QUANTITY = {
 }
 CONTINUATION_STEPS = 4  # limit values between the unconstrained gait and the target (geometric for magnitudes)
 OVERSHOOT = (0.85,)  # limits tightened past the target, each then released back to it (_overshoot)
+_FREE_GAITS: dict[tuple, GaitSolution] = {}  # the unconstrained gaits of recent "auto" solves, oldest first
+_FREE_GAITS_KEPT = 32
 PERIOD_RELAXATION = 1.5  # factor on the default step-period bound 2 pi sqrt(L/g) when it binds a failure
 
 
@@ -1778,7 +1780,15 @@ def _solve_auto(params, slope: float, opts: GaitOptions, steps: int, first_stanc
         return _finish(first, f"{first.stages[0]}".replace("seed: ", "seed "), tried, relaxed, t0)
     if limits:
         for seed in [opts.seed, *_other_seeds(opts, slope)]:
-            free = attempt(f"unconstrained gait from seed {seed}", replace(_without_limits(opts), seed=seed))
+            free_opts = replace(_without_limits(opts), seed=seed)
+            key = (params, float(slope), free_opts, steps, first_stance)
+            free = _FREE_GAITS.get(key)
+            if free is None:  # (a limit sweep at one slope shares its unconstrained gait)
+                free = attempt(f"unconstrained gait from seed {seed}", free_opts)
+                if free.success:
+                    _FREE_GAITS[key] = free
+                    while len(_FREE_GAITS) > _FREE_GAITS_KEPT:
+                        _FREE_GAITS.pop(next(iter(_FREE_GAITS)))
             if free.success:
                 break
         if free.success:

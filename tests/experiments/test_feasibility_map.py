@@ -24,7 +24,7 @@ LIMIT = "optimizer.constraints.swing_rate_limit_deg_s"
 
 def test_each_point_gets_its_slopes_objective_seed_and_speed():
     """Downhill eq. 13 from the passive gait, level and uphill eq. 14 from the small
-    seed; the swept limit survives the case's settings."""
+    seed (level ground at 0.3 m/s); the swept limit survives the case's settings."""
     pl = sweeps.plan(load(CONFIG))
     assert len(pl.points) == 9 * 13 and len(pl.chains) == 9  # one chain per slope, along the limit
     for p in pl.points:
@@ -32,6 +32,8 @@ def test_each_point_gets_its_slopes_objective_seed_and_speed():
         assert o.constraints.swing_rate_limit_deg_s == p.values[1]
         if slope > 0:
             assert (o.objective, o.seed, o.speed_m_s) == ("effort", "passive", None)
+        elif slope == 0:
+            assert (o.objective, o.seed, o.speed_m_s) == ("effort_per_length", "paper_small", 0.3)
         else:
             assert (o.objective, o.seed, o.speed_m_s) == ("effort_per_length", "paper_small", None)
     # a chain walks its slope from the loosest limit to the tightest (the continuation)
