@@ -14,12 +14,13 @@
 # no gait. The effort map has two colour bars (eq. 13 and eq. 14 are different
 # quantities).
 #
-# Each slope is one chain walked from the loosest limit to the tightest (the limit
-# values descend): its first cell is solved with the optimizer's auto strategy, every
-# later one warm-started from the chain's last valid gait, with the auto strategy as
-# the retry (experiments.sweeps); the 9 chains run on a local pool (sweep.backend).
-# Each cell is so the gait reached as the limit tightens; `--set sweep.chain=null`
-# solves every cell on its own with the auto strategy instead (about 5x slower).
+# Each cell is solved on its own with the optimizer's auto strategy (the least effort it
+# finds: continuation in the limit, the other seeds, the overshoot; issue 15), on a
+# local pool of 2 workers (sweep.backend): 74 s here. `--set
+# sweep.chain=optimizer.constraints.swing_rate_limit_deg_s` walks each slope as one chain
+# from the loosest limit to the tightest instead, each cell warm-started from the last
+# (24 s): the gait a walker reaches as the limit tightens, not always the least effort
+# (at 4 deg and 120 deg/s 0.057 on the long-step branch, against 0.0059 on the short one).
 # A point is a success only if the optimizer found a valid step and its forward
 # integration (validation, without the 0.2 s multipliers) agrees; failed points are
 # drawn hatched in every panel and counted (map/status/<reason>).
@@ -40,7 +41,7 @@ validation:
   multipliers: false             # the map's max |multiplier| is the optimizer's own (opt/max_multiplier)
 sweep:
   grid: true
-  chain: optimizer.constraints.swing_rate_limit_deg_s
+  chain: null                    # every cell on its own (auto strategy); see above
   stages: [optimizer, validation]
   backend: local
   allow_failed_points: true      # infeasible or failed cells are the map's result

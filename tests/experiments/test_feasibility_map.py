@@ -26,7 +26,9 @@ def test_each_point_gets_its_slopes_objective_seed_and_speed():
     """Downhill eq. 13 from the passive gait, level and uphill eq. 14 from the small
     seed (level ground at 0.3 m/s); the swept limit survives the case's settings."""
     pl = sweeps.plan(load(CONFIG))
-    assert len(pl.points) == 9 * 13 and len(pl.chains) == 9  # one chain per slope, along the limit
+    assert len(pl.points) == 9 * 13  # every cell on its own (the auto strategy)
+    chained = sweeps.plan(load(CONFIG, ["sweep.chain=optimizer.constraints.swing_rate_limit_deg_s"]))
+    assert len(chained.chains) == 9  # one chain per slope, along the limit
     for p in pl.points:
         o, slope = p.config.optimizer, p.config.slope_deg
         assert o.constraints.swing_rate_limit_deg_s == p.values[1]
@@ -37,7 +39,8 @@ def test_each_point_gets_its_slopes_objective_seed_and_speed():
         else:
             assert (o.objective, o.seed, o.speed_m_s) == ("effort_per_length", "paper_small", None)
     # a chain walks its slope from the loosest limit to the tightest (the continuation)
-    assert [p.values[1] for p in pl.chains[0]] == sorted((p.values[1] for p in pl.chains[0]), reverse=True)
+    chain = chained.chains[0]
+    assert [p.values[1] for p in chain] == sorted((p.values[1] for p in chain), reverse=True)
 
 
 def test_by_slope_is_validated():
