@@ -216,7 +216,8 @@ def cmd_run(args) -> int:
 
 SUMMARY_KEYS = ("passive/step_period_s", "passive/least_period", "passive/period_s", "passive/max_multiplier",
                 "passive/stride/exists",
-                "passive/stride/lost_discrepancy_lo", "passive/sim/status", "opt/status", "opt/step_period_s",
+                "passive/stride/lost_discrepancy_lo", "passive/sim/status", "opt/status", "opt/strategy",
+                "opt/step_period_s",
                 "opt/step_length_m", "opt/stride/step_length_symmetry_index", "opt/stride/step_period_symmetry_index",
                 "validate/ok", "map/points", "map/succeeded", "map/failed", "map/open_loop_stable",
                 "map/open_loop_unstable")
@@ -238,6 +239,12 @@ def summary_lines(metrics: dict) -> list[str]:
         return f"{key} = {v:.6g}" if isinstance(v, float) else f"{key} = {v}"
 
     lines = [fmt(k) for k in SUMMARY_KEYS if k in metrics]
+    if metrics.get("opt/active/max_step_period") is True:  # a valid gait, but the slowest step allowed
+        lines.append("note: the step period sits at its upper bound (optimizer.max_step_period_s, default "
+                     "2 pi sqrt(L/g)): the objective wants slower steps")
+    if metrics.get("opt/active/min_step_lead") is True:  # a valid step, but the shortest allowed: a shuffle
+        lines.append("note: the step length sits at the optimizer's minimum lead (1 cm per metre of leg): a "
+                     "degenerate shuffle; a target speed (optimizer.speed_m_s) or eq. 14 gives a real step")
     if "run/stage/validation" in metrics:
         prefix = "validate/stride" if "validate/stride/impact_link" in metrics else "validate"
         if f"{prefix}/stable" in metrics:

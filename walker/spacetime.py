@@ -704,7 +704,9 @@ class GaitSolution(TwoStepGait):
         violations: max violation per constraint group (dynamics, impact, strike,
             early_strike, bounds and each path group).
         active: for each pathologic / user constraint that was set, whether it is
-            active (at its bound) in some step at the solution.
+            active (at its bound) in some step at the solution; also
+            max_step_period and min_step_lead (a step at the shortest lead
+            allowed: the degenerate shuffle).
         stages: the seed and the solve stages (of the solve that produced it).
         strategy: which strategy of GaitOptions.strategy produced it, e.g. "seed
             passive limit cycle" or "continuation in swing_rate_limit (4 steps)
@@ -2107,6 +2109,8 @@ def _solution(prob, walker, slope, opts, stance, P, res, stats, bnds, iterations
     if opts.step_period is None:
         dt_hi = ubx[[ix["dt"] for ix in prob.idx]]
         active["max_step_period"] = bool(np.any(np.abs(dt - dt_hi) < 1e-6 * dt))
+    lead_lo = opts.min_step_lead if opts.min_step_lead is not None else 0.01 * walker.leg_length
+    active["min_step_lead"] = bool(np.any(lengths <= lead_lo * (1 + 1e-6)))  # the degenerate shuffle
     if opts.speed is not None:
         active["speed"] = True
     feasible = max(viol.values()) < 1e-6 and np.all(np.isfinite(w))
