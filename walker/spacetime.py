@@ -1744,10 +1744,11 @@ def _overshoot(params, slope, opts, start: GaitSolution, steps, first_stance) ->
     branch (0.0567), while the short-step one (T = 0.58 s, 0.0059) appears below
     112 deg/s. One factor, 0.85, measured against deeper ones (0.85, 0.7, 0.55):
     those also reach, at 40-50 deg/s, creeping steps at the 2.006 s period bound
-    (3 deg, 50 deg/s: 7.34 against 8.55 at 0.83 s) that skim the slope for most of
-    the step, and that MuJoCo tracking does not follow (RMS 4.6-7 deg, feedback 5-7
-    times the feedforward); with 0.85 the grid of issue 15 is monotone and tracks
-    within 0.004 deg. Returns the target's solves."""
+    (3 deg, 50 deg/s: 7.34 against 8.55 at 0.83 s; strongly unstable, genuine optima
+    that a 2 mm swing clearance keeps), which MuJoCo tracking does not hold (RMS
+    4.6-7 deg, feedback 5-7 times the feedforward); with 0.85 the grid of issue 15 is
+    monotone and tracks within 0.004 deg, but a second grid is not (3.5 deg: 35 deg/s
+    reaches the period-bound step, 45 deg/s does not). Returns the target's solves."""
     prev, back = start, []
     for factor in OVERSHOOT:
         sol = _solve_single(params, slope, _tightened(opts, factor), prev, steps, first_stance)
