@@ -53,7 +53,9 @@ eigenvector (the eigenvector of a real multiplier below -1).
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, fields
 from functools import cache
 from typing import TypeVar
@@ -61,10 +63,11 @@ from typing import TypeVar
 import casadi as ca
 import numpy as np
 import scipy.linalg
+from threadpoolctl import ThreadpoolController
 
 from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, NumericFunction, model, numeric
 from walker.params import LEGS, N_PARAMS, AsymmetricWalkerParams, LegParams, WalkerParams, as_asymmetric
-from walker.simulate import SimulationOptions, check_finite, simulate
+from walker.simulate import SimulationOptions, check_finite, jit_integrator, simulate
 
 Walker = WalkerParams | AsymmetricWalkerParams
 _FREE = [THETA_S, RATE_S, RATE_N]  # the coordinates of the post-impact section
@@ -210,6 +213,9 @@ def _variational_flow(tol: float = 1e-12) -> NumericFunction:
     One CVODES integration of the swing ODE together with its variational
     equations Y' = A(x) Y, Y(0) = I, on time scaled to [0, 1]: exact first
     derivatives (to the integration tolerance) for one integration's cost.
+    CVODES's own forward sensitivities (ca.jacobian of the 4-state integrator) give
+    the same numbers 3-5x slower (measured), so the 20-state system stays. The
+    integrator is compiled to C when a compiler is present (jit_integrator).
     """
     m = model()
     x, Y = ca.SX.sym("x", 4), ca.SX.sym("Y", 4, 4)
@@ -218,7 +224,7 @@ def _variational_flow(tol: float = 1e-12) -> NumericFunction:
     ode = ca.vertcat(T * m.dynamics(x, zero, p), ca.vec(T * (m.dynamics_jacobian(x, zero, p) @ Y)))
     dae = {"x": ca.vertcat(x, ca.vec(Y)), "p": ca.vertcat(T, p), "ode": ode}
     opts = {"abstol": tol, "reltol": tol, "linear_multistep_method": "adams", "disable_internal_warnings": True}
-    F = ca.integrator("variational_flow", "cvodes", dae, 0.0, 1.0, opts)
+    F = jit_integrator("variational_flow", dae, 1.0, opts)
     x0, Tm, pm = ca.MX.sym("x0", 4), ca.MX.sym("T"), ca.MX.sym("p", N_PARAMS)
     xf = F(x0=ca.vertcat(x0, ca.vec(ca.DM.eye(4))), p=ca.vertcat(Tm, pm))["xf"]
     return NumericFunction(ca.Function("variational", [x0, Tm, pm], [xf[:4], ca.reshape(xf[4:], 4, 4)]))
@@ -585,10 +591,13 @@ def _swing_half_period(params: WalkerParams) -> float:
     return math.pi / omega
 
 
-def _linear_guesses(params: WalkerParams, slope: float, t_factors: tuple[float, ...]) -> list[np.ndarray]:
+def _linear_guesses(params: WalkerParams, slope: float, t_factors: tuple[float, ...]) -> Iterator[np.ndarray]:
     """Trial z = (alpha, rate_S, rate_N, T) from the dynamics linearized about the
     upright posture on the slope: for each step time T = factor * half period and
-    step angle alpha, the rates solve q(0) = (alpha, -alpha), q(T) = (-alpha, alpha)."""
+    step angle alpha, the rates solve q(0) = (alpha, -alpha), q(T) = (-alpha, alpha).
+
+    A generator: each step time's matrix exponential is computed only when its
+    trials are reached (the first trial usually converges)."""
     m = model()
     p = params.vector(slope)
     A = np.array(m.dynamics_jacobian(np.zeros(4), np.zeros(2), p))
@@ -597,7 +606,6 @@ def _linear_guesses(params: WalkerParams, slope: float, t_factors: tuple[float, 
     aug = np.zeros((5, 5))
     aug[:4, :4] = A
     aug[:4, 4] = b
-    guesses = []
     # Step angles scale like slope^(1/3) at small slopes (Garcia et al. 1998).
     scale = abs(slope) ** (1.0 / 3.0)
     for t_factor in t_factors:
@@ -612,8 +620,7 @@ def _linear_guesses(params: WalkerParams, slope: float, t_factors: tuple[float, 
                 v0 = np.linalg.solve(Phi[:2, 2:], -q0 - Phi[:2, :2] @ q0 - c[:2])
             except np.linalg.LinAlgError:
                 continue
-            guesses.append(np.array([alpha, v0[0], v0[1], T]))
-    return guesses
+            yield np.array([alpha, v0[0], v0[1], T])
 
 
 # Long steps end after the swing leg has peaked, so try step times above its pendulum
@@ -638,12 +645,12 @@ def _period_one(walker: Walker, slope: float, gait: str, first_stance: str, seen
     candidates = _linear_guesses(mean, slope, _T_FACTORS[gait])
     # The most plausible trials first (6 of them: step times 1.2 and 1.1 half
     # periods); then, for the long gait, the slope continuation; then the rest.
-    head, tail = (candidates[:6], candidates[6:]) if gait == "long" else (candidates, [])
+    head = itertools.islice(candidates, 6) if gait == "long" else candidates
     hit = _first_gait(walker, slope, head, t_max, gait, seen, first_stance)
     if hit is None and gait == "long":
         hit = _continuation_search(walker, slope, t_max, seen, first_stance)
-    if hit is None and tail:
-        hit = _first_gait(walker, slope, tail, t_max, gait, seen, first_stance)
+        if hit is None:
+            hit = _first_gait(walker, slope, candidates, t_max, gait, seen, first_stance)  # the rest
     return hit
 
 
@@ -740,6 +747,12 @@ def _period_doubled(walker: Walker, slope: float, gait: Gait, first_stance: str,
     raise NoLimitCycleError(f"no period-{2 * n} gait found at {math.degrees(slope):.4g} deg")
 
 
+@cache
+def _blas_controller() -> ThreadpoolController:
+    """threadpoolctl's view of the loaded BLAS libraries, inspected once (about 1.5 ms)."""
+    return ThreadpoolController()
+
+
 def find_gait(
     walker: Walker,
     slope: float,
@@ -791,6 +804,25 @@ def find_gait(
     the bracket where the gait is lost is narrower than 1e-3 in fraction); at most
     16 per level of the period-doubling cascade.
     """
+    # Every matrix here is 4x4 or 5x5: multithreaded OpenBLAS only adds thread wake-ups,
+    # 50x slower on a loaded machine (DESIGN.md, Known pitfalls), so one BLAS thread.
+    with _blas_controller().limit(limits=1, user_api="blas"):
+        return _find_gait(walker, slope, steps, guess, first_stance=first_stance, gait=gait,
+                          least_period=least_period, homotopy_stages=homotopy_stages)
+
+
+def _find_gait(
+    walker: Walker,
+    slope: float,
+    steps: int = 1,
+    guess: Gait | np.ndarray | None = None,
+    *,
+    first_stance: str = "left",
+    gait: str = "long",
+    least_period: bool = False,
+    homotopy_stages: int = 4,
+) -> Gait:
+    """find_gait without the BLAS thread limit."""
     if not (isinstance(steps, int) and steps >= 1):
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
     if gait not in _T_FACTORS:

@@ -40,6 +40,7 @@ state (4,), and returns (tau_A, tau_H) [N m]; it is applied afresh on every step
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
@@ -247,6 +248,35 @@ class SimulationResult:
         return self.status == "completed"
 
 
+def jit_integrator(name: str, dae: dict, tout, opts: dict) -> ca.Function:
+    """``ca.integrator(name, "cvodes", dae, 0.0, tout, opts)`` compiled to C by CasADi's
+    "shell" compiler (gcc, -O1) when one is present, else interpreted.
+
+    Why: CasADi interprets the integrator's right-hand side and its Jacobian; compiled,
+    a passive swing integration at 1e-12 runs about 3x faster with bit-identical
+    results (benchmarks/bench_limit_cycle.py), for about 0.4 s of compilation once per
+    process. The generated files go to the temporary directory, which CasADi cleans.
+    """
+    if os.environ.get("WALKER_JIT", "1") == "0":  # the interpreted path, for comparisons
+        return ca.integrator(name, "cvodes", dae, 0.0, tout, opts)
+    tmp = tempfile.gettempdir()
+    jit_name = f"walker_{name}"
+    before_cwd, before_tmp = set(os.listdir(".")), set(os.listdir(tmp))
+    jit = {"jit": True, "compiler": "shell", "jit_name": jit_name, "jit_temp_suffix": True,
+           "jit_options": {"flags": ["-O1"], "verbose": False, "directory": tmp + os.sep}}
+    try:
+        return ca.integrator(name, "cvodes", dae, 0.0, tout, {**opts, **jit})
+    except RuntimeError:  # no working C compiler: the same integrator, interpreted
+        return ca.integrator(name, "cvodes", dae, 0.0, tout, opts)
+    finally:
+        # CasADi's integrator also writes its C source into the working directory (the
+        # name of its copy in the jit directory) and never removes that one.
+        ours = {f for f in set(os.listdir(tmp)) - before_tmp if f.startswith(jit_name) and f.endswith(".c")}
+        for f in (set(os.listdir(".")) - before_cwd) & ours:
+            with contextlib.suppress(OSError):
+                os.remove(f)
+
+
 @cache
 def _casadi_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFunction, NumericFunction]:
     """(grid flow, end flow) of the passive swing phase, built once.
@@ -261,8 +291,8 @@ def _casadi_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFunc
     dae = {"x": x, "p": ca.vertcat(T, p), "ode": T * m.dynamics(x, ca.DM.zeros(2), p)}
     opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams", "disable_internal_warnings": True}
     grid = np.linspace(0.0, 1.0, _GRID_POINTS + 1)[1:]
-    G = ca.integrator("swing_grid", "cvodes", dae, 0.0, grid, opts)
-    F = ca.integrator("swing_end", "cvodes", dae, 0.0, 1.0, opts)
+    G = jit_integrator("swing_grid", dae, grid, opts)
+    F = jit_integrator("swing_end", dae, 1.0, opts)
     xs, Ts, ps = ca.MX.sym("x0", 4), ca.MX.sym("T"), ca.MX.sym("p", N_PARAMS)
     grid_fn = ca.Function("grid", [xs, Ts, ps], [G(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
     end_fn = ca.Function("end", [xs, Ts, ps], [F(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
