@@ -72,6 +72,8 @@ from walker.simulate import SimulationOptions, check_finite, jit_integrator, sim
 Walker = WalkerParams | AsymmetricWalkerParams
 _FREE = [THETA_S, RATE_S, RATE_N]  # the coordinates of the post-impact section
 _CONVERGED = 1e-9  # largest Newton residual of an accepted gait [rad, rad/s, m]
+# Newton integrates at 1e-6 while its residual is above this [rad, rad/s, m] (_newton).
+_LOOSE_UNTIL = 1e-2
 
 
 class NoLimitCycleError(RuntimeError):
@@ -330,8 +332,12 @@ def _newton(
 ):
     """Damped Newton on the n-step residual, each step time kept in (0, t_max) [s].
 
-    Early iterations integrate at 1e-9, the last ones at 1e-12 (the loose flow
-    costs about half as much and is accurate enough far from the root). A trial
+    Iterations integrate at 1e-6 while the residual is above _LOOSE_UNTIL, then at
+    1e-9, and the last ones at 1e-12; the residual is evaluated again at each switch,
+    so that the line search compares norms of one accuracy. Far from the root the
+    1e-6 flow (residual error about 1e-5) changes the Newton step by about 1e-3 of
+    itself; the loose flows cost about 0.4 and 0.6 of the tight one. The root and
+    its Jacobian come from 1e-12 flows only. A trial
     still above 1e-3 after ``patience`` iterations is dropped.
     Returns (z, iterations, residual norm, _residual's output at z); the norm is
     inf and the output None on failure.
@@ -343,7 +349,7 @@ def _newton(
     max_iter = max_iter or (25 if n == 1 else 30)
     patience = patience or (8 if n == 1 else 10)
     z = np.array(z0, dtype=float)
-    flow_tol = 1e-9
+    flow_tol = 1e-6
     rate_cap = 6.0 * math.sqrt(ps[0][1] / min(ps[0][4], ps[0][7]))  # passive gaits stay below about 1 sqrt(g/L)
     if np.max(np.abs(z[1:3])) >= rate_cap:
         return z, 0, math.inf, None
@@ -360,6 +366,11 @@ def _newton(
     for it in range(1, max_iter + 1):
         if ev is None:
             return z, it, math.inf, None
+        if norm < _LOOSE_UNTIL and flow_tol == 1e-6:
+            flow_tol = 1e-9
+            ev, norm = evaluate(z)
+            if ev is None:
+                return z, it, math.inf, None
         if norm < 1e-7 and flow_tol > 1e-12:
             flow_tol = 1e-12
             ev, norm = evaluate(z)
