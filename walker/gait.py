@@ -67,12 +67,12 @@ from threadpoolctl import ThreadpoolController
 
 from walker.model import RATE_N, RATE_S, THETA_N, THETA_S, NumericFunction, model, numeric
 from walker.params import LEGS, N_PARAMS, AsymmetricWalkerParams, LegParams, WalkerParams, as_asymmetric
-from walker.simulate import SimulationOptions, check_finite, jit_integrator, simulate
+from walker.simulate import SimulationOptions, check_finite, jit_function, jit_integrator, simulate
 
 Walker = WalkerParams | AsymmetricWalkerParams
 _FREE = [THETA_S, RATE_S, RATE_N]  # the coordinates of the post-impact section
 _CONVERGED = 1e-9  # largest Newton residual of an accepted gait [rad, rad/s, m]
-# Newton integrates at 1e-6 while its residual is above this [rad, rad/s, m] (_newton).
+# Newton uses the loose flow while its residual is above this [rad, rad/s, m] (_newton).
 _LOOSE_UNTIL = 1e-2
 
 
@@ -259,15 +259,47 @@ class _Step:
         return self.D @ saltation @ self.Y
 
 
+# The loose flow of Newton's first iterations (_newton): fixed-step RK4 of the
+# variational system, compiled, with steps of at most _RK4_STEP [sqrt(L/g)]. At the
+# default walker's 3 deg cycle (T = 0.73 s, 50 steps) it is within 1.2e-6 of the 1e-12
+# flow in x^- and 6.5e-6 in Y, for 0.06 ms against 0.3 ms for CVODES at 1e-6.
+LOOSE = "rk4"
+_RK4_STEP = 0.046
+
+
 @cache
-def _step_evaluator(tol: float) -> NumericFunction:
+def _rk4_variational_step() -> ca.Function:
+    """(X (20,) = (x, vec Y), h [-], T [s], p) -> X after one RK4 step of h in the
+    time scaled to [0, 1], compiled to C where a compiler is present."""
+    m = model()
+    X, h, T, p = ca.SX.sym("X", 20), ca.SX.sym("h"), ca.SX.sym("T"), ca.SX.sym("p", N_PARAMS)
+    zero = ca.DM.zeros(2)
+
+    def rhs(Z):
+        x, Y = Z[:4], ca.reshape(Z[4:], 4, 4)
+        return ca.vertcat(T * m.dynamics(x, zero, p), ca.vec(T * (m.dynamics_jacobian(x, zero, p) @ Y)))
+
+    k1 = rhs(X)
+    k2 = rhs(X + 0.5 * h * k1)
+    k3 = rhs(X + 0.5 * h * k2)
+    k4 = rhs(X + h * k3)
+    return jit_function("rk4_variational_step", [X, h, T, p], [X + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)])
+
+
+@cache
+def _step_evaluator(tol: float | str, rk4_steps: int = 0) -> NumericFunction:
     """(x0 (4,), T [s], p) -> (x^- (4,), Y (4, 4), Delta(x^-) (4,), f(x^-) (4,),
     strike gradient (4,), impact Jacobian (4, 4), strike function (scalar)) in one
     CasADi call: the variational flow and the model functions at x^- that a
-    Newton evaluation needs (one call instead of six, about 60 us less per step)."""
+    Newton evaluation needs (one call instead of six, about 60 us less per step).
+    tol is CVODES's tolerance, or LOOSE for ``rk4_steps`` RK4 steps."""
     m = model()
     x0, T, p = ca.MX.sym("x0", 4), ca.MX.sym("T"), ca.MX.sym("p", N_PARAMS)
-    x_minus, Y = _variational_flow(tol).function(x0, T, p)
+    if tol == LOOSE:
+        X = _rk4_variational_step().fold(rk4_steps)(ca.vertcat(x0, ca.vec(ca.DM.eye(4))), 1.0 / rk4_steps, T, p)
+        x_minus, Y = X[:4], ca.reshape(X[4:], 4, 4)
+    else:
+        x_minus, Y = _variational_flow(tol).function(x0, T, p)
     outs = [
         x_minus,
         Y,
@@ -280,11 +312,22 @@ def _step_evaluator(tol: float) -> NumericFunction:
     return NumericFunction(ca.Function("passive_step", [x0, T, p], outs))
 
 
-def _steps(x0: np.ndarray, periods: np.ndarray, ps: tuple[np.ndarray, ...], tol: float) -> list[_Step]:
-    """The n steps from x0 (4,), step k lasting periods[k] [s] with parameters ps[k]."""
+def _rk4_steps(T: float, p: np.ndarray) -> int:
+    """RK4 steps for a step time T [s]: 50 * 2^k, the fewest with T / steps <=
+    _RK4_STEP sqrt(L/g) (L the shorter leg), at most 1600."""
+    unit = math.sqrt(min(p[4], p[7]) / p[1])
+    n = 50
+    while T / n > _RK4_STEP * unit and n < 1600:
+        n *= 2
+    return n
+
+
+def _steps(x0: np.ndarray, periods: np.ndarray, ps: tuple[np.ndarray, ...], tol: float | str) -> list[_Step]:
+    """The n steps from x0 (4,), step k lasting periods[k] [s] with parameters ps[k];
+    tol is CVODES's tolerance or LOOSE (compiled fixed-step RK4)."""
     out, x = [], np.asarray(x0, dtype=float)
-    evaluate = _step_evaluator(tol)
     for T, p in zip(periods, ps):
+        evaluate = _step_evaluator(tol, _rk4_steps(float(T), p)) if tol == LOOSE else _step_evaluator(tol)
         x_minus, Y, x_plus, f, g, D, strike = evaluate(x, float(T), p)
         step = _Step(x0=x, x_minus=x_minus, x_plus=x_plus, Y=Y, f=f, g=g, D=D, strike=strike)
         out.append(step)
@@ -332,11 +375,12 @@ def _newton(
 ):
     """Damped Newton on the n-step residual, each step time kept in (0, t_max) [s].
 
-    Iterations integrate at 1e-6 while the residual is above _LOOSE_UNTIL, then at
-    1e-9, and the last ones at 1e-12; the residual is evaluated again at each switch,
-    so that the line search compares norms of one accuracy. Far from the root the
-    1e-6 flow (residual error about 1e-5) changes the Newton step by about 1e-3 of
-    itself; the loose flows cost about 0.4 and 0.6 of the tight one. The root and
+    Iterations integrate with the loose flow (LOOSE: compiled fixed-step RK4,
+    errors of order 1e-6) while the residual is above _LOOSE_UNTIL, then with
+    CVODES at 1e-9, and the last ones at 1e-12; the residual is evaluated again at
+    each switch, so that the line search compares norms of one accuracy. Far from
+    the root the loose flow changes the Newton step by about 1e-4 of itself; it
+    costs about 0.1, and the 1e-9 flow about 0.6, of the 1e-12 one. The root and
     its Jacobian come from 1e-12 flows only. A trial
     still above 1e-3 after ``patience`` iterations is dropped.
     Returns (z, iterations, residual norm, _residual's output at z); the norm is
@@ -349,7 +393,7 @@ def _newton(
     max_iter = max_iter or (25 if n == 1 else 30)
     patience = patience or (8 if n == 1 else 10)
     z = np.array(z0, dtype=float)
-    flow_tol = 1e-6
+    flow_tol: float | str = LOOSE
     rate_cap = 6.0 * math.sqrt(ps[0][1] / min(ps[0][4], ps[0][7]))  # passive gaits stay below about 1 sqrt(g/L)
     if np.max(np.abs(z[1:3])) >= rate_cap:
         return z, 0, math.inf, None
@@ -366,12 +410,12 @@ def _newton(
     for it in range(1, max_iter + 1):
         if ev is None:
             return z, it, math.inf, None
-        if norm < _LOOSE_UNTIL and flow_tol == 1e-6:
+        if norm < _LOOSE_UNTIL and flow_tol == LOOSE:
             flow_tol = 1e-9
             ev, norm = evaluate(z)
             if ev is None:
                 return z, it, math.inf, None
-        if norm < 1e-7 and flow_tol > 1e-12:
+        if norm < 1e-7 and flow_tol != 1e-12:
             flow_tol = 1e-12
             ev, norm = evaluate(z)
             if ev is None:

@@ -277,6 +277,19 @@ def jit_integrator(name: str, dae: dict, tout, opts: dict) -> ca.Function:
                 os.remove(f)
 
 
+def jit_function(name: str, inputs: list, outputs: list) -> ca.Function:
+    """``ca.Function(name, inputs, outputs)`` compiled to C (gcc -O1, in the temporary
+    directory) where a compiler is present, else interpreted (as WALKER_JIT=0 asks)."""
+    if os.environ.get("WALKER_JIT", "1") != "0":
+        try:
+            return ca.Function(name, inputs, outputs, {
+                "jit": True, "compiler": "shell", "jit_temp_suffix": True, "jit_name": f"walker_{name}",
+                "jit_options": {"flags": ["-O1"], "verbose": False, "directory": tempfile.gettempdir() + os.sep}})
+        except RuntimeError:  # no working C compiler: the same function, interpreted
+            pass
+    return ca.Function(name, inputs, outputs)
+
+
 @cache
 def _casadi_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFunction, NumericFunction]:
     """(grid flow, end flow) of the passive swing phase, built once.
