@@ -73,7 +73,7 @@ Walker = WalkerParams | AsymmetricWalkerParams
 _FREE = [THETA_S, RATE_S, RATE_N]  # the coordinates of the post-impact section
 _CONVERGED = 1e-9  # largest Newton residual of an accepted gait [rad, rad/s, m]
 # Newton uses the loose flow while its residual is above this [rad, rad/s, m] (_newton).
-_LOOSE_UNTIL = 1e-2
+_LOOSE_UNTIL = 1e-3
 
 
 class NoLimitCycleError(RuntimeError):
@@ -378,8 +378,8 @@ def _newton(
     Iterations integrate with the loose flow (LOOSE: compiled fixed-step RK4,
     errors of order 1e-6) while the residual is above _LOOSE_UNTIL, then with
     CVODES at 1e-9, and the last ones at 1e-12; the residual is evaluated again at
-    each switch, so that the line search compares norms of one accuracy. Far from
-    the root the loose flow changes the Newton step by about 1e-4 of itself; it
+    each switch, so that the line search compares norms of one accuracy. Above
+    1e-3 the loose flow's error changes the Newton step by about 1e-3 of itself; it
     costs about 0.1, and the 1e-9 flow about 0.6, of the 1e-12 one. The root and
     its Jacobian come from 1e-12 flows only. A trial
     still above 1e-3 after ``patience`` iterations is dropped.
