@@ -12,8 +12,8 @@ OPENBLAS_NUM_THREADS=1, the issue's comparison. The children keep the caller's B
 threading otherwise (the default is one thread per core): that is the condition of
 the issue.
 
-"loaded" adds a background process, started here, that burns one core (a Python
-busy loop) while the children run. The load average (1 min) is printed beside each
+"loaded" adds ``--burners`` background processes (default 1), started here, each
+burning one core (a Python busy loop) while the children run. The load average (1 min) is printed beside each
 row; it lags by about a minute, so the burner runs for a warm-up of ``--warmup`` s
 first. The children also report the state, step period and multipliers: the table
 ends with their largest difference between the two trees.
@@ -103,6 +103,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=15, help="timed calls per child process")
     ap.add_argument("--rounds", type=int, default=3, help="alternating rounds of child processes per tree")
     ap.add_argument("--warmup", type=float, default=20.0, help="seconds the burner runs before the loaded rounds")
+    ap.add_argument("--burners", type=int, default=1, help="background processes burning a core each, when loaded")
     ap.add_argument("--baseline-rev", default="bef5bbb", help="git revision of the baseline (before issue 16)")
     args = ap.parse_args()
     if args.repeat < 5:
@@ -119,18 +120,19 @@ def main() -> None:
                 (f"baseline {args.baseline_rev}, OPENBLAS_NUM_THREADS=1", base, "1"),
             ]
             quiet = _measure(trees, args.repeat, args.rounds)
-            burner = subprocess.Popen([sys.executable, "-c", _BURNER])
+            burners = [subprocess.Popen([sys.executable, "-c", _BURNER]) for _ in range(args.burners)]
             try:
                 time.sleep(args.warmup)
                 loaded = _measure(trees, args.repeat, args.rounds)
             finally:
-                burner.kill()
-                burner.wait()
+                for b in burners:
+                    b.kill()
+                    b.wait()
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=REPO, check=True)
 
     _table("quiet", quiet)
-    _table("loaded: one core burnt by a background process", loaded)
+    _table(f"loaded: {args.burners} core(s) burnt by background processes", loaded)
     this, baseline = quiet["this tree"]["last"], quiet[trees[1][0]]["last"]
     print(f"\nlargest difference, this tree against the baseline: {_difference(this, baseline)}")
     for condition, res in (("quiet", quiet), ("loaded", loaded)):
