@@ -263,7 +263,7 @@ class _Step:
 # variational system, compiled, with steps of at most _RK4_STEP [sqrt(L/g)]. At the
 # default walker's 3 deg cycle (T = 0.73 s, 50 steps) it is within 1.2e-6 of the 1e-12
 # flow in x^- and 6.5e-6 in Y, for 0.06 ms against 0.3 ms for CVODES at 1e-6.
-LOOSE = "rk4"
+_LOOSE = "rk4"
 _RK4_STEP = 0.046
 
 
@@ -292,10 +292,10 @@ def _step_evaluator(tol: float | str, rk4_steps: int = 0) -> NumericFunction:
     strike gradient (4,), impact Jacobian (4, 4), strike function (scalar)) in one
     CasADi call: the variational flow and the model functions at x^- that a
     Newton evaluation needs (one call instead of six, about 60 us less per step).
-    tol is CVODES's tolerance, or LOOSE for ``rk4_steps`` RK4 steps."""
+    tol is CVODES's tolerance, or _LOOSE for ``rk4_steps`` RK4 steps."""
     m = model()
     x0, T, p = ca.MX.sym("x0", 4), ca.MX.sym("T"), ca.MX.sym("p", N_PARAMS)
-    if tol == LOOSE:
+    if tol == _LOOSE:
         X = _rk4_variational_step().fold(rk4_steps)(ca.vertcat(x0, ca.vec(ca.DM.eye(4))), 1.0 / rk4_steps, T, p)
         x_minus, Y = X[:4], ca.reshape(X[4:], 4, 4)
     else:
@@ -324,10 +324,10 @@ def _rk4_steps(T: float, p: np.ndarray) -> int:
 
 def _steps(x0: np.ndarray, periods: np.ndarray, ps: tuple[np.ndarray, ...], tol: float | str) -> list[_Step]:
     """The n steps from x0 (4,), step k lasting periods[k] [s] with parameters ps[k];
-    tol is CVODES's tolerance or LOOSE (compiled fixed-step RK4)."""
+    tol is CVODES's tolerance or _LOOSE (compiled fixed-step RK4)."""
     out, x = [], np.asarray(x0, dtype=float)
     for T, p in zip(periods, ps):
-        evaluate = _step_evaluator(tol, _rk4_steps(float(T), p)) if tol == LOOSE else _step_evaluator(tol)
+        evaluate = _step_evaluator(tol, _rk4_steps(float(T), p)) if tol == _LOOSE else _step_evaluator(tol)
         x_minus, Y, x_plus, f, g, D, strike = evaluate(x, float(T), p)
         step = _Step(x0=x, x_minus=x_minus, x_plus=x_plus, Y=Y, f=f, g=g, D=D, strike=strike)
         out.append(step)
@@ -375,7 +375,7 @@ def _newton(
 ):
     """Damped Newton on the n-step residual, each step time kept in (0, t_max) [s].
 
-    Iterations integrate with the loose flow (LOOSE: compiled fixed-step RK4,
+    Iterations integrate with the loose flow (_LOOSE: compiled fixed-step RK4,
     errors of order 1e-6) while the residual is above _LOOSE_UNTIL, then with
     CVODES at 1e-9, and the last ones at 1e-12; the residual is evaluated again at
     each switch, so that the line search compares norms of one accuracy. Above
@@ -393,7 +393,7 @@ def _newton(
     max_iter = max_iter or (25 if n == 1 else 30)
     patience = patience or (8 if n == 1 else 10)
     z = np.array(z0, dtype=float)
-    flow_tol: float | str = LOOSE
+    flow_tol: float | str = _LOOSE
     rate_cap = 6.0 * math.sqrt(ps[0][1] / min(ps[0][4], ps[0][7]))  # passive gaits stay below about 1 sqrt(g/L)
     if np.max(np.abs(z[1:3])) >= rate_cap:
         return z, 0, math.inf, None
@@ -410,7 +410,7 @@ def _newton(
     for it in range(1, max_iter + 1):
         if ev is None:
             return z, it, math.inf, None
-        if norm < _LOOSE_UNTIL and flow_tol == LOOSE:
+        if norm < _LOOSE_UNTIL and flow_tol == _LOOSE:
             flow_tol = 1e-9
             ev, norm = evaluate(z)
             if ev is None:
