@@ -253,9 +253,9 @@ def jit_integrator(name: str, dae: dict, tout, opts: dict) -> ca.Function:
     "shell" compiler (gcc, -O1) when one is present, else interpreted.
 
     Why: CasADi interprets the integrator's right-hand side and its Jacobian; compiled,
-    a passive swing integration at 1e-12 runs about 3x faster with bit-identical
-    results (benchmarks/bench_limit_cycle.py), for about 0.4 s of compilation once per
-    process. The generated files go to the temporary directory, which CasADi cleans.
+    the 20-state variational flow of walker.gait runs about 3x faster with
+    bit-identical results (benchmarks/bench_limit_cycle.py), for about 0.4 s of
+    compilation once per process. The generated files go to the temporary directory, which CasADi cleans.
     """
     if os.environ.get("WALKER_JIT", "1") == "0":  # the interpreted path, for comparisons
         return ca.integrator(name, "cvodes", dae, 0.0, tout, opts)
@@ -304,8 +304,10 @@ def _casadi_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFunc
     dae = {"x": x, "p": ca.vertcat(T, p), "ode": T * m.dynamics(x, ca.DM.zeros(2), p)}
     opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams", "disable_internal_warnings": True}
     grid = np.linspace(0.0, 1.0, _GRID_POINTS + 1)[1:]
-    G = jit_integrator("swing_grid", dae, grid, opts)
-    F = jit_integrator("swing_end", dae, 1.0, opts)
+    # Interpreted: compiled (jit_integrator), a one-step simulation gained at most 0.7 of
+    # its 2.6 ms, within the noise, for 0.8 s of compilation in every process.
+    G = ca.integrator("swing_grid", "cvodes", dae, 0.0, grid, opts)
+    F = ca.integrator("swing_end", "cvodes", dae, 0.0, 1.0, opts)
     xs, Ts, ps = ca.MX.sym("x0", 4), ca.MX.sym("T"), ca.MX.sym("p", N_PARAMS)
     grid_fn = ca.Function("grid", [xs, Ts, ps], [G(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
     end_fn = ca.Function("end", [xs, Ts, ps], [F(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
