@@ -1812,7 +1812,11 @@ def _solve_auto(params, slope: float, opts: GaitOptions, steps: int, first_stanc
             attempt(f"seed {seed}", replace(opts, seed=seed))
     ok = [(label, sol) for label, sol in at_target() if sol.success]
     if ok:
-        label, best = min(ok, key=lambda item: item[1].objective)
+        # The least objective; among routes that tie with it to 1e-7 (one optimum reached
+        # twice), the first, so that round-off does not decide which route is reported.
+        least = min(sol.objective for _, sol in ok)
+        label, best = next((label, sol) for label, sol in ok
+                           if sol.objective <= least + 1e-7 * max(1.0, abs(least)))
         return _finish(best, label, tried, relaxed, t0)
     failures = [sol for _, sol in at_target()] or [sol for _, sol in tried]
     worst = _best_failure(failures)

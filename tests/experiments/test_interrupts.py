@@ -203,11 +203,20 @@ GRID = {
 
 
 def _descendants(pid: int) -> list[int]:
+    """The Python processes below ``pid`` (the workers; not a C compiler that a
+    worker's first find_limit_cycle runs for walker.simulate.jit_integrator)."""
     psutil = pytest.importorskip("psutil")
+    out = []
     try:
-        return [c.pid for c in psutil.Process(pid).children(recursive=True)]
+        for c in psutil.Process(pid).children(recursive=True):
+            try:
+                if c.name().startswith("python"):
+                    out.append(c.pid)
+            except psutil.Error:
+                continue
     except psutil.Error:
         return []
+    return out
 
 
 def _alive(pid: int) -> bool:
