@@ -233,34 +233,3 @@ def test_exact_and_finite_difference_multipliers_of_the_four_step_map(params, pe
     # (Haswell) while the FD eigenvalues agree far better; the dominant multiplier,
     # which decides the gait's stability, must still be resolved to 1e-3 of itself.
     assert_fd_jacobian_agrees(g.jacobian, J, J_2h, h, eps, g.multipliers, dominant_only=True)
-
-
-def test_compiled_flow_is_the_interpreted_one(tmp_path, monkeypatch):
-    """A flow compiled to C (walker.simulate.jit_integrator, as the variational and
-    swing flows are) gives the numbers of CasADi's interpreter: the same operations in the same order, so they
-    agree to round-off (1e-13 on states of order 1 and a Jacobian of order 10 after
-    a 1e-12 integration; both are bit-identical here). The build leaves no file in
-    the working directory (CasADi's integrator writes its C source there)."""
-    import os
-    import shutil
-    import tempfile
-
-    import casadi as ca
-
-    from walker.simulate import jit_integrator
-
-    monkeypatch.chdir(tmp_path)
-    x, T = ca.SX.sym("x", 4), ca.SX.sym("T")
-    # A small nonlinear ODE with the structure of the swing flow: time scaled by T.
-    dae = {"x": x, "p": T, "ode": T * ca.vertcat(x[2], x[3], -ca.sin(x[0]), -ca.sin(x[1]) - 0.1 * x[3])}
-    opts = {"abstol": 1e-12, "reltol": 1e-12, "linear_multistep_method": "adams", "disable_internal_warnings": True}
-    compiled = jit_integrator("test_flow", dae, 1.0, opts)
-    if shutil.which("gcc"):  # it really was compiled: its C source sits in the temporary directory
-        assert any(f.startswith("walker_test_flow") for f in os.listdir(tempfile.gettempdir()))
-    monkeypatch.setenv("WALKER_JIT", "0")
-    interpreted = jit_integrator("test_flow", dae, 1.0, opts)
-    x0, p = [0.3, -0.3, -1.0, -0.4], 0.73
-    a = np.array(compiled(x0=x0, p=p)["xf"]).ravel()
-    b = np.array(interpreted(x0=x0, p=p)["xf"]).ravel()
-    np.testing.assert_allclose(a, b, rtol=0, atol=1e-13)
-    assert list(tmp_path.iterdir()) == []

@@ -40,7 +40,6 @@ state (4,), and returns (tau_A, tau_H) [N m]; it is applied afresh on every step
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 import re
@@ -248,48 +247,6 @@ class SimulationResult:
         return self.status == "completed"
 
 
-def jit_integrator(name: str, dae: dict, tout, opts: dict) -> ca.Function:
-    """``ca.integrator(name, "cvodes", dae, 0.0, tout, opts)`` compiled to C by CasADi's
-    "shell" compiler (gcc, -O1) when one is present, else interpreted.
-
-    Why: CasADi interprets the integrator's right-hand side and its Jacobian; compiled,
-    the 20-state variational flow of walker.gait runs about 3x faster with
-    bit-identical results (benchmarks/bench_limit_cycle.py), for about 0.4 s of
-    compilation once per process. The generated files go to the temporary directory, which CasADi cleans.
-    """
-    if os.environ.get("WALKER_JIT", "1") == "0":  # the interpreted path, for comparisons
-        return ca.integrator(name, "cvodes", dae, 0.0, tout, opts)
-    tmp = tempfile.gettempdir()
-    jit_name = f"walker_{name}"
-    before_cwd, before_tmp = set(os.listdir(".")), set(os.listdir(tmp))
-    jit = {"jit": True, "compiler": "shell", "jit_name": jit_name, "jit_temp_suffix": True,
-           "jit_options": {"flags": ["-O1"], "verbose": False, "directory": tmp + os.sep}}
-    try:
-        return ca.integrator(name, "cvodes", dae, 0.0, tout, {**opts, **jit})
-    except RuntimeError:  # no working C compiler: the same integrator, interpreted
-        return ca.integrator(name, "cvodes", dae, 0.0, tout, opts)
-    finally:
-        # CasADi's integrator also writes its C source into the working directory (the
-        # name of its copy in the jit directory) and never removes that one.
-        ours = {f for f in set(os.listdir(tmp)) - before_tmp if f.startswith(jit_name) and f.endswith(".c")}
-        for f in (set(os.listdir(".")) - before_cwd) & ours:
-            with contextlib.suppress(OSError):
-                os.remove(f)
-
-
-def jit_function(name: str, inputs: list, outputs: list) -> ca.Function:
-    """``ca.Function(name, inputs, outputs)`` compiled to C (gcc -O1, in the temporary
-    directory) where a compiler is present, else interpreted (as WALKER_JIT=0 asks)."""
-    if os.environ.get("WALKER_JIT", "1") != "0":
-        try:
-            return ca.Function(name, inputs, outputs, {
-                "jit": True, "compiler": "shell", "jit_temp_suffix": True, "jit_name": f"walker_{name}",
-                "jit_options": {"flags": ["-O1"], "verbose": False, "directory": tempfile.gettempdir() + os.sep}})
-        except RuntimeError:  # no working C compiler: the same function, interpreted
-            pass
-    return ca.Function(name, inputs, outputs)
-
-
 @cache
 def _casadi_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFunction, NumericFunction]:
     """(grid flow, end flow) of the passive swing phase, built once.
@@ -304,8 +261,6 @@ def _casadi_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFunc
     dae = {"x": x, "p": ca.vertcat(T, p), "ode": T * m.dynamics(x, ca.DM.zeros(2), p)}
     opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams", "disable_internal_warnings": True}
     grid = np.linspace(0.0, 1.0, _GRID_POINTS + 1)[1:]
-    # Interpreted: compiled (jit_integrator), a one-step simulation gained at most 0.7 of
-    # its 2.6 ms, within the noise, for 0.8 s of compilation in every process.
     G = ca.integrator("swing_grid", "cvodes", dae, 0.0, grid, opts)
     F = ca.integrator("swing_end", "cvodes", dae, 0.0, 1.0, opts)
     xs, Ts, ps = ca.MX.sym("x0", 4), ca.MX.sym("T"), ca.MX.sym("p", N_PARAMS)
