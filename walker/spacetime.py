@@ -708,7 +708,7 @@ class GaitSolution(TwoStepGait):
             max_step_period and min_step_lead (a step at the shortest lead
             allowed: the degenerate shuffle).
         stages: the seed and the solve stages (of the solve that produced it).
-        strategy: which strategy of GaitOptions.strategy produced it, e.g. "seed
+        strategy: which strategy of GaitOptions.strategy produced it, e.g. "one solve from the
             passive limit cycle" or "continuation in swing_rate_limit (4 steps)
             from the unconstrained gait"; attempts: every solve tried, with its
             status and objective ("auto" strategy).
@@ -1780,7 +1780,7 @@ def _solve_auto(params, slope: float, opts: GaitOptions, steps: int, first_stanc
     first = attempt(f"seed {opts.seed}", opts)
     limits = _set_limits(opts)
     if first.success and not limits:
-        return _finish(first, f"{first.stages[0]}".replace("seed: ", "seed "), tried, relaxed, t0)
+        return _finish(first, f"one solve from the {first.stages[0].removeprefix('seed: ')}", tried, relaxed, t0)
     if limits:
         for seed in [opts.seed, *_other_seeds(opts, slope)]:
             free_opts = replace(_without_limits(opts), seed=seed)
