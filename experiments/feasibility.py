@@ -281,6 +281,15 @@ def make_figure(rows: Sequence[Row], keys: Sequence[str], cfg: ExperimentConfig)
             ax.add_patch(mpatches.Rectangle((X[ix], Y[iy]), X[ix + 1] - X[ix], Y[iy + 1] - Y[iy], fill=False,
                                             edgecolor="k", linewidth=1.6, linestyle=":"))
 
+    def linear_map(ax, Z, cmap: str, label: str, fmt) -> None:
+        """Z's finite cells coloured on a linear scale over their range, with a colour
+        bar and the values written in the cells."""
+        finite = Z[np.isfinite(Z)]
+        norm = mcolors.Normalize(vmin=float(finite.min()), vmax=max(float(finite.max()), float(finite.min()) + 1e-9))
+        mesh = ax.pcolormesh(X, Y, np.ma.masked_invalid(Z), cmap=plt.get_cmap(cmap), norm=norm, shading="flat")
+        fig.colorbar(mesh, ax=ax, pad=0.01, fraction=0.05).set_label(label, fontsize=8.5)
+        annotate(ax, Z, fmt, mesh)
+
     def frame(ax, title, handles):
         ax.set_xlim(X[0], X[-1])
         ax.set_ylim(Y[0], Y[-1])
@@ -331,11 +340,7 @@ def make_figure(rows: Sequence[Row], keys: Sequence[str], cfg: ExperimentConfig)
         if not np.any(np.isfinite(Z)):
             continue
         _, clabel, cmap = OBJECTIVES.get(name, (name, name, "viridis"))
-        finite = Z[np.isfinite(Z)]
-        norm = mcolors.Normalize(vmin=float(finite.min()), vmax=max(float(finite.max()), float(finite.min()) + 1e-9))
-        mesh = ax_eff.pcolormesh(X, Y, np.ma.masked_invalid(Z), cmap=plt.get_cmap(cmap), norm=norm, shading="flat")
-        fig.colorbar(mesh, ax=ax_eff, pad=0.01, fraction=0.05).set_label(clabel, fontsize=8.5)
-        annotate(ax_eff, Z, _fmt_effort, mesh)
+        linear_map(ax_eff, Z, cmap, clabel, _fmt_effort)
     outline_bound(ax_eff)
     frame(ax_eff, "where the compensation gets expensive: effort at the optimum (0: torque-free)", [])
 
@@ -343,11 +348,7 @@ def make_figure(rows: Sequence[Row], keys: Sequence[str], cfg: ExperimentConfig)
     failed_cells(ax_T)
     Z = g["step_period"]
     if np.any(np.isfinite(Z)):
-        finite = Z[np.isfinite(Z)]
-        norm = mcolors.Normalize(vmin=float(finite.min()), vmax=max(float(finite.max()), float(finite.min()) + 1e-9))
-        mesh = ax_T.pcolormesh(X, Y, np.ma.masked_invalid(Z), cmap=plt.get_cmap("cividis"), norm=norm, shading="flat")
-        fig.colorbar(mesh, ax=ax_T, pad=0.01, fraction=0.05).set_label("step period [s]", fontsize=8.5)
-        annotate(ax_T, Z, lambda v: f"{v:.2f}", mesh)
+        linear_map(ax_T, Z, "cividis", "step period [s]", lambda v: f"{v:.2f}")
     outline_bound(ax_T)
     frame(ax_T, "step period (paper: stride period) of the optimized gait", [])
 
