@@ -45,6 +45,10 @@ class BaselineError(ValueError):
 
 # (pattern, tolerance) in order; the first matching pattern wins.
 DEFAULT_RULES: tuple[tuple[str, dict[str, Any]], ...] = (
+    # The simulated time of a MuJoCo fall is physics, not a timing: a fall is seen at
+    # a timestep, and round-off can move each of the <= 10 strikes before it by one
+    # step h = 1e-4 s (see rms_error_deg below), so it moves by <= 10 h = 1e-3 s.
+    ("mujoco/*/fall_time_s", {"abs": 2e-3, "rel": 0.0}),
     ("*_time_s", {"ignore": True}),
     ("run/dir", {"ignore": True}),
     ("*/iterations", {"abs": 10, "rel": 0.5}),  # IPOPT iteration counts vary with BLAS and platform
@@ -94,6 +98,12 @@ ROUND_OFF_FRACTION = 1e-3
 _NOT_APPLIED_WHY = "this replay mode applies no such torque: exactly zero by construction"
 EXACT_ZERO = ("mujoco/passive/feed*_torque_*", "mujoco/open_loop/feedback_*")
 _KEYS = {"value", "abs", "rel", "max", "why", "ignore"}
+
+
+def is_timing(name: str) -> bool:
+    """A wall-clock timing (``*_time_s`` but not the simulated ``*/fall_time_s``):
+    it differs between identical runs, so checks and comparisons leave it out."""
+    return bool(default_tolerance(name).get("ignore")) and name.endswith("_time_s")
 
 
 def default_tolerance(name: str) -> dict[str, Any]:
@@ -252,6 +262,8 @@ def compare(metrics: dict[str, Any], baseline: dict) -> list[Mismatch]:
         if numeric and got_numeric:
             a, r = float(entry.get("abs", 0.0)), float(entry.get("rel", 0.0))
             allowed = a + r * abs(float(expected))
+            if math.isnan(float(expected)) and math.isnan(float(got)):
+                continue  # "no value" on both sides (fall_time_s of a walk that did not fall)
             if not (math.isfinite(got) and abs(got - expected) <= allowed):
                 bad.append(Mismatch(name, expected, got, f"{allowed:.3g}", "out of tolerance"))
         elif got != expected:

@@ -6,8 +6,9 @@ Every run after the first is compared with the first (the reference):
   directory), name by name. A numeric change is ranked by its relative size
   ``|b - a| / |a|`` (infinite when ``a = 0``); a change of a string, a bool or a
   null (``opt/status``, ``mujoco/open_loop/status``) and a metric that only one run
-  has are listed first, as the largest changes of all. Timings (``*_time_s``) and
-  ``run/dir`` are left out, as ``check`` leaves them out. A change beyond the
+  has are listed first, as the largest changes of all. Timings (``*_time_s``;
+  not the simulated ``fall_time_s``) and ``run/dir`` are left out, as ``check``
+  leaves them out. A change beyond the
   default tolerance ``check`` gives its name (``experiments.baseline.DEFAULT_RULES``)
   is marked ``*``. A change at round-off level (both values within that tolerance's
   absolute part of zero: a defect of 3e-16 against 4e-16, whose relative change

@@ -101,14 +101,9 @@ from walker.params import LEGS, AsymmetricWalkerParams, as_asymmetric
 
 log = logging.getLogger("experiments")
 
-TIMING_SUFFIX = "_time_s"  # metrics that differ between identical runs
 HOMOTOPY_MAX_STEP = 0.025  # [-] largest homotopy step, dense enough to see where stability changes (~1 s more)
 EFFORT_FLOOR = 1e-9  # [rad^2/s^4] below this on both sides the effort symmetry index is noise (None)
 CONVERGED = 1e-4  # "converges within four decimal places" (paper, Results) [rad, rad/s]
-
-
-def is_timing(name: str) -> bool:
-    return name.endswith(TIMING_SUFFIX)
 
 
 # ----------------------------------------------------------------------------- results

@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from experiments import baseline
+
 REPO = Path(__file__).resolve().parent.parent
 PAPER_CONFIGS = REPO / "configs" / "paper"
 DOCS = REPO / "docs" / "reproduction"
@@ -566,7 +568,7 @@ def _config_numbers(runs: dict[str, tuple[dict, Path]]) -> Numbers:
     n: Numbers = {}
     for name, (m, _) in runs.items():
         for k, v in m.items():
-            if k.startswith(("run/stage", "run/dir")) or k.endswith("_time_s"):
+            if k.startswith(("run/stage", "run/dir")) or baseline.is_timing(k):
                 continue
             if k.startswith("sweep/") and k[6:8].isdigit():
                 continue  # per-point sweep values: in the run directory

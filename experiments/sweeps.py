@@ -66,7 +66,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from experiments import backends, feasibility, interrupts
+from experiments import backends, baseline, feasibility, interrupts
 from experiments.config import ExperimentConfig, SweepSection, dump_yaml
 from experiments.metrics import (
     _clean,
@@ -957,7 +957,7 @@ def equal_ignoring_timings(a: list[dict], b: list[dict]) -> list[str]:
     if len(a) != len(b):
         return [f"{len(a)} rows against {len(b)}"]
     for ra, rb in zip(a, b):
-        keys = {k for k in (*ra, *rb) if not k.endswith("_time_s")}
+        keys = {k for k in (*ra, *rb) if not baseline.is_timing(k)}
         for k in sorted(keys):
             va, vb = ra.get(k), rb.get(k)
             if va != vb and not (isinstance(va, float) and isinstance(vb, float) and math.isnan(va) and math.isnan(vb)):

@@ -103,6 +103,22 @@ def test_bound_entries_pass_below_and_fail_above_or_nonfinite():
     assert again["metrics"]["fd/x"] == {"value": 4e-6, "max": 1e-5, "why": "h^2 f''' + eps / h"}
 
 
+def test_a_simulated_fall_time_is_checked_and_wall_clock_timings_are_not():
+    """fall_time_s ends in _time_s like the timings, but it is physics: a fall that
+    moves by a second must fail the check, and "did not fall" (NaN) must match itself."""
+    assert bl.is_timing("opt/solve_time_s") and bl.is_timing("run/wall_time_s")
+    assert not bl.is_timing("mujoco/open_loop/fall_time_s")
+    base = bl.make({"mujoco/open_loop/fall_time_s": 2.5, "mujoco/tracking/fall_time_s": math.nan,
+                    "opt/solve_time_s": 0.05}, "c", [])
+    assert "opt/solve_time_s" not in base["metrics"]
+    same = {"mujoco/open_loop/fall_time_s": 2.5, "mujoco/tracking/fall_time_s": math.nan}
+    assert bl.compare(same, base) == []
+    (m,) = bl.compare({**same, "mujoco/open_loop/fall_time_s": 3.5}, base)
+    assert m.name == "mujoco/open_loop/fall_time_s" and m.problem == "out of tolerance"
+    (m,) = bl.compare({**same, "mujoco/tracking/fall_time_s": 1.0}, base)
+    assert m.name == "mujoco/tracking/fall_time_s"
+
+
 def test_round_off_metrics_are_written_as_bounds():
     m = bl.make({"opt/max_defect": 3e-16, "opt/violation/strike": 1e-8, "opt/torque_rms_ankle": 2e-12,
                  "opt/torque_rms_hip": 0.4, "passive/sim/final_state_error": 4e-12, "validate/state_error": 7e-7},

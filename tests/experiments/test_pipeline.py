@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 from experiments import baseline as bl
+from experiments.baseline import is_timing
 from experiments.cli import main
-from experiments.pipeline import is_timing
 from tests.experiments.conftest import CONFIGS
 
 REPO = Path(__file__).resolve().parent.parent.parent
