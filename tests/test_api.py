@@ -4,8 +4,11 @@ and the README's script, run as written."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
+import inspect
 import math
+import re
 import subprocess
 import sys
 
@@ -37,6 +40,33 @@ def test_walker_exports_the_main_entry_points():
 def test_every_listed_name_resolves():
     for name in walker.__all__:
         assert getattr(walker, name) is not None, name
+
+
+# Words that carry a unit in these docstrings ("[rad]", "[N m]", "rad/s", "[-]", ...).
+UNIT = re.compile(r"\[(rad|s|m|N m|-|kg|deg)[^\]]*\]|\brad/s\b|\bN m\b")
+
+
+def _documented_names(obj) -> list[str]:
+    """The names a user passes or reads: a dataclass's fields, else the parameters."""
+    if inspect.isclass(obj) and dataclasses.is_dataclass(obj):
+        return [f.name for f in dataclasses.fields(obj)]
+    return [p for p in inspect.signature(obj).parameters if p != "self"]
+
+
+@pytest.mark.parametrize("name", [n for n in walker.__all__ if callable(getattr(walker, n))
+                                  and not (inspect.isclass(getattr(walker, n))
+                                           and issubclass(getattr(walker, n), Exception))])
+def test_every_exported_name_documents_each_argument_and_field_with_units(name):
+    """Each exported function and result type names every parameter or field in its
+    docstring (or, for a subclass, its base's), and gives units somewhere."""
+    obj = getattr(walker, name)
+    docs = [inspect.getdoc(obj) or ""]
+    if inspect.isclass(obj):
+        docs += [inspect.getdoc(base) or "" for base in obj.__mro__[1:] if base.__module__.startswith("walker")]
+    text = "\n".join(docs)
+    missing = [p for p in _documented_names(obj) if not re.search(rf"\b{re.escape(p)}\b", text)]
+    assert not missing, f"{name}'s docstring does not mention {missing}"
+    assert UNIT.search(text), f"{name}'s docstring gives no unit"
 
 
 def test_import_walker_loads_neither_casadi_nor_mujoco():

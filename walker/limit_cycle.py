@@ -184,6 +184,7 @@ class SlopeSweep:
             (the period-one gait loses stability to a period-two gait), NaN if
             none in the range.
         failures: (slope [rad], reason) for every slope without a gait.
+        cycles: (n,) the LimitCycle at each slope, None where none was found.
     """
 
     slopes: np.ndarray
@@ -202,9 +203,20 @@ class SlopeSweep:
 
 
 def continue_slope(params: WalkerParams, slopes: np.ndarray, *, locate_period_doubling: bool = True) -> SlopeSweep:
-    """Long-period gait at each slope [rad], each solve warm-started from its
-    neighbour (ordered as given; sort them for a smooth path). A failed point is
-    retried with the cold search and, failing that, recorded with its reason."""
+    """Long-period gait at each slope, each solve warm-started from its
+    neighbour. A failed point is retried with the cold search and, failing that,
+    recorded with its reason.
+
+    Args:
+        params: the walker (equal legs).
+        slopes: (n,) slopes gamma [rad], positive downhill, solved in the order
+            given (sort them for a smooth path).
+        locate_period_doubling: also locate the slope [rad] where a multiplier
+            crosses -1 between two neighbouring slopes (SlopeSweep.period_doubling_slope).
+
+    Returns:
+        SlopeSweep with arrays of shape (n,) ((n, 4) for the multipliers).
+    """
     slopes = np.asarray(slopes, dtype=float)
     cycles: list[LimitCycle | None] = []
     failures: list[tuple[float, str]] = []

@@ -843,6 +843,10 @@ class GaitSolution(TwoStepGait):
             passive limit cycle" or "continuation in swing_rate_limit (4 steps)
             from the unconstrained gait"; attempts: every solve tried, with its
             status and objective ("auto" strategy).
+        warm: the solver's primal and dual point ("x", "lam_x", "lam_g", flat
+            arrays of the NLP's sizes), for ``GaitOptions``'s warm start of a
+            neighbouring problem; empty when the solve produced none.
+        stability: a StabilityReport when GaitOptions.stability was set, else None.
     """
 
     params: WalkerParams | AsymmetricWalkerParams
@@ -2786,6 +2790,18 @@ def validate(
     the map is C1 there with a jump in its second derivative, so central
     differences err by O(fd_step) (about 2e-4 in the Jacobian at 1e-5 on the
     2 deg uphill gait), the sensitivities by the integration tolerance.
+
+    Args:
+        sol: the GaitSolution of optimize_gait (n steps, N intervals each).
+        multipliers: also compute the n-step map's multipliers (else NaN).
+        fd_step: central-difference step of the post-impact state [rad, rad/s]
+            (method "finite_difference" only).
+        tol: an early strike is one before (1 - tol) T_k [-, fraction of the
+            step period].
+        method: "sensitivity" or "finite_difference", as above.
+
+    Returns:
+        Validation, with (n,) arrays per step and (4,) multipliers.
 
     Never raises for a bad solution: non-finite arrays, a step period beyond the
     forward integration's bound, or an integrator failure give ok=False with a
