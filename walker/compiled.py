@@ -249,8 +249,9 @@ def compiled_function(fn: ca.Function, derivatives: Sequence[str] = ("jacobian",
 
 def compiled_integrator(name: str, dae: dict, t0: float, tout, opts: dict) -> ca.Function:
     """``ca.integrator(name, "cvodes", dae, t0, tout, opts)`` whose right-hand side
-    (and its Jacobian, which CVODES's Newton iteration uses) is compiled: same
-    results, bit for bit. dae: {"x": SX, "p": SX, "ode": SX} (no algebraic states).
+    (and its Jacobian, which CVODES's Newton iteration uses) is compiled: the same
+    results to round-off (the C code orders the operations otherwise than CasADi's
+    virtual machine: 100 passive steps at rtol 1e-12 end 4e-11 apart). dae: {"x": SX, "p": SX, "ode": SX} (no algebraic states).
 
     The integrator cannot be differentiated: its sensitivities need second
     derivatives of the right-hand side, which the library does not hold, and

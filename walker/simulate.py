@@ -55,6 +55,7 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
+from walker.compiled import compiled_integrator
 from walker.model import RATE_S, THETA_N, THETA_S, NumericFunction, model, numeric
 from walker.params import LEGS, N_PARAMS, AsymmetricWalkerParams, WalkerParams
 
@@ -265,12 +266,13 @@ def _casadi_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFunc
     dae = {"x": x, "p": ca.vertcat(T, p), "ode": T * ca.cse(m.dynamics(x, ca.DM.zeros(2), p))}
     opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams", "disable_internal_warnings": True}
     grid = np.linspace(0.0, 1.0, _GRID_POINTS + 1)[1:]
-    G = ca.integrator("swing_grid", "cvodes", dae, 0.0, grid, opts)
+    # The right-hand side compiled (walker.compiled): 15 % less CPU for 100 steps.
+    G = compiled_integrator("swing_grid", dae, 0.0, grid, opts)
     # The end flow mostly runs short re-integrations to a strike (a grid interval at
     # most), where functional iteration saves CVODES's Jacobian set-up: 25 % of such
     # a call (0.29 against 0.38 ms CPU for 0.03 s, measured); on whole chunks the two
     # cost the same. Same tolerances; the results differ by about 1e-10.
-    F = ca.integrator("swing_end", "cvodes", dae, 0.0, 1.0, {**opts, "nonlinear_solver_iteration": "functional"})
+    F = compiled_integrator("swing_end", dae, 0.0, 1.0, {**opts, "nonlinear_solver_iteration": "functional"})
     xs, Ts, ps = ca.MX.sym("x0", 4), ca.MX.sym("T"), ca.MX.sym("p", N_PARAMS)
     grid_fn = ca.Function("grid", [xs, Ts, ps], [G(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
     end_fn = ca.Function("end", [xs, Ts, ps], [F(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
