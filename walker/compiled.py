@@ -251,15 +251,17 @@ def compiled_integrator(name: str, dae: dict, t0: float, tout, opts: dict) -> ca
     """``ca.integrator(name, "cvodes", dae, t0, tout, opts)`` whose right-hand side
     (and its Jacobian, which CVODES's Newton iteration uses) is compiled: the same
     results to round-off (the C code orders the operations otherwise than CasADi's
-    virtual machine: 100 passive steps at rtol 1e-12 end 4e-11 apart). dae: {"x": SX, "p": SX, "ode": SX} (no algebraic states).
+    virtual machine: 100 passive steps at rtol 1e-12 end 4e-11 apart).
+    dae: {"x", "p", "ode", optional "t"}, all SX or all MX (no algebraic states).
 
     The integrator cannot be differentiated: its sensitivities need second
     derivatives of the right-hand side, which the library does not hold, and
     CasADi then raises "Derivatives cannot be calculated" (it never falls back to
     an approximation). Integrate the variational equations instead, as
     walker.gait does, or use ``ca.integrator`` where derivatives are needed."""
-    empty = ca.SX(0, 1)
-    t = dae.get("t", ca.SX.sym("t"))
+    sym = type(dae["x"])  # ca.SX or ca.MX: a Function takes one kind
+    empty = sym(0, 1)
+    t = dae.get("t", sym.sym("t"))
     rhs = ca.Function(f"{name}_rhs", [t, dae["x"], empty, dae.get("p", empty), empty],
                       [dae["ode"], empty, empty, empty], ca.dyn_in(), ca.dyn_out())
     oracle = compiled_function(rhs, ("jacobian",))
