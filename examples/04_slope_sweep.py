@@ -24,7 +24,7 @@ import numpy as np
 
 from walker import GaitOptions, WalkerParams, continue_slope, optimize_gait, validate
 
-parser = argparse.ArgumentParser(description=__doc__)
+parser = argparse.ArgumentParser(description="passive slope sweep and the eq. 14 cost uphill")
 parser.add_argument("--output-dir", type=Path, default=None, help="where to write slope_sweep.png")
 args, _ = parser.parse_known_args()  # known only: Jupyter passes its own arguments
 here = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
@@ -45,7 +45,8 @@ sweep = continue_slope(walker, slopes)
 if not sweep.found.all():
     raise SystemExit(f"passive gait missing at {len(sweep.failures)} slopes: {sweep.failures[:3]}")
 pd_deg = math.degrees(sweep.period_doubling_slope)
-print(f"passive gait found at all {len(slopes)} slopes, {math.degrees(slopes[0]):.2f}-{math.degrees(slopes[-1]):.2f} deg")
+lo_deg, hi_deg = math.degrees(slopes[0]), math.degrees(slopes[-1])
+print(f"passive gait found at all {len(slopes)} slopes, {lo_deg:.2f}-{hi_deg:.2f} deg")
 for i in (0, 11, 31):
     print(f"  {math.degrees(slopes[i]):4.2f} deg: step {sweep.step_length[i]:.3f} m in {sweep.step_period[i]:.3f} s, "
           f"{sweep.speed[i]:.3f} m/s, max |multiplier| {sweep.max_multiplier[i]:.3f}")
