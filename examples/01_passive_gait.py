@@ -100,7 +100,9 @@ if not math.isclose(ke_loss, released, rel_tol=1e-6) or not math.isclose(swing_g
 #
 # Start 1° off the cycle (stance angle, with the swing leg moved so that both feet
 # stay on the slope) and simulate 20 steps. The deviation of each post-impact state
-# from the fixed point shrinks by about max |λ| per step.
+# from the fixed point first grows for two steps (the step map's Jacobian is far from
+# normal, so |λ| < 1 bounds the decay over many steps, not the growth over one), then
+# shrinks by about max |λ| per step.
 
 # %%
 x0 = cycle.state + np.array([math.radians(1.0), -math.radians(1.0), 0.0, 0.0])

@@ -86,15 +86,16 @@ print(f"open-loop max |multiplier|: spastic {check.max_multiplier:.2f}, "
 # %% [markdown]
 # ## How effort grows as the limit tightens
 #
-# A small continuation: each solve is warm-started from the previous one (`initial=`),
-# from a loose limit to a tight one.
+# A small continuation, from a loose limit to a tight one: each is a single IPOPT
+# solve (`strategy="single"`) warm-started from the previous gait (`initial=`), about
+# 0.15 s each.
 
 # %%
 previous = free
 print(" limit [deg/s]   effort   step length [m]   step period [s]")
 for limit_deg in (80.0, 65.0, 50.0, 40.0):
-    sol = optimize_gait(walker, slope, GaitOptions(objective="effort", swing_rate_limit=math.radians(limit_deg)),
-                        initial=previous)
+    step_options = GaitOptions(objective="effort", swing_rate_limit=math.radians(limit_deg), strategy="single")
+    sol = optimize_gait(walker, slope, step_options, initial=previous)
     require(sol, f"limit {limit_deg} deg/s")
     print(f"   {limit_deg:6.1f}      {sol.objective:8.3f}      {sol.step_lengths[0]:.3f}            "
           f"{sol.step_periods[0]:.3f}")

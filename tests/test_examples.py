@@ -35,7 +35,7 @@ def test_example_runs(script: Path, tmp_path: Path):
     # The examples import walker from this checkout, wherever the venv's editable install points.
     root = str(EXAMPLES_DIR.parent)
     env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
-    assert env["SPACETIME_GAIT_CACHE"] == os.environ["SPACETIME_GAIT_CACHE"]  # the session's cache
+    assert "SPACETIME_GAIT_CACHE" in env  # the session's cache (conftest.py), inherited: never the user's
     before = _files_in_examples()
     start = time.perf_counter()
     try:
