@@ -39,6 +39,8 @@ _EXPORTS = {
     "GaitSolution": "walker.spacetime",
     "SideLimits": "walker.spacetime",
     "StabilityOptions": "walker.spacetime",
+    "Validation": "walker.spacetime",
+    "continue_gait": "walker.spacetime",
     "optimize_gait": "walker.spacetime",
     "validate": "walker.spacetime",
     "ReplayOptions": "walker.replay",
@@ -61,7 +63,9 @@ __all__ = [
     "SimulationResult",
     "SlopeSweep",
     "StabilityOptions",
+    "Validation",
     "WalkerParams",
+    "continue_gait",
     "continue_slope",
     "find_gait",
     "find_limit_cycle",
@@ -78,7 +82,16 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
     from walker.params import AsymmetricWalkerParams, LegParams, WalkerParams
     from walker.replay import ReplayOptions, ReplayResult, replay
     from walker.simulate import SimulationOptions, SimulationResult, simulate
-    from walker.spacetime import GaitOptions, GaitSolution, SideLimits, StabilityOptions, optimize_gait, validate
+    from walker.spacetime import (
+        GaitOptions,
+        GaitSolution,
+        SideLimits,
+        StabilityOptions,
+        Validation,
+        continue_gait,
+        optimize_gait,
+        validate,
+    )
 
 
 def __getattr__(name: str) -> Any:

@@ -2515,9 +2515,23 @@ def continue_gait(
     *,
     steps: int = 1,
 ) -> list[GaitSolution]:
-    """Continuation along a list of slopes [rad] (or, with ``values``, along a list
-    of options that differ in constraint values at one slope): each solve is
-    warm-started from the previous successful one, with the built solver reused."""
+    """Continuation along a list of slopes (or, with ``values``, along a list of
+    options that differ in constraint values at one slope): each solve is
+    warm-started from the previous successful one, with the built solver reused.
+    A warm-started solve that fails is retried cold.
+
+    Args:
+        params: the walker.
+        slopes: (m,) slopes gamma [rad], positive downhill, solved in the order
+            given; with ``values`` exactly one slope.
+        options: the GaitOptions of every solve (default GaitOptions()).
+        values: (m,) GaitOptions to solve in turn at the one slope, e.g. a
+            swing_rate_limit [rad/s] tightened step by step.
+        steps: steps per gait n (1, or 2 for a stride).
+
+    Returns:
+        (m,) GaitSolution, one per slope or per options.
+    """
     opts = options or GaitOptions()
     if values is not None:
         if len(slopes) != 1:
