@@ -65,6 +65,7 @@ def _key(default: Any, doc: str, unit: str = "", lo: float | None = None, hi: fl
 
 
 Range = tuple[float, float]
+VIDEO_KEYS = ("video", "video_fps", "video_width", "video_height", "gif", "gif_seconds")  # outputs.*
 MujocoMode = Literal["passive", "open_loop", "tracking"]
 
 
@@ -353,6 +354,13 @@ class OutputsSection:
     recording: bool = _key(True, "write recording.rrd (Rerun)")
     figures: bool = _key(True, "write figures/*.png")
     trajectories: bool = _key(True, "write trajectories.npz and solution.csv")
+    video: bool = _key(False, "write video.mp4 of the MuJoCo replay (tracking, else open_loop, else passive) "
+                       "with the analytic walker as a ghost (experiments.video)")
+    video_fps: int = _key(30, "frames per second of video.mp4", "1/s", 1, 120)
+    video_width: int = _key(640, "width of video.mp4 (rounded down to even)", "px", 64, 3840)
+    video_height: int = _key(360, "height of video.mp4 (rounded down to even)", "px", 64, 2160)
+    gif: bool = _key(False, "with video: also write video.gif, its first gif_seconds at half size, 15 fps")
+    gif_seconds: float = _key(4.0, "length of video.gif", "s", 0.0, 60.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -754,6 +762,8 @@ class ExperimentConfig:
         data.pop("name", None)
         data.pop("description", None)
         data["optimizer"].pop("verbose", None)  # what is printed, not what is computed
+        for key in VIDEO_KEYS:  # what is written, not what is computed: turning the video on keeps the hash
+            data["outputs"].pop(key, None)
         for path, default in _HASH_REMOVED_KEYS.items():  # as before their removal: old configs keep their hash
             section, key = path.split(".")
             data[section][key] = default

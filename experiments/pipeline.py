@@ -1242,7 +1242,8 @@ def _save_trajectories(result: RunResult, out: Path) -> None:
 # matplotlib's and rerun's imports alone take about 0.3 s each, and drawing and
 # encoding about 0.9 and 0.6 s for configs/uphill.yaml (issue 16).
 WRITERS = (("figures", "experiments.figures", "write_all", "figures"),
-           ("recording", "experiments.recording", "write_recording", "recording.rrd"))
+           ("recording", "experiments.recording", "write_recording", "recording.rrd"),
+           ("video", "experiments.video", "write_video", "video.mp4"))
 
 
 # figures.write_all's figures that need no replay (one-step runs): drawn while MuJoCo runs.
@@ -1365,7 +1366,7 @@ def start_writers(cfg: ExperimentConfig) -> dict[str, OutputWriter]:
     """An OutputWriter for each slow output the config writes, on POSIX (fork)."""
     if not hasattr(os, "fork"):
         return {}
-    wanted = {"figures": cfg.outputs.figures, "recording": cfg.outputs.recording}
+    wanted = {"figures": cfg.outputs.figures, "recording": cfg.outputs.recording, "video": cfg.outputs.video}
     return {name: OutputWriter(name, *rest) for name, *rest in WRITERS if wanted[name]}
 
 
@@ -1410,6 +1411,8 @@ def write_run(result: RunResult, out: Path, argv: list[str] | None = None,
             raise RuntimeError(f"writing the {writer.name} failed in its worker process (exit status {code}; its "
                                "traceback is above)")
     interrupts.check()
+    if cfg.outputs.video:
+        _video_outcome(result, out)
     interrupts.checkpoint("write/metrics")
     now = time.perf_counter()
     result.metrics["run/write_time_s"] = now - t_write
@@ -1417,6 +1420,31 @@ def write_run(result: RunResult, out: Path, argv: list[str] | None = None,
         result.metrics["run/wall_time_s"] = now - t_start
     # Last: metrics.json marks the directory as holding a finished run.
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=1, sort_keys=True) + "\n")
+
+
+def _video_outcome(result: RunResult, out: Path) -> None:
+    """Move the video writer's video/* metrics (experiments.video.status_path) into
+    the run's; a video that could not be made is a failed ``video`` stage, so the
+    run is not ok (the reason says why: no GL, no encoder)."""
+    from experiments.video import status_path
+
+    path = status_path(out / "video.mp4")
+    try:
+        status = json.loads(path.read_text())
+        path.unlink()
+    except (OSError, ValueError) as err:
+        status = {"video/status": "failed", "video/reason": f"the video writer left no status ({err})"}
+    result.metrics.update(status)
+    state = str(status.get("video/status"))
+    stage = failed_stage("render", str(status.get("video/reason"))) if state == "failed" else \
+        Stage(state, str(status.get("video/reason", "")))
+    result.stages["video"] = stage
+    result.metrics["run/stage/video"] = stage.status
+    if stage.reason:
+        result.metrics["run/stage/video_reason"] = stage.reason
+    if stage.outcome:
+        result.metrics["run/stage/video_outcome"] = stage.outcome
+    result.metrics.update(outcome_metrics(result.stages, result.config.expect.entries()))
 
 
 def run(config: ExperimentConfig, out_dir: str | Path, progress: bool = False,
