@@ -60,7 +60,7 @@ _RENDER_XML = """
 <mujoco model="video">
   <visual>
     <global offwidth="{w}" offheight="{h}"/>
-    <quality shadowsize="0"/>
+    <quality shadowsize="0" offsamples="4"/>
     <headlight ambient="0.5 0.5 0.5" diffuse="0.5 0.5 0.5"/>
     <!-- clip planes in units of the extent: the 1 km ramp must not set them -->
     <map znear="0.01" zfar="100"/>
@@ -180,15 +180,16 @@ def poses(res: Any, slope: float, fps: int) -> Poses:
 
 
 def _use_egl_if_headless() -> None:
-    """mujoco read MUJOCO_GL when it was first imported; if that was before this
-    module (an in-process write after the replays) with MUJOCO_GL unset, it chose
-    GLFW, which needs a display: use EGL instead on a Linux machine without one."""
+    """mujoco reads MUJOCO_GL once, when it is first imported. If that was before this
+    module (an in-process write, after the replays), GL is off, as walker.replay sets
+    it by default (its replays never render), or it is GLFW, which needs a display:
+    on Linux without a display, use EGL all the same (outputs.video asked for frames)."""
     try:
         from mujoco.rendering.classic import gl_context
     except ImportError:
         return
     chosen = getattr(gl_context, "_MUJOCO_GL", None)
-    if sys.platform.startswith("linux") and chosen == "" and not os.environ.get("DISPLAY"):
+    if sys.platform.startswith("linux") and chosen in ("disable", "") and not os.environ.get("DISPLAY"):
         with contextlib.suppress(ImportError, AttributeError, OSError):
             from mujoco.egl import GLContext
 
@@ -371,7 +372,7 @@ def render(res: Any, mode: str, slope: float, path: Path, options: VideoOptions 
             ], right=slope_text)
             encoder.write(frame)
             if gif_path is not None and t - pz.t[0] <= options.gif_seconds and k % gif_every == 0:
-                gif_frames.append(frame[::2, ::2].copy())
+                gif_frames.append(frame.copy())
         ok = True
     finally:
         encoder.close(ok)
@@ -379,7 +380,9 @@ def render(res: Any, mode: str, slope: float, path: Path, options: VideoOptions 
     if gif_path is not None and gif_frames:
         from PIL import Image
 
-        images = [Image.fromarray(f).quantize(colors=64, method=Image.Quantize.MEDIANCUT) for f in gif_frames]
+        # half size by box averaging (not every other pixel): the text stays legible
+        images = [Image.fromarray(f).reduce(2).quantize(colors=64, method=Image.Quantize.MEDIANCUT)
+                  for f in gif_frames]
         images[0].save(gif_path, save_all=True, append_images=images[1:], duration=round(1000 * gif_every
                        / options.fps), loop=0, optimize=True)
     return {"video/status": "ok", "video/reason": "", "video/mode": mode, "video/frames": len(pz.t),
