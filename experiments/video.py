@@ -150,8 +150,9 @@ def poses(res: Any, slope: float, fps: int) -> Poses:
     """The walkers' positions at the frame times of a ReplayResult ``res``.
 
     The MuJoCo positions are interpolated linearly between log samples (they are
-    physical, continuous through a strike); the roles (stance leg, reference state)
-    are the last sample's at or before the frame, so a frame never mixes two steps.
+    physical, continuous through a strike); the stance leg is the last sample's at
+    or before the frame, and the reference state is interpolated only between two
+    samples of that step, so a frame never mixes two steps.
     The analytic walker stands on the MuJoCo stance foot: hip = foot - L_S e(theta_S),
     swing foot = hip + L_N e(theta_N), e(q) = (sin q, 0, -cos q) (DESIGN.md angles).
     """
@@ -162,8 +163,15 @@ def poses(res: Any, slope: float, fps: int) -> Poses:
     feet_s = np.stack([np.stack([np.interp(ft, t, res.foot_pos[:, j, k]) for k in range(3)], axis=1)
                        for j in range(2)], axis=1)
     i = np.clip(np.searchsorted(t, ft + 1e-12, side="right") - 1, 0, len(t) - 1)
-    stance = np.asarray(res.stance_leg, int)[i]
-    x_ref = np.asarray(res.x_ref, float)[i]
+    j = np.minimum(i + 1, len(t) - 1)
+    legs = np.asarray(res.stance_leg, int)
+    stance = legs[i]
+    refs = np.asarray(res.x_ref, float)
+    # linear between the samples around the frame while they are of one step (the
+    # roles swap at a strike); held at the earlier one across a strike
+    span = np.where(j > i, t[j] - t[np.minimum(i, j)], 1.0)
+    w = np.where(legs[j] == stance, np.clip((ft - t[i]) / span, 0.0, 1.0), 0.0)[:, None]
+    x_ref = (1 - w) * refs[i] + w * refs[j]
     lengths = np.asarray(res.leg_lengths, float)
     n = len(ft)
     rows = np.arange(n)
@@ -345,10 +353,15 @@ def render(res: Any, mode: str, slope: float, path: Path, options: VideoOptions 
     level = np.array([[-1.5, -0.32, 0.0], [1.5, -0.32, 0.0]])  # [m] in front of the ramp's front face
     n_steps = max(len(res.strike_times), 1)
     ending = "" if res.status == "completed" else f", {res.status} at t = {float(res.t[-1]):.2f} s"
-    slope_text = f"slope {abs(math.degrees(slope)):.1f} deg {'uphill' if slope < 0 else 'downhill'}"
+    slope_text = "level" if slope == 0 else \
+        f"slope {abs(math.degrees(slope)):.1f} deg {'uphill' if slope < 0 else 'downhill'}"
     gif_frames: list = []
     gif_every = max(1, round(options.fps / GIF_FPS))
-    encoder = _Encoder(path, w, h, options.fps)
+    try:
+        encoder = _Encoder(path, w, h, options.fps)
+    except BaseException:
+        renderer.close()
+        raise
     ok = False
     try:
         for k, t in enumerate(pz.t):

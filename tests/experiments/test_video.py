@@ -12,6 +12,7 @@ Cost: one tiny uphill computation (N = 10, 3 tracking steps, about 2.6 s of walk
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import signal
@@ -86,6 +87,31 @@ def test_run_writes_a_video_of_the_replay(computed, tmp_path):
             assert len(px) > 0.001 * h * w, f"frame {k}: leg {leg} has {len(px)} pixels"
             row, col = px.mean(axis=0)
             assert 0.1 * h < row < 0.9 * h and 0.1 * w < col < 0.9 * w, f"frame {k}, leg {leg} at {row, col}"
+
+
+def test_ghost_geometry_agrees_with_mujoco(computed):
+    """The ghost's construction (stance foot, leg angles from the slope normal,
+    slope-to-world rotation), fed MuJoCo's own state instead of the reference, must
+    land on MuJoCo's logged hip and swing foot: an independent check of the angle
+    and rotation conventions. Tolerance 0.1 mm: angles and positions are each
+    interpolated linearly between 10 ms log samples, which differ by about
+    w^2 dt^2 L / 8 = 3e-5 m at w = 1.5 rad/s. Frames within a log interval of a
+    strike are left out: there the roles are held, not interpolated (up to v dt = 5 mm)."""
+    import dataclasses
+
+    from experiments import video
+
+    res = computed.replays["tracking"]
+    own = video.poses(dataclasses.replace(res, x_ref=res.x), math.radians(computed.config.slope_deg), FPS)
+    dt = float(np.median(np.diff(res.t)))
+    away = np.all(np.abs(own.t[:, None] - res.strike_times[None, :]) > dt, axis=1)
+    assert away.sum() > 0.8 * len(own.t)
+    assert np.abs(own.ghost_hip - own.hip)[away].max() < 1e-4
+    assert np.abs(own.ghost_feet - own.feet)[away].max() < 1e-4
+    # the world frame's z is up: the hip is above both feet, and uphill means the hip
+    # rises as it moves forward (+x)
+    assert np.all(own.hip[:, 2] > own.feet[:, :, 2].max(axis=1))
+    assert own.hip[-1, 0] > own.hip[0, 0] and own.hip[-1, 2] > own.hip[0, 2]
 
 
 def test_no_gl_is_a_failed_video_stage(computed, tmp_path, monkeypatch):
