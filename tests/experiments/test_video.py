@@ -59,8 +59,17 @@ def _leg_pixels(frame: np.ndarray, leg: int) -> np.ndarray:
     return np.argwhere(mask)
 
 
-def test_run_writes_a_video_of_the_replay(computed, tmp_path):
-    pipeline.write_run(computed, tmp_path)
+@pytest.mark.parametrize("forked", [True, False], ids=["forked_writer", "in_process"])
+def test_run_writes_a_video_of_the_replay(computed, tmp_path, forked):
+    # forked: the CLI's OutputWriter child (imports experiments.video before mujoco);
+    # in-process: mujoco was imported by the replays with GL off (walker.replay)
+    writers = pipeline.start_writers(computed.config) if forked else {}
+    assert set(writers) == ({"video"} if forked else set())
+    try:
+        pipeline.write_run(computed, tmp_path, writers=writers)
+    finally:
+        for writer in writers.values():
+            writer.stop()
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["run/status"] == "ok" and m["video/status"] == "ok", m.get("run/reason")
     assert m["video/mode"] == "tracking"
@@ -149,20 +158,28 @@ def test_missing_gl_backend_gives_a_clear_reason():
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc and PR_SET_PDEATHSIG")
 def test_signal_while_the_video_is_written_stops_ffmpeg(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO), OPENBLAS_NUM_THREADS="1",
-               **{interrupts.TEST_HOOK_ENV: "write/video@0.5:SIGTERM"})
+               **{interrupts.TEST_HOOK_ENV: "write/video@1.0:SIGTERM"})
+    # 120 fps: about 310 frames, several seconds of rendering, so that the signal a
+    # second after the result reaches the writer meets ffmpeg at work on any machine
     cmd = [sys.executable, "-m", "experiments", "run", str(REPO / "configs" / "uphill.yaml"), "--out",
-           str(tmp_path / "r"), "-q", *(x for o in TINY for x in ("--set", o))]
+           str(tmp_path / "r"), "-q", *(x for o in (*TINY, "outputs.video_fps=120") for x in ("--set", o))]
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    _, err = proc.communicate(timeout=300)
+    seen = False  # an ffmpeg writing into the run was alive at some point (so the signal met one)
+    deadline = time.time() + 300
+    while proc.poll() is None and time.time() < deadline:
+        seen = seen or any(_cmdline_has(p, "ffmpeg") and _cmdline_has(p, str(tmp_path)) for p in _pids())
+        time.sleep(0.02)
+    _, err = proc.communicate(timeout=10)
     t_exit = time.time()
     sent = re.search(r"test-signal \S+ ([0-9.]+)", err)
     assert sent, err[-2000:]
+    assert seen, "no ffmpeg was seen during the run"
     assert proc.returncode == interrupts.EXIT_INTERRUPTED, err[-2000:]
     assert t_exit - float(sent.group(1)) < 2.0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.interrupted"]
     time.sleep(0.2)  # PR_SET_PDEATHSIG is delivered as the writer dies
-    leftover = [p for p in Path("/proc").iterdir() if p.name.isdigit() and _cmdline_has(p, str(tmp_path))]
+    leftover = [p for p in _pids() if _cmdline_has(p, str(tmp_path))]
     assert not leftover, f"processes still writing into the run: {leftover}"
 
 
@@ -171,3 +188,7 @@ def _cmdline_has(p: Path, text: str) -> bool:
         return text.encode() in (p / "cmdline").read_bytes()
     except OSError:
         return False
+
+
+def _pids() -> list[Path]:
+    return [p for p in Path("/proc").iterdir() if p.name.isdigit()]
