@@ -19,8 +19,8 @@ validation:
 mujoco:
   modes: [open_loop, tracking]
   steps: 50
-# video.mp4 of the tracking replay: off, as its 1280 frames add about 60 s to this 50-step
-# run (median of 3, load 5-8 on 2 cores; benchmarks/bench_video.py); --set outputs.video=true
+# video.mp4 of the tracking replay: off, as its 1280 frames add 35-60 s to this 50-step run
+# (medians of 3, load 2-8 on 2 cores; benchmarks/bench_video.py); --set outputs.video=true
 outputs:
   video: false
 expect:
