@@ -76,9 +76,10 @@ def _leg0(x: np.ndarray, stance_leg: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return np.rad2deg(ang), np.rad2deg(rate)
 
 
-def _gait_two_steps(sol) -> tuple[np.ndarray, np.ndarray]:
+def _gait_two_steps(sol) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Leg 0's angle [deg] and rate [deg/s] over two steps, and the stance leg (K,)."""
     _, x, _, step = periodic_samples(sol, 2)
-    return _leg0(x, step % 2)
+    return (*_leg0(x, step % 2), step % 2)
 
 
 def _save(fig, path: Path) -> Path:
@@ -87,15 +88,20 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def _plot_cycle(ax, ang, rate, color, label, lw=2.0, ls="-"):
-    """Phase path with the impact jumps drawn thin and dotted."""
-    jumps = np.nonzero(np.abs(np.diff(rate)) > 20.0)[0]
+def _plot_cycle(ax, ang, rate, stance, color, label, lw=2.0, ls="-"):
+    """Phase path of one leg over a closed cycle (K,) [deg, deg/s], with the impact
+    jumps drawn thin and dotted: where the stance leg (K,) changes between samples,
+    and from the last sample back to the first, which closes the cycle (a leg's cycle
+    has two, into swing and into stance). (A threshold on the rate's change between
+    samples also cut the coarsely sampled swing into dotted pieces.)"""
+    jumps = np.nonzero(np.diff(np.asarray(stance)) != 0)[0]
     start = 0
     for j in [*jumps, len(ang) - 1]:
         ax.plot(ang[start : j + 1], rate[start : j + 1], color=color, lw=lw, ls=ls, label=label if start == 0 else None)
         if j < len(ang) - 1:
-            ax.plot(ang[j : j + 2], rate[j : j + 2], color=color, lw=0.8, ls=":")
+            ax.plot(ang[j : j + 2], rate[j : j + 2], color=color, lw=1.0, ls=":")
         start = j + 1
+    ax.plot(ang[[-1, 0]], rate[[-1, 0]], color=color, lw=1.0, ls=":")  # the closing impact
     # Direction of travel.
     k = len(ang) // 5
     ax.annotate("", xy=(ang[k + 1], rate[k + 1]), xytext=(ang[k], rate[k]),
@@ -112,21 +118,23 @@ def phase_portrait(result, path: Path) -> Path | None:
         tr = passive.cycle_trajectory
         ang, rate = _leg0(tr.x, tr.stance_leg)
         what = "limit cycle" if passive.gait.steps == 1 else f"{passive.gait.steps}-step gait"
-        _plot_cycle(ax, ang, rate, C_PASSIVE, f"passive {what} (forward integration)")
+        _plot_cycle(ax, ang, rate, tr.stance_leg, C_PASSIVE, f"passive {what} (forward integration)")
     if opt is not None:
         if opt.unconstrained is not None and opt.unconstrained.success:
-            ang, rate = _gait_two_steps(opt.unconstrained)
-            _plot_cycle(ax, ang, rate, C_FREE, "optimized, unconstrained", lw=1.5, ls="--")
+            ang, rate, stance = _gait_two_steps(opt.unconstrained)
+            _plot_cycle(ax, ang, rate, stance, C_FREE, "optimized, unconstrained", lw=1.5, ls="--")
         if opt.solution.success:
-            ang, rate = _gait_two_steps(opt.solution)
+            ang, rate, stance = _gait_two_steps(opt.solution)
             label = f"optimized ({result.config.optimizer.objective.replace('_', ' ')})"
-            _plot_cycle(ax, ang, rate, C_OPT, label, lw=1.5, ls="-" if passive is None else "--")
+            _plot_cycle(ax, ang, rate, stance, C_OPT, label, lw=1.5, ls="-" if passive is None else "--")
     ax.axhline(0, color="k", lw=0.5)
     ax.axvline(0, color="k", lw=0.5)
     ax.set_xlabel("leg angle from slope normal [deg]")
     ax.set_ylabel("leg angular velocity [deg/s]")
     ax.set_title(f"Phase portrait of one leg, stance then swing ({result.config.slope_deg:g} deg slope)")
-    ax.legend(loc="upper left", fontsize=8)
+    ax.plot([], [], color="k", lw=1.0, ls=":", label="impact jumps (legs swap)")
+    # below the axes: inside, any corner covered part of the cycle
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=8, frameon=False)
     ax.grid(alpha=0.3)
     return _save(fig, path)
 
@@ -295,7 +303,28 @@ SWEEP_PANELS = (
 )
 
 
-def sweep(result, path: Path) -> Path | None:
+# Torques whose span over a sweep is below this are drawn flat at their mean, with
+# a note, rather than magnified into a trend: where the optimum is the passive gait
+# its torques are IPOPT round-off, measured 1e-11 rad/s^2 at tol = 1e-10, while the
+# smallest actuated gait in the configs (2 deg uphill) needs about 0.1 rad/s^2, four
+# orders of magnitude above the floor.
+TORQUE_NOISE_FLOOR = 1e-6  # [rad/s^2], normalized torque tau / (M_H L^2)
+
+
+def _plot_torque(ax, x: np.ndarray, y: np.ndarray, fmt: str, color: str, label: str) -> bool:
+    """Plot a torque series (normalized, [rad/s^2]); flat at its mean when its span is
+    below TORQUE_NOISE_FLOOR. Returns whether it was flattened."""
+    finite = y[np.isfinite(y)]
+    flat = len(finite) > 0 and float(np.ptp(finite)) < TORQUE_NOISE_FLOOR
+    if flat:
+        y = np.where(np.isfinite(y), float(np.mean(finite)), np.nan)
+    ax.plot(x, y, fmt, color=color, ms=3, label=label)
+    return flat
+
+
+def sweep_figure(result):
+    """The sweep figure (a matplotlib Figure), or None: passive and optimized values
+    of each SWEEP_PANELS metric against the swept value, and the optimized RMS torques."""
     sw = result.sweep
     if sw is None or not len(sw.values):
         return None
@@ -317,8 +346,15 @@ def sweep(result, path: Path) -> Path | None:
     fig, axes = plt.subplots(nrow, ncol, figsize=(9.0, 2.6 * nrow + 0.5), squeeze=False, sharex=True)
     for ax, (a, b, label) in zip(axes.ravel(), panels):
         if a.startswith("opt/torque"):
-            ax.plot(x, column(a), "o-", color=C_OPT, ms=3, label="ankle (optimized)")
-            ax.plot(x, column(b), "s--", color=C_FREE, ms=3, label="hip (optimized)")
+            flat = [_plot_torque(ax, x, column(a), "o-", C_OPT, "ankle (optimized)"),
+                    _plot_torque(ax, x, column(b), "s--", C_FREE, "hip (optimized)")]
+            lo, hi = ax.get_ylim()
+            if hi - lo < 10 * TORQUE_NOISE_FLOOR:  # no axis magnifies round-off into a trend
+                mid = 0.5 * (lo + hi)
+                ax.set_ylim(mid - 5 * TORQUE_NOISE_FLOOR, mid + 5 * TORQUE_NOISE_FLOOR)
+            if any(flat):
+                ax.text(0.02, 0.5, f"span < {TORQUE_NOISE_FLOOR:g} rad/s$^2$ (solver round-off):\n"
+                        "drawn flat at the mean", transform=ax.transAxes, fontsize=7, va="center")
         else:
             if np.any(np.isfinite(column(a))):
                 ax.plot(x, column(a), "o-", color=C_PASSIVE, ms=3, label="passive")
@@ -335,11 +371,22 @@ def sweep(result, path: Path) -> Path | None:
         ax.legend(fontsize=7)
     for ax in axes.ravel()[len(panels):]:
         ax.set_visible(False)
-    for ax in axes[-1]:
-        ax.set_xlabel(key.replace("_deg_s", " [deg/s]").replace("_deg", " [deg]"))
+    # The lowest visible panel of each column carries the x tick labels and label
+    # (with sharex, only the bottom row had them: an odd count left the right column bare).
+    xlabel = key.replace("_deg_s", " [deg/s]").replace("_deg", " [deg]")
+    for col in range(ncol):
+        shown = [ax for ax in axes[:, col] if ax.get_visible()]
+        if shown:
+            shown[-1].xaxis.set_tick_params(which="both", labelbottom=True)
+            shown[-1].set_xlabel(xlabel)
     fig.suptitle(f"Sweep over {key} ({len(x)} points)", fontsize=11)
     fig.tight_layout()
-    return _save(fig, path)
+    return fig
+
+
+def sweep(result, path: Path) -> Path | None:
+    fig = sweep_figure(result)
+    return None if fig is None else _save(fig, path)
 
 
 def bifurcation(result, path: Path) -> Path | None:
@@ -503,25 +550,26 @@ def stride_phase_portrait(result, path: Path) -> Path | None:
     if passive is not None and passive.stride is not None and passive.cycle_trajectory is not None:
         tr = passive.cycle_trajectory
         ang, rate = leg_angles(tr.x, tr.stance_leg)
-        curves.append((np.rad2deg(ang), np.rad2deg(rate), ":", 2.2, "passive stride cycle"))
+        curves.append((np.rad2deg(ang), np.rad2deg(rate), tr.stance_leg, ":", 2.2, "passive stride cycle"))
     if opt is not None:
         for s_, ls, lw, name in ((opt.unconstrained, "--", 1.3, "optimized, unconstrained"),
                                  (opt.solution, "-", 1.6, f"optimized ({result.config.optimizer.objective})")):
             if s_ is not None and s_.success:
-                _, ang, rate, _, _ = _per_leg(s_)
-                curves.append((ang, rate, ls, lw, name))
+                _, ang, rate, _, leg = _per_leg(s_)
+                curves.append((ang, rate, leg, ls, lw, name))
     if not curves:
         return None
     fig, ax = plt.subplots(figsize=(6.8, 5.2))
-    for ang, rate, ls, lw, name in curves:
+    for ang, rate, stance, ls, lw, name in curves:
         for j, side in enumerate(SIDES):
-            _plot_cycle(ax, ang[:, j], rate[:, j], C_SIDE[side], f"{side} leg, {name}", lw=lw, ls=ls)
+            _plot_cycle(ax, ang[:, j], rate[:, j], stance, C_SIDE[side], f"{side} leg, {name}", lw=lw, ls=ls)
     ax.axhline(0, color="k", lw=0.5)
     ax.axvline(0, color="k", lw=0.5)
     ax.set_xlabel("leg angle from slope normal [deg]")
     ax.set_ylabel("leg angular velocity [deg/s]")
     ax.set_title(f"Phase portrait of each leg over one stride ({result.config.slope_deg:g} deg slope)", fontsize=10)
-    ax.legend(loc="upper left", fontsize=7)
+    ax.plot([], [], color="k", lw=1.0, ls=":", label="impact jumps (legs swap)")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=7, frameon=False)
     ax.grid(alpha=0.3)
     return _save(fig, path)
 

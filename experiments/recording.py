@@ -59,6 +59,7 @@ cascade. Only this module calls Rerun.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -74,10 +75,15 @@ COLORS = {
     "optimized": (214, 39, 40),
     "unconstrained": (127, 127, 127),
     "passive": (31, 119, 180),
-    "mujoco_passive": (255, 127, 14),
+    "mujoco_passive": (227, 119, 194),
     "mujoco_open_loop": (148, 103, 189),
     "mujoco_tracking": (255, 127, 14),
 }
+# Time series: the analytic curve wide and drawn under the MuJoCo ones, each MuJoCo
+# curve thin, so that a replay that tracks the reference leaves it visible on both
+# sides (at equal widths the MuJoCo curve covered the analytic one).
+SERIES_WIDTH = {"analytic": 3.5}
+MUJOCO_WIDTH = 1.2  # [px]
 FRAME_RATE = 50.0  # [Hz] of the 3D animation
 # Bounds on what one replay writes, whatever the walker's time scale: with L = 1e6 m
 # a step lasts minutes and a fixed rate of physical time wrote for 146 s (issue 12).
@@ -146,37 +152,55 @@ def _frame_times(t0: float, t1: float) -> np.ndarray:
     return np.linspace(t0, t1, MAX_FRAMES)
 
 
+def _label(source: str) -> str:
+    """A source's name in legends: ``mujoco_open_loop`` -> ``MuJoCo open loop``."""
+    if source.startswith("mujoco_"):
+        return "MuJoCo " + source[len("mujoco_"):].replace("_", " ")
+    return source.replace("_", " ")
+
+
+def _width(source: str) -> float:
+    return MUJOCO_WIDTH if source.startswith("mujoco_") else SERIES_WIDTH.get(source, 1.5)
+
+
 def _send_series(rec: rr.RecordingStream, path: str, t: np.ndarray, values: np.ndarray, color, name: str,
-                 timeline: str = "sim_time") -> None:
+                 timeline: str = "sim_time", width: float = 1.5, sim_time: np.ndarray | None = None) -> None:
+    """Scalars ``values`` (K,) at ``t`` (K,) on ``timeline`` ([s] on ``sim_time``, else
+    a sequence), and also at ``sim_time`` (K,) [s] when given: a series on a sequence
+    timeline is blank under the default ``sim_time`` timeline unless it has a time there."""
     values = np.asarray(values, dtype=float)
     keep = np.isfinite(values)
     if not np.any(keep):
         return
-    rec.log(path, rr.SeriesLines(colors=[color], names=[name], widths=[1.5]), static=True)
+    rec.log(path, rr.SeriesLines(colors=[color], names=[name], widths=[width]), static=True)
     if timeline == "sim_time":
-        index = rr.TimeColumn(timeline, duration=np.asarray(t, float)[keep])
+        indexes = [rr.TimeColumn(timeline, duration=np.asarray(t, float)[keep])]
     else:
-        index = rr.TimeColumn(timeline, sequence=np.asarray(t, np.int64)[keep])
-    rec.send_columns(path, indexes=[index], columns=rr.Scalars.columns(scalars=values[keep]))
+        indexes = [rr.TimeColumn(timeline, sequence=np.asarray(t, np.int64)[keep])]
+        if sim_time is not None:
+            indexes.append(rr.TimeColumn("sim_time", duration=np.asarray(sim_time, float)[keep]))
+    rec.send_columns(path, indexes=indexes, columns=rr.Scalars.columns(scalars=values[keep]))
 
 
 def _log_state_series(rec, source: str, t, x, u_ff=None, u_fb=None) -> None:
-    color = _color(source)
+    color, label, width = _color(source), _label(source), _width(source)
     x = np.asarray(x)
     deg = np.rad2deg(x)
-    names = (("angles", "theta_s_deg", 0), ("angles", "theta_n_deg", 1), ("rates", "rate_s_deg_s", 2),
-             ("rates", "rate_n_deg_s", 3))
-    for group, name, i in names:
+    names = (("angles", "theta_s_deg", 0, "θs"), ("angles", "theta_n_deg", 1, "θn"),
+             ("rates", "rate_s_deg_s", 2, "θs rate"), ("rates", "rate_n_deg_s", 3, "θn rate"))
+    for group, name, i, what in names:
         shade = color if i % 2 == 0 else tuple(min(255, int(c * 0.55 + 110)) for c in color)
-        _send_series(rec, f"series/{group}/{source}/{name}", t, deg[:, i], shade, f"{source} {name}")
+        _send_series(rec, f"series/{group}/{source}/{name}", t, deg[:, i], shade, f"{label} {what}", width=width)
     for tag, u in (("ff", u_ff), ("fb", u_fb)):
         if u is None:
             continue
         u = np.asarray(u)
         for j, joint in enumerate(("ankle", "hip")):
+            if not np.any(u[:, j]):  # e.g. a passive replay's: a zero series only crowds the legend
+                continue
             shade = color if j == 0 else tuple(min(255, int(c * 0.55 + 110)) for c in color)
             _send_series(rec, f"series/torques/{source}/{joint}_{tag}_nm", t, u[:, j], shade,
-                         f"{source} {joint} {tag} [N m]")
+                         f"{label} {joint} {tag}", width=width)
 
 
 def _leg0(x: np.ndarray, stance_leg: np.ndarray) -> np.ndarray:
@@ -184,50 +208,160 @@ def _leg0(x: np.ndarray, stance_leg: np.ndarray) -> np.ndarray:
     return np.rad2deg(np.stack([np.where(own, x[:, 0], x[:, 1]), np.where(own, x[:, 2], x[:, 3])], 1))
 
 
-def _log_phase(rec, source: str, x, stance_leg, time_scale: float) -> None:
-    """Leg 0's (angle [deg], rate x sqrt(L/g) [deg]) with y up. The rate is in the
-    pendulum's time unit so that both axes span similar ranges in a 2D view, which
-    draws x and y to the same scale (deg and deg/s differ about five-fold)."""
-    pts = _leg0(np.asarray(x), stance_leg)
-    # Split at the impact jumps so that each strip is one continuous phase.
-    jumps = np.nonzero(np.abs(np.diff(pts[:, 1])) > 20.0)[0] + 1
-    pts = np.c_[pts[:, 0], -pts[:, 1] * time_scale]  # image y points down
-    strips = [s for s in np.split(pts, jumps) if len(s) > 1]
-    rec.log(f"phase/{source}", rr.LineStrips2D(strips, colors=[_color(source)], radii=0.5), static=True)
+@dataclass(frozen=True)
+class PhaseCurve:
+    """One leg's phase path as drawn in the 2D view.
+
+    entity: ``phase/<source>`` (or ``.../left|right`` in two-step runs).
+    points: (K, 2) (angle [deg], -rate x sqrt(L/g) [deg]): the rate in the pendulum's
+        time unit so that both axes span similar ranges in a 2D view, which draws x
+        and y to the same scale (deg and deg/s differ about five-fold); negated
+        because image y points down.
+    breaks: indices k at which the stance leg changed between samples k-1 and k:
+        an impact, where the rate jumps at a constant angle.
+    closed: a periodic cycle, whose last sample is followed by its first across the
+        impact that closes it.
+    frames: the view's bounds hold this curve: the gaits and the replays that walked
+        to the end, not a fall (whose path runs far out and would shrink the gaits).
+    """
+
+    entity: str
+    points: np.ndarray
+    breaks: np.ndarray
+    closed: bool
+    color: tuple[int, int, int]
+    frames: bool = True
+
+
+def _phase_curve(entity: str, ang_deg, rate_deg_s, stance_leg, time_scale: float, closed: bool, color,
+                 frames: bool = True) -> PhaseCurve:
+    pts = np.c_[np.asarray(ang_deg, float), -np.asarray(rate_deg_s, float) * time_scale]
+    breaks = np.nonzero(np.diff(np.asarray(stance_leg)) != 0)[0] + 1
+    return PhaseCurve(entity, pts, breaks, closed, color, frames)
+
+
+def _phase_curves(result) -> list[PhaseCurve]:
+    """Every phase path of the run: the passive cycle, the optimized and unconstrained
+    gaits (closed, two steps: leg 0 stance then swing), and each MuJoCo replay (open)."""
+    params, opt, passive = result.params, result.optimization, result.passive
+    ts = params.time_scale
+    sets: list[tuple] = []  # (source, x (K, 4), stance_leg (K,), closed, frames)
+    if result.two_step:
+        if passive is not None and passive.stride is not None and passive.cycle_trajectory is not None:
+            sets.append(("passive", passive.cycle_trajectory.x, passive.cycle_trajectory.stance_leg, True, True))
+        if opt is not None:
+            for source, sol in (("optimized", opt.solution), ("unconstrained", opt.unconstrained)):
+                if sol is not None and sol.success:
+                    _, x, _, _, leg = stride_samples(sol, 1)
+                    sets.append((source, x, leg, True, True))
+    else:
+        if passive is not None and passive.gait is not None:
+            sets.append(("passive", passive.cycle_trajectory.x, passive.cycle_trajectory.stance_leg, True, True))
+        if opt is not None:
+            for source, sol in (("optimized", opt.solution), ("unconstrained", opt.unconstrained)):
+                if sol is not None and sol.success:
+                    _, x, _, step = periodic_samples(sol, 2)
+                    sets.append((source, x, step % 2, True, True))
+    for mode, res in result.replays.items():
+        sets.append((f"mujoco_{mode}", res.x, res.stance_leg, False, bool(res.ok)))
+    curves = []
+    for source, x, leg, closed, frames in sets:
+        x, leg = np.asarray(x, float), np.asarray(leg)
+        if result.two_step:
+            ang, rate = leg_angles(x, leg)
+            for j, side in enumerate(SIDES):
+                curves.append(_phase_curve(f"phase/{source}/{side}", np.rad2deg(ang[:, j]), np.rad2deg(rate[:, j]),
+                                           leg, ts, closed, _side_shade(_color(source), side),
+                                           frames))
+        else:
+            a = _leg0(x, leg)
+            curves.append(_phase_curve(f"phase/{source}", a[:, 0], a[:, 1], leg, ts, closed, _color(source), frames))
+    return curves
+
+
+def _log_phase(rec: rr.RecordingStream, c: PhaseCurve) -> None:
+    """The continuous phases as wide strips, then each impact jump as a thin one (both
+    jumps of a leg's cycle: into swing and into stance, the closing one included)."""
+    strips = [s for s in np.split(c.points, c.breaks) if len(s) > 1]
+    jumps = [c.points[k - 1 : k + 1] for k in c.breaks]
+    if c.closed and len(c.points) > 1:
+        jumps.append(c.points[[-1, 0]])
+    light = tuple(min(255, int(v * 0.5 + 128)) for v in c.color)
+    # the closed gaits drawn over the replays, which would otherwise cover them
+    rec.log(c.entity, rr.LineStrips2D(strips + jumps, colors=[c.color] * len(strips) + [light] * len(jumps),
+                                      radii=[0.5] * len(strips) + [0.2] * len(jumps),
+                                      draw_order=20.0 if c.closed else 10.0), static=True)
+
+
+def _nice_step(span: float) -> float:
+    """A tick step of 1, 2 or 5 x 10^k giving about 5 ticks over ``span``."""
+    raw = max(span, 1e-12) / 5.0
+    mag = 10.0 ** np.floor(np.log10(raw))
+    return float(mag * min((m for m in (1.0, 2.0, 5.0, 10.0) if m * mag >= raw), default=10.0))
+
+
+def _phase_bounds(curves: list[PhaseCurve]) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(x_range, y_range) of the view: every framing curve (all curves if none frames)
+    and the origin, with a margin for the tick labels, so that no gait is clipped."""
+    if not curves:
+        return (-30.0, 30.0), (-30.0, 30.0)
+    framing = [c for c in curves if c.frames] or curves
+    pts = np.vstack([c.points for c in framing] + [np.zeros((1, 2))])
+    lo, hi = pts.min(0), pts.max(0)
+    pad = 0.2 * np.maximum(hi - lo, 1e-9)
+    return (float(lo[0] - pad[0]), float(hi[0] + pad[0])), (float(lo[1] - pad[1]), float(hi[1] + pad[1]))
+
+
+def _log_phase_axes(rec: rr.RecordingStream, curves: list[PhaseCurve]) -> None:
+    """Axes through the origin with ticks and labels in the view's units (a 2D view
+    draws no axes of its own): x the leg angle [deg], y the rate x sqrt(L/g) [deg], up."""
+    (x0, x1), (y0, y1) = _phase_bounds(curves)
+    grey = (170, 170, 170)
+    rec.log("phase/axes", rr.LineStrips2D([[[x0, 0.0], [x1, 0.0]], [[0.0, y0], [0.0, y1]]], colors=[grey],
+                                          radii=0.15), static=True)
+    step = _nice_step(max(x1 - x0, y1 - y0))
+    xt = [v for v in np.arange(np.ceil(x0 / step), np.floor(x1 / step) + 1) * step if abs(v) > 1e-9]
+    yt = [v for v in np.arange(np.ceil(y0 / step), np.floor(y1 / step) + 1) * step if abs(v) > 1e-9]
+    tick = 0.012 * max(x1 - x0, y1 - y0)
+    marks = [[[v, -tick], [v, tick]] for v in xt] + [[[-tick, v], [tick, v]] for v in yt]
+    if marks:
+        rec.log("phase/axes/ticks", rr.LineStrips2D(marks, colors=[grey], radii=0.15), static=True)
+    # Tick labels (the y ones negated back: image y points down), then the axis titles.
+    pos = [[v, 3 * tick] for v in xt] + [[-3 * tick, v] for v in yt]
+    labels = [f"{v:g}" for v in xt] + [f"{-v:g}" for v in yt]
+    # the titles in the corners the padding keeps clear of the curves
+    pos += [[x1 - 0.12 * (x1 - x0), y1 - 0.1 * (y1 - y0)], [x0 + 0.15 * (x1 - x0), y0 + 0.04 * (y1 - y0)]]
+    labels += ["x: leg angle [deg]", "y: rate x sqrt(L/g) [deg]"]
+    rec.log("phase/axes/labels", rr.Points2D(pos, labels=labels, colors=[grey], radii=0.01,
+                                             show_labels=True), static=True)
 
 
 def _log_leg_series(rec, source: str, t, x, stance_leg, u_ff=None, u_fb=None) -> None:
     """Two-step runs: angles and rates of each physical leg, each ankle's torque
     (zero while that leg swings) and the hip torque."""
-    color = _color(source)
+    color, label, width = _color(source), _label(source), _width(source)
     stance_leg = np.asarray(stance_leg)
     ang, rate = leg_angles(np.asarray(x), stance_leg)
     ang, rate = np.rad2deg(ang), np.rad2deg(rate)
     for j, side in enumerate(SIDES):
         shade = _side_shade(color, side)
-        _send_series(rec, f"series/angles/{source}/{side}_deg", t, ang[:, j], shade, f"{source} {side} leg [deg]")
-        _send_series(rec, f"series/rates/{source}/{side}_deg_s", t, rate[:, j], shade, f"{source} {side} leg [deg/s]")
+        _send_series(rec, f"series/angles/{source}/{side}_deg", t, ang[:, j], shade, f"{label} {side} leg",
+                     width=width)
+        _send_series(rec, f"series/rates/{source}/{side}_deg_s", t, rate[:, j], shade,
+                     f"{label} {side} leg rate", width=width)
     for tag, u in (("ff", u_ff), ("fb", u_fb)):
         if u is None:
             continue
         u = np.asarray(u)
         for j, side in enumerate(SIDES):
             ankle = np.where(stance_leg == j, u[:, 0], 0.0)
+            if not np.any(ankle):
+                continue
             _send_series(rec, f"series/torques/{source}/ankle_{side}_{tag}_nm", t, ankle, _side_shade(color, side),
-                         f"{source} {side} ankle {tag} [N m]")
-        _send_series(rec, f"series/torques/{source}/hip_{tag}_nm", t, u[:, 1], color, f"{source} hip {tag} [N m]")
-
-
-def _log_phase_legs(rec, source: str, x, stance_leg, time_scale: float) -> None:
-    """Two-step runs: each leg's (angle [deg], rate x sqrt(L/g) [deg]), y up."""
-    ang, rate = leg_angles(np.asarray(x), np.asarray(stance_leg))
-    for j, side in enumerate(SIDES):
-        pts = np.rad2deg(np.c_[ang[:, j], rate[:, j]])
-        jumps = np.nonzero(np.abs(np.diff(pts[:, 1])) > 20.0)[0] + 1
-        pts = np.c_[pts[:, 0], -pts[:, 1] * time_scale]
-        strips = [s for s in np.split(pts, jumps) if len(s) > 1]
-        rec.log(f"phase/{source}/{side}", rr.LineStrips2D(strips, colors=[_side_shade(_color(source), side)],
-                                                          radii=0.5), static=True)
+                         f"{label} {side} ankle {tag}", width=width)
+        if np.any(u[:, 1]):
+            _send_series(rec, f"series/torques/{source}/hip_{tag}_nm", t, u[:, 1], color, f"{label} hip {tag}",
+                         width=width)
 
 
 def _walk_of_stride(params, slope, sol, n_steps: int) -> tuple[Walk, np.ndarray]:
@@ -262,19 +396,22 @@ def _perturbed(res) -> bool:
     return getattr(res, "initial_offset", 0.0) != 0.0 and len(res.cycle_states) > 0
 
 
-def _log_decay(rec: rr.RecordingStream, source: str, fit) -> None:
+def _log_decay(rec: rr.RecordingStream, source: str, fit, step_times: np.ndarray) -> None:
     """log10 of the deviation from the cycle per step (walker.decay's weighted norm)
-    and the fitted line over its window, on the step timeline."""
+    and the fitted line over its window, on the step timeline and at each step's
+    start on sim_time (``step_times`` (n + 1,) [s]: t0, then each strike)."""
     d = np.asarray(fit.deviations, dtype=float)
-    steps = np.arange(len(d))
+    n = min(len(d), len(step_times))
+    d, steps, at = d[:n], np.arange(n), np.asarray(step_times, float)[:n]
     with np.errstate(divide="ignore"):
         _send_series(rec, f"decay/{source}/log10_deviation", steps, np.log10(d), _color(source),
-                     f"{source} log10 deviation")
-    if fit.ok:
+                     f"{_label(source)} log10 deviation", timeline="step", sim_time=at)
+    if fit.ok and fit.last < n:
         j = np.arange(fit.first, fit.last + 1)
         # the least-squares line passes through the window's mean step and mean log
         line = np.mean(np.log10(d[j])) + (j - j.mean()) * np.log10(fit.rate)
-        _send_series(rec, f"decay/{source}/fit", j, line, (0, 0, 0), f"fit: {fit.rate:.3f} per step")
+        _send_series(rec, f"decay/{source}/fit", j, line, (200, 200, 200), f"fit: {fit.rate:.3f} per step",
+                     timeline="step", sim_time=at[j])
 
 
 def _slope_word(deg: float) -> str:
@@ -302,7 +439,9 @@ def _summary(result) -> str:
         v = m[k]
         lines.append(f"| `{k}` | {v:.6g} |" if isinstance(v, float) else f"| `{k}` | {v} |")
     lines += ["", "Step period and step length are the paper's *stride period* and *stride length* (eq. 15).",
-              "Colours: blue analytic, orange MuJoCo, red optimized, grey unconstrained; phase portraits are leg 0."]
+              "Colours: blue analytic (wide), MuJoCo thin: orange tracking, purple open loop, pink passive; "
+              "red optimized, grey unconstrained. Phase portraits are leg 0; thin light segments are the impact "
+              "jumps."]
     return "\n".join(lines)
 
 
@@ -364,6 +503,16 @@ def _has_analytic_walk(result) -> bool:
     return passive is not None and passive.gait is not None
 
 
+def _has_torques(result) -> bool:
+    """write_recording logs a torque series: the optimized gait's feedforward, or a
+    replay's nonzero feedforward or feedback (the same conditions as there)."""
+    opt = result.optimization
+    if opt is not None and opt.solution.success:
+        return True
+    return any(np.any(np.asarray(u)) for res in result.replays.values()
+               for u in (getattr(res, "u_ff", None), getattr(res, "u_fb", None)) if u is not None)
+
+
 def _followed_walker(result) -> str | None:
     """The walker entity whose hip frame the 3D view rides in: the analytic walker,
     else the first MuJoCo replay's, else None (a fixed world view)."""
@@ -393,15 +542,20 @@ def blueprint(result) -> rrb.Blueprint:
     ]
     if result.two_step:  # the left / right table first, the full summary behind its tab
         left[1] = rrb.Tabs(rrb.TextDocumentView(origin="asymmetry", name="left / right"), left[1], active_tab=0)
-    hidden = rrb.PlotLegend(visible=False)  # names show on hover; a legend would cover the curves
+    # Legends on: each curve is named by its source ("analytic", "MuJoCo tracking")
+    # and quantity; the analytic curve is wide and the MuJoCo ones thin on top of it.
+    legend = rrb.PlotLegend(visible=True, corner=rrb.Corner2D.RightBottom)
     middle = [
-        rrb.TimeSeriesView(origin="series/angles", name="leg angles [deg]", plot_legend=hidden),
-        rrb.TimeSeriesView(origin="series/rates", name="leg rates [deg/s]", plot_legend=hidden),
-        rrb.TimeSeriesView(origin="series/torques", name="torques ff / fb [N m]", plot_legend=hidden),
+        rrb.TimeSeriesView(origin="series/angles", name="leg angles [deg]", plot_legend=legend),
+        rrb.TimeSeriesView(origin="series/rates", name="leg rates [deg/s]", plot_legend=legend),
     ]
+    if _has_torques(result):  # a passive-only run has none, and the view would be blank
+        middle.append(rrb.TimeSeriesView(origin="series/torques", name="torques ff / fb [N m]", plot_legend=legend))
     legs = "left and right legs" if result.two_step else "leg 0"
+    (x0, x1), (y0, y1) = _phase_bounds(_phase_curves(result))
     right = [
-        rrb.Spatial2DView(origin="phase", name=f"phase portrait, {legs}: angle [deg] vs rate x sqrt(L/g) [deg]"),
+        rrb.Spatial2DView(origin="phase", name=f"phase portrait, {legs}: angle [deg] vs rate x sqrt(L/g) [deg]",
+                          visual_bounds=rrb.VisualBounds2D(x_range=[x0, x1], y_range=[y0, y1])),
         rrb.Spatial2DView(origin="multipliers", name="multipliers (unit circle)"),
     ]
     if getattr(result, "basins", None):
@@ -409,14 +563,17 @@ def blueprint(result) -> rrb.Blueprint:
     if _has_map(result):
         right.append(rrb.Spatial2DView(origin="map/figure", name="feasibility map: success, effort, period, "
                                                                  "max |multiplier|"))
-    if has_sweep:
-        right.append(rrb.TimeSeriesView(origin="sweep", name="sweep metrics (timeline sweep_value_x1000)",
-                                        plot_legend=hidden))
+    if has_sweep and len(result.sweep.values) and not (len(result.sweep.keys) > 1 and result.config.sweep.grid):
+        # The sweep's figure (as figures.sweep_figure draws it) (figures/sweep.png) as an image: a time series over the
+        # swept value is blank under sim_time, the timeline of every other panel; the
+        # sweep/<metric> series stay in the recording on sweep_value_x1000.
+        right.append(rrb.Spatial2DView(origin="sweep_figure", name="sweep metrics against the swept value"))
     elif result.passive is not None and result.passive.simulation is not None:
-        right.append(rrb.TimeSeriesView(origin="convergence", name="100-step convergence (timeline step)"))
+        right.append(rrb.TimeSeriesView(origin="convergence", name="100-step convergence: post-impact states "
+                                                                   "at each strike", plot_legend=legend))
     if any(_perturbed(res) for res in result.replays.values()):
-        right.append(rrb.TimeSeriesView(origin="decay", name="log10 deviation from the cycle (timeline step)",
-                                        plot_legend=hidden))
+        right.append(rrb.TimeSeriesView(origin="decay", name="log10 deviation from the cycle at each strike",
+                                        plot_legend=legend))
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 2]), rrb.Vertical(*middle), rrb.Vertical(*right),
                        column_shares=[3, 2, 2]),
@@ -527,6 +684,22 @@ def _log_map(rec: rr.RecordingStream, result) -> None:
     rec.log("map/figure", rr.EncodedImage(contents=buf.getvalue(), media_type="image/png"), static=True)
 
 
+def _log_sweep_figure(rec: rr.RecordingStream, result) -> None:
+    """The sweep figure (figures/sweep.png) as PNG bytes, ``sweep_figure``: static, so
+    it shows under any timeline."""
+    import io
+
+    from experiments import figures
+
+    fig = figures.sweep_figure(result)
+    if fig is None:
+        return
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=figures.DPI, bbox_inches="tight")
+    figures.plt.close(fig)
+    rec.log("sweep_figure", rr.EncodedImage(contents=buf.getvalue(), media_type="image/png"), static=True)
+
+
 def write_recording(result, path: Path) -> Path:
     """Log the run into ``path`` (an .rrd with the blueprint inside)."""
     cfg, params = result.config, result.params
@@ -588,12 +761,10 @@ def write_recording(result, path: Path) -> Path:
         u_ff, u_fb = getattr(res, "u_ff", None), getattr(res, "u_fb", None)
         if two_step:
             _log_leg_series(rec, source, res.t, res.x, res.stance_leg, u_ff=u_ff, u_fb=u_fb)
-            _log_phase_legs(rec, source, np.asarray(res.x), np.asarray(res.stance_leg), params.time_scale)
         else:
             _log_state_series(rec, source, res.t, res.x, u_ff=u_ff, u_fb=u_fb)
-            _log_phase(rec, source, np.asarray(res.x), np.asarray(res.stance_leg), params.time_scale)
         if _perturbed(res):
-            _log_decay(rec, source, res.decay())
+            _log_decay(rec, source, res.decay(), np.concatenate([[res.t[0]], res.strike_times]))
 
     # Ground under the whole walk.
     if walks:
@@ -606,23 +777,12 @@ def write_recording(result, path: Path) -> Path:
     rec.log("world/ground", rr.LineStrips3D([_xyz(ground, y) for y in (-0.25, 0.0, 0.25)],
                                             colors=[(90, 90, 90)], radii=0.004), static=True)
 
-    # Phase portraits.
-    if not two_step and passive is not None and passive.gait is not None:
-        tr = passive.cycle_trajectory
-        _log_phase(rec, "passive", tr.x, tr.stance_leg, params.time_scale)
-    if two_step and passive is not None and passive.stride is not None and passive.cycle_trajectory is not None:
-        tr = passive.cycle_trajectory
-        _log_phase_legs(rec, "passive", tr.x, tr.stance_leg, params.time_scale)
-    if two_step and opt is not None:
-        for source, sol in (("optimized", opt.solution), ("unconstrained", opt.unconstrained)):
-            if sol is not None and sol.success:
-                _, x, _, _, leg = stride_samples(sol, 1)
-                _log_phase_legs(rec, source, x, leg, params.time_scale)
-    elif opt is not None:
-        for source, sol in (("optimized", opt.solution), ("unconstrained", opt.unconstrained)):
-            if sol is not None and sol.success:
-                _, x, _, step = periodic_samples(sol, 2)
-                _log_phase(rec, source, x, step % 2, params.time_scale)
+    # Phase portraits, with axes framed to hold them all.
+    curves = _phase_curves(result)
+    for c in curves:
+        _log_phase(rec, c)
+    if curves:
+        _log_phase_axes(rec, curves)
 
     # Multipliers on the complex plane (the transform scales 1 -> 100 px).
     th = np.linspace(0.0, 2.0 * np.pi, 181)
@@ -643,9 +803,16 @@ def write_recording(result, path: Path) -> Path:
     if passive is not None and passive.simulation is not None:
         post = np.rad2deg(passive.simulation.post_impact_states)
         steps = np.arange(len(post))
-        for i, name in enumerate(("theta_s_deg", "theta_n_deg", "rate_s_deg_s", "rate_n_deg_s")):
-            _send_series(rec, f"convergence/{name}", steps, post[:, i], _color("passive_sim") if i < 2 else
-                         _color("optimized"), name, timeline="step")
+        # Also at each strike's time on sim_time, so that the view shows data under
+        # the default timeline (a sequence-only series is blank there).
+        sim = passive.simulation
+        at = np.concatenate([[sim.t[0]], sim.strike_times])[: len(post)]
+        for i, (name, what) in enumerate((("theta_s_deg", "θs+ [deg]"), ("theta_n_deg", "θn+ [deg]"),
+                                          ("rate_s_deg_s", "θs+ [deg/s]"),
+                                          ("rate_n_deg_s", "θn+ [deg/s]"))):
+            _send_series(rec, f"convergence/{name}", steps[: len(at)], post[: len(at), i],
+                         _color("passive_sim") if i < 2 else _color("optimized"), f"passive sim {what}",
+                         timeline="step", sim_time=at)
 
     # Sweep metrics against the swept value.
     if result.sweep is not None:
@@ -669,6 +836,8 @@ def write_recording(result, path: Path) -> Path:
         _log_basins(rec, result)
     if _has_map(result):
         _log_map(rec, result)
+    if result.sweep is not None:
+        _log_sweep_figure(rec, result)
 
     # Every numeric metric, under the same names as metrics.json.
     for name, v in result.metrics.items():
