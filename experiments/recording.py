@@ -10,15 +10,26 @@ Entity layout (degrees in logged values, as at every report boundary):
                              repeated) and ``mujoco_<mode>`` for each replay, each in
                              its own colour;
 * ``series/angles|rates|torques/<source>/<name>``  time series on ``sim_time``
-                             (torques: ``*_ff`` feedforward, ``*_fb`` feedback [N m]);
-* ``convergence/<name>``     post-impact states of the 100-step simulation on ``step``;
+                             (torques: ``*_ff`` feedforward, ``*_fb`` feedback [N m];
+                             an all-zero torque is not logged), named in the legend by
+                             source ("analytic θs", "MuJoCo tracking θs"): the analytic
+                             curve wide, each MuJoCo one thin over it;
+* ``convergence/<name>``     post-impact states of the 100-step simulation on ``step``
+                             and, at each strike's time, on ``sim_time`` (so that the
+                             view is not blank under the default timeline);
+* ``decay/<source>/...``     log10 deviation from the cycle per step, the same way;
 * ``phase/<source>``         phase portraits of leg 0 (paper Fig. 1), LineStrips2D of
-                             (angle [deg], -rate x sqrt(L/g) [deg], y up); ``phase`` carries a
-                             transform (angle drawn x4, y flipped so that a positive
-                             rate is up); the logged values are unscaled;
+                             (angle [deg], -rate x sqrt(L/g) [deg]; image y points down,
+                             so a positive rate is up): the phases wide, each impact
+                             jump thin (both jumps of a closed cycle, the closing one
+                             included); ``phase/axes`` axes, ticks and labels; the view's
+                             bounds hold every gait and completed replay;
 * ``multipliers/``           unit circle and multipliers (LineStrips2D, Points2D);
 * ``sweep/<metric>``         sweep metrics on the ``sweep_index`` timeline and on
                              ``sweep_value_x1000`` (the swept value times 1000);
+                             ``sweep_figure`` the sweep figure (figures/sweep.png) as an
+                             encoded image, the panel the layout shows (static, so it
+                             is not blank under ``sim_time``);
 * ``cascade/theta_s_deg``     the bifurcation diagram (cascade runs): every recorded
                              theta_S+ [deg] as a point on the ``slope_x1000``
                              timeline (the slope [deg] times 1000); ``cascade/
@@ -569,8 +580,14 @@ def blueprint(result) -> rrb.Blueprint:
         # sweep/<metric> series stay in the recording on sweep_value_x1000.
         right.append(rrb.Spatial2DView(origin="sweep_figure", name="sweep metrics against the swept value"))
     elif result.passive is not None and result.passive.simulation is not None:
+        # The whole simulation on the x axis (by default the view showed a window
+        # centred on the cursor: half of it empty at the start and at the end).
+        sim = result.passive.simulation
+        whole = rr.TimeRange(start=rr.TimeRangeBoundary.absolute(seconds=float(sim.t[0])),
+                             end=rr.TimeRangeBoundary.absolute(seconds=float(np.max(sim.strike_times, initial=1.0))))
         right.append(rrb.TimeSeriesView(origin="convergence", name="100-step convergence: post-impact states "
-                                                                   "at each strike", plot_legend=legend))
+                                                                   "at each strike", plot_legend=legend,
+                                        axis_x=rrb.TimeAxis(view_range=whole)))
     if any(_perturbed(res) for res in result.replays.values()):
         right.append(rrb.TimeSeriesView(origin="decay", name="log10 deviation from the cycle at each strike",
                                         plot_legend=legend))

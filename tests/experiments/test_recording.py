@@ -82,3 +82,113 @@ def test_the_3d_view_rides_in_a_walker_that_is_logged():
     no_gait = Ns(optimization=failed, passive=Ns(gait=None, stride=None), two_step=False, replays={"tracking": 1})
     assert _followed_walker(no_gait) == "world/mujoco_tracking/walker"
     assert _followed_walker(Ns(optimization=None, passive=None, two_step=True, replays={})) is None
+
+
+def read_blueprint(path) -> tuple[str, dict[str, dict]]:
+    """(the time panel's timeline, view id -> {class, origin, name, legend, bounds})
+    from the blueprint stored in the .rrd."""
+    reader = RrdReader(str(path))
+    (store,) = reader.blueprints()
+    timeline, views = None, {}
+    for chunk in reader.stream(store=store):
+        batch = chunk.to_record_batch()
+        cols = {n: batch.column(n).to_pylist()[-1] for n in batch.schema.names if ":" in n}
+        parts = str(chunk.entity_path).strip("/").split("/")
+        if parts[0] == "time_panel" and "TimePanelBlueprint:timeline" in cols:
+            timeline = cols["TimePanelBlueprint:timeline"][0]
+        if parts[0] != "view":
+            continue
+        view = views.setdefault(parts[1], {})
+        if len(parts) == 2:
+            view["class"] = cols["ViewBlueprint:class_identifier"][0]
+            view["origin"] = "/" + str(cols["ViewBlueprint:space_origin"][0]).strip("/")
+            view["name"] = cols["ViewBlueprint:display_name"][0]
+        elif parts[2] == "PlotLegend":
+            view["legend"] = cols["PlotLegend:visible"][0]
+        elif parts[2] == "VisualBounds2D":
+            view["bounds"] = cols["VisualBounds2D:range"][0]
+    return timeline, views
+
+
+def _under(data: dict, origin: str) -> dict[str, list]:
+    return {e: b for e, b in data.items() if e == origin or e.startswith(origin.rstrip("/") + "/")}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["uphill", "passive_downhill", "slope_sweep"])
+def test_every_view_shows_data_on_the_timeline_it_opens_on(runs, name):
+    """No blank panel under the default timeline: each time-series view holds scalars
+    on the time panel's timeline, with its legend on; every other view holds data."""
+    path = runs[name] / "recording.rrd"
+    timeline, views = read_blueprint(path)
+    assert timeline == "sim_time"
+    data = read(path)
+    series_views = [v for v in views.values() if v["class"] == "TimeSeries"]
+    assert len(series_views) >= 2
+    for v in series_views:
+        assert v.get("legend") is True, v["name"]
+        on_timeline = [e for e, batches in _under(data, v["origin"]).items()
+                       if any("Scalars:scalars" in b and timeline in b and len(b[timeline]) for b in batches)]
+        assert on_timeline, f"{name}: view {v['name']!r} has no scalars on {timeline}"
+    for v in views.values():
+        if v["class"] in ("Spatial2D", "Spatial3D", "TextDocument"):
+            assert _under(data, v["origin"]), f"{name}: view {v['name']!r} ({v['origin']}) is empty"
+    names = {v["name"] for v in views.values()}
+    if name == "slope_sweep":
+        assert any("sweep" in n for n in names)
+        assert "/sweep_figure" in data  # the static figure: visible under sim_time
+    if name == "passive_downhill":  # the 100-step convergence view, at each strike's time
+        assert len([v for v in series_views if v["origin"] == "/convergence"]) == 1
+        batches = [b for b in data["/convergence/theta_s_deg"] if "Scalars:scalars" in b]
+        assert "step" in batches[0] and "sim_time" in batches[0]
+        t = np.concatenate([b["sim_time"] for b in batches]) * 1e-9
+        metrics = json.loads((runs[name] / "metrics.json").read_text())
+        # consecutive strikes are a passive step period apart once converged
+        assert np.diff(t)[-1] == pytest.approx(metrics["passive/step_period_s"], rel=1e-3)
+
+
+@pytest.mark.slow
+def test_series_names_and_widths_tell_analytic_from_mujoco(runs):
+    data = read(runs["uphill"] / "recording.rrd")
+
+    def style(entity):
+        (batch,) = [b for b in data[entity] if "SeriesLines:names" in b]
+        return batch["SeriesLines:names"][0][0], batch["SeriesLines:widths"][0][0]
+
+    an, an_w = style("/series/angles/analytic/theta_s_deg")
+    tr, tr_w = style("/series/angles/mujoco_tracking/theta_s_deg")
+    ol, _ = style("/series/angles/mujoco_open_loop/theta_s_deg")
+    assert an.startswith("analytic") and tr.startswith("MuJoCo tracking") and ol.startswith("MuJoCo open loop")
+    assert an_w > 2 * tr_w  # the analytic curve stays visible on both sides of a MuJoCo one over it
+    # every legend entry within a view is distinct
+    for origin in ("/series/angles", "/series/rates", "/series/torques"):
+        names = [b["SeriesLines:names"][0][0] for bs in _under(data, origin).values() for b in bs
+                 if "SeriesLines:names" in b]
+        assert len(names) == len(set(names)) >= 4, origin
+
+
+@pytest.mark.slow
+def test_phase_portrait_draws_both_impact_jumps_within_its_bounds(runs):
+    run = runs["uphill"]
+    data = read(run / "recording.rrd")
+    metrics = json.loads((run / "metrics.json").read_text())
+    (phase,) = data["/phase/optimized"]
+    strips = [np.asarray(s) for s in phase["LineStrips2D:strips"][0]]
+    radii = np.asarray(phase["LineStrips2D:radii"][0])
+    jumps = [s for s, r in zip(strips, radii) if r < radii.max()]
+    # leg 0 over the two-step cycle: into swing at -theta*, into stance at +theta*
+    # (the closing impact), each at a constant angle with the rate changing
+    assert len(jumps) == 2
+    theta = metrics["opt/theta_s_deg"]
+    assert sorted(j[0, 0] for j in jumps) == pytest.approx([-theta, theta], abs=1e-3)
+    for j in jumps:
+        assert j.shape == (2, 2) and j[0, 0] == pytest.approx(j[1, 0], abs=1e-3) and abs(j[1, 1] - j[0, 1]) > 1.0
+    assert "/phase/axes" in data and "/phase/axes/labels" in data
+    (labels,) = data["/phase/axes/labels"]
+    assert any("angle" in s for s in labels["Points2D:labels"][0])
+    _, views = read_blueprint(run / "recording.rrd")
+    (view,) = [v for v in views.values() if v["origin"] == "/phase"]
+    box = view["bounds"]
+    pts = np.vstack(strips)
+    assert box["x_range"][0] < pts[:, 0].min() and pts[:, 0].max() < box["x_range"][1]
+    assert box["y_range"][0] < pts[:, 1].min() and pts[:, 1].max() < box["y_range"][1]
