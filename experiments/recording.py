@@ -421,8 +421,8 @@ def _log_decay(rec: rr.RecordingStream, source: str, fit, step_times: np.ndarray
         j = np.arange(fit.first, fit.last + 1)
         # the least-squares line passes through the window's mean step and mean log
         line = np.mean(np.log10(d[j])) + (j - j.mean()) * np.log10(fit.rate)
-        _send_series(rec, f"decay/{source}/fit", j, line, (200, 200, 200), f"fit: {fit.rate:.3f} per step",
-                     timeline="step", sim_time=at[j])
+        _send_series(rec, f"decay/{source}/fit", j, line, (200, 200, 200),
+                     f"{_label(source)} fit: {fit.rate:.3f} per step", timeline="step", sim_time=at[j])
 
 
 def _slope_word(deg: float) -> str:
@@ -534,7 +534,18 @@ def _followed_walker(result) -> str | None:
     return None
 
 
-def blueprint(result) -> rrb.Blueprint:
+def _time_axis(t0: float, t1: float) -> rrb.TimeAxis:
+    """The x axis over [t0, t1] [s] on sim_time. (By default a view showed a window
+    centred on the time cursor once the data spanned about a minute: uphill_stable's
+    82 s walk showed 50-110 s at its end; and an axis over the whole timeline left a
+    short walk in a corner of it.)"""
+    return rrb.TimeAxis(view_range=rr.TimeRange(start=rr.TimeRangeBoundary.absolute(seconds=t0),
+                                                end=rr.TimeRangeBoundary.absolute(seconds=max(t1, t0 + 1e-3))))
+
+
+def blueprint(result, series_span: tuple[float, float] | None = None) -> rrb.Blueprint:
+    """The layout of a run's recording; ``series_span`` [s] the sim_time span of the
+    angle, rate and torque series (their views' x axis; None: the viewer's default)."""
     has_sweep = result.sweep is not None
     # The view's origin is the analytic walker's hip frame, and it shows the whole
     # world in that frame: the camera rides with the hip for the whole recording.
@@ -556,18 +567,21 @@ def blueprint(result) -> rrb.Blueprint:
     # Legends on: each curve is named by its source ("analytic", "MuJoCo tracking")
     # and quantity; the analytic curve is wide and the MuJoCo ones thin on top of it.
     legend = rrb.PlotLegend(visible=True, corner=rrb.Corner2D.RightBottom)
+    whole = _time_axis(*series_span) if series_span is not None else None
     middle = [
-        rrb.TimeSeriesView(origin="series/angles", name="leg angles [deg]", plot_legend=legend),
-        rrb.TimeSeriesView(origin="series/rates", name="leg rates [deg/s]", plot_legend=legend),
+        rrb.TimeSeriesView(origin="series/angles", name="leg angles [deg]", plot_legend=legend, axis_x=whole),
+        rrb.TimeSeriesView(origin="series/rates", name="leg rates [deg/s]", plot_legend=legend, axis_x=whole),
     ]
     if _has_torques(result):  # a passive-only run has none, and the view would be blank
-        middle.append(rrb.TimeSeriesView(origin="series/torques", name="torques ff / fb [N m]", plot_legend=legend))
+        middle.append(rrb.TimeSeriesView(origin="series/torques", name="torques ff / fb [N m]", plot_legend=legend,
+                                         axis_x=whole))
     legs = "left and right legs" if result.two_step else "leg 0"
     (x0, x1), (y0, y1) = _phase_bounds(_phase_curves(result))
     right = [
         rrb.Spatial2DView(origin="phase", name=f"phase portrait, {legs}: angle [deg] vs rate x sqrt(L/g) [deg]",
                           visual_bounds=rrb.VisualBounds2D(x_range=[x0, x1], y_range=[y0, y1])),
-        rrb.Spatial2DView(origin="multipliers", name="multipliers (unit circle)"),
+        rrb.Spatial2DView(origin="multipliers", name="multipliers (unit circle)",
+                          visual_bounds=_multiplier_bounds(result)),
     ]
     if getattr(result, "basins", None):
         right.append(rrb.Spatial2DView(origin="basin/figure", name="basins of attraction: analytic | MuJoCo"))
@@ -580,17 +594,14 @@ def blueprint(result) -> rrb.Blueprint:
         # sweep/<metric> series stay in the recording on sweep_value_x1000.
         right.append(rrb.Spatial2DView(origin="sweep_figure", name="sweep metrics against the swept value"))
     elif result.passive is not None and result.passive.simulation is not None:
-        # The whole simulation on the x axis (by default the view showed a window
-        # centred on the cursor: half of it empty at the start and at the end).
         sim = result.passive.simulation
-        whole = rr.TimeRange(start=rr.TimeRangeBoundary.absolute(seconds=float(sim.t[0])),
-                             end=rr.TimeRangeBoundary.absolute(seconds=float(np.max(sim.strike_times, initial=1.0))))
         right.append(rrb.TimeSeriesView(origin="convergence", name="100-step convergence: post-impact states "
                                                                    "at each strike", plot_legend=legend,
-                                        axis_x=rrb.TimeAxis(view_range=whole)))
+                                        axis_x=_time_axis(float(sim.t[0]), float(np.max(sim.strike_times,
+                                                                                        initial=sim.t[0])))))
     if any(_perturbed(res) for res in result.replays.values()):
         right.append(rrb.TimeSeriesView(origin="decay", name="log10 deviation from the cycle at each strike",
-                                        plot_legend=legend))
+                                        plot_legend=legend, axis_x=whole))
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 2]), rrb.Vertical(*middle), rrb.Vertical(*right),
                        column_shares=[3, 2, 2]),
@@ -701,6 +712,36 @@ def _log_map(rec: rr.RecordingStream, result) -> None:
     rec.log("map/figure", rr.EncodedImage(contents=buf.getvalue(), media_type="image/png"), static=True)
 
 
+MULTIPLIER_VIEW_RADIUS = 2.0  # multipliers beyond it are drawn on it, labelled with their value
+
+
+def _multiplier_bounds(result) -> rrb.VisualBounds2D | None:
+    """With a multiplier drawn off scale, bounds that hold the circle of
+    MULTIPLIER_VIEW_RADIUS and its label (in the multipliers' own units, before their
+    transform); else None: the view fits the data itself."""
+    zs = [np.asarray(g.multipliers) for g in (getattr(result.passive, "gait", None), result.validation)
+          if g is not None and np.all(np.isfinite(g.multipliers))]
+    if not any(np.any(np.abs(z) > MULTIPLIER_VIEW_RADIUS) for z in zs):
+        return None
+    r = MULTIPLIER_VIEW_RADIUS
+    return rrb.VisualBounds2D(x_range=[-(r + 0.9), r + 0.9], y_range=[-(r + 0.2), r + 0.2])
+
+
+def _log_multipliers(rec: rr.RecordingStream, source: str, z: np.ndarray, radius: float) -> None:
+    """Multipliers z (m,) complex on the complex plane. One far outside the circle
+    (|z| = 130 in an unstable two-step gait) would zoom the view out until the unit
+    circle is a dot: it is drawn at MULTIPLIER_VIEW_RADIUS in its direction, with its
+    value as a label."""
+    z = np.asarray(z, complex)
+    far = np.abs(z) > MULTIPLIER_VIEW_RADIUS
+    shown = np.where(far, z / np.where(far, np.abs(z), 1.0) * MULTIPLIER_VIEW_RADIUS, z)
+    labels = [(f"{w.real:.3g}" if w.imag == 0 else f"{w.real:.3g}{w.imag:+.3g}j") + " (off scale)" if f else ""
+              for w, f in zip(z, far)]
+    rec.log(f"multipliers/{source}", rr.Points2D(np.c_[shown.real, shown.imag], colors=[_color(source)],
+                                                 radii=radius, labels=labels if np.any(far) else None),
+            static=True)
+
+
 def _log_sweep_figure(rec: rr.RecordingStream, result) -> None:
     """The sweep figure (figures/sweep.png) as PNG bytes, ``sweep_figure``: static, so
     it shows under any timeline."""
@@ -717,14 +758,46 @@ def _log_sweep_figure(rec: rr.RecordingStream, result) -> None:
     rec.log("sweep_figure", rr.EncodedImage(contents=buf.getvalue(), media_type="image/png"), static=True)
 
 
+def _analytic_walk(result) -> tuple[Walk, np.ndarray | None] | None:
+    """The analytic walker and its feedforward torques (K, 2) [N m] (None when
+    passive): the optimized gait, else the passive cycle, repeated over the replays'
+    steps (6 without MuJoCo); None when there is neither."""
+    cfg, params, opt, passive = result.config, result.params, result.optimization, result.passive
+    slope = cfg.slope_rad
+    n_steps = cfg.mujoco.steps if cfg.mujoco.modes else 6
+    if opt is not None and opt.solution.success:
+        return (_walk_of_stride if result.two_step else _walk_of_gait)(params, slope, opt.solution, n_steps)
+    gait = passive.stride if result.two_step and passive is not None else (
+        passive.gait if passive is not None else None)
+    if gait is None:
+        return None
+    from walker import simulate
+
+    return simulation_walk(params, slope, simulate(params, slope, gait.state, n_steps,
+                                                   first_stance=gait.stance[0])), None
+
+
+def _series_span(result, analytic: Walk | None) -> tuple[float, float]:
+    """[s] the sim_time span of the angle, rate and torque series: the analytic walk's
+    and the replays'."""
+    ts = [np.asarray(w.t, float) for w in ([analytic] if analytic is not None else [])]
+    ts += [np.asarray(res.t, float) for res in result.replays.values()]
+    ts = [t for t in ts if len(t)]
+    if not ts:
+        return 0.0, 1.0
+    return float(min(t[0] for t in ts)), float(max(t[-1] for t in ts))
+
+
 def write_recording(result, path: Path) -> Path:
     """Log the run into ``path`` (an .rrd with the blueprint inside)."""
-    cfg, params = result.config, result.params
+    cfg = result.config
     slope = cfg.slope_rad
     rec = rr.RecordingStream("spacetime_gait", recording_id=f"{cfg.name}-{cfg.config_hash()[:12]}")
     only_cascade = result.cascade is not None and result.passive is None and result.optimization is None
     only_map = _has_map(result) and result.passive is None and result.optimization is None
-    bp = cascade_blueprint() if only_cascade else map_blueprint() if only_map else blueprint(result)
+    analytic = _analytic_walk(result)
+    bp = (cascade_blueprint() if only_cascade else map_blueprint() if only_map else
+          blueprint(result, _series_span(result, analytic[0] if analytic else None)))
     rec.save(str(path), default_blueprint=bp)
     if result.cascade is not None:
         _log_cascade(rec, result.cascade)
@@ -735,39 +808,16 @@ def write_recording(result, path: Path) -> Path:
         rec.log("asymmetry", rr.TextDocument("\n".join(_asymmetry_table(result)), media_type=rr.MediaType.MARKDOWN),
                 static=True)
 
-    n_steps = cfg.mujoco.steps if cfg.mujoco.modes else 6
-    opt = result.optimization
     passive = result.passive
-    # The analytic walker: the optimized gait, else the passive cycle, repeated.
-    walks: list[Walk] = []
     two_step = result.two_step
-    if two_step and opt is not None and opt.solution.success:
-        w, u = _walk_of_stride(params, slope, opt.solution, n_steps)
+    walks: list[Walk] = []
+    if analytic is not None:
+        w, u = analytic
         _log_walk(rec, "analytic", w)
-        _log_leg_series(rec, "analytic", w.t, w.x, w.stance_leg, u_ff=u)
-        walks.append(w)
-    elif two_step and passive is not None and passive.stride is not None:
-        from walker import simulate
-
-        sim = simulate(params, slope, passive.stride.state, n_steps, first_stance=passive.stride.stance[0])
-        w = simulation_walk(params, slope, sim)
-        _log_walk(rec, "analytic", w)
-        _log_leg_series(rec, "analytic", w.t, w.x, w.stance_leg)
-        walks.append(w)
-    elif two_step:
-        pass
-    elif opt is not None and opt.solution.success:
-        w, u = _walk_of_gait(params, slope, opt.solution, n_steps)
-        _log_walk(rec, "analytic", w)
-        _log_state_series(rec, "analytic", w.t, w.x, u_ff=u)
-        walks.append(w)
-    elif passive is not None and passive.gait is not None:
-        from walker import simulate
-
-        g = passive.gait
-        w = simulation_walk(params, slope, simulate(params, slope, g.state, n_steps, first_stance=g.stance[0]))
-        _log_walk(rec, "analytic", w)
-        _log_state_series(rec, "analytic", w.t, w.x)
+        if two_step:
+            _log_leg_series(rec, "analytic", w.t, w.x, w.stance_leg, u_ff=u)
+        else:
+            _log_state_series(rec, "analytic", w.t, w.x, u_ff=u)
         walks.append(w)
 
     for mode, res in result.replays.items():
@@ -808,13 +858,9 @@ def write_recording(result, path: Path) -> Path:
     rec.log("multipliers/axes", rr.LineStrips2D([[[-1.2, 0], [1.2, 0]], [[0, -1.2], [0, 1.2]]],
                                                 colors=[(170, 170, 170)], radii=0.002), static=True)
     if passive is not None and passive.gait is not None:
-        z = passive.gait.multipliers
-        rec.log("multipliers/passive", rr.Points2D(np.c_[z.real, z.imag], colors=[_color("passive")], radii=0.035),
-                static=True)
+        _log_multipliers(rec, "passive", passive.gait.multipliers, 0.035)
     if result.validation is not None and np.all(np.isfinite(result.validation.multipliers)):
-        z = result.validation.multipliers
-        rec.log("multipliers/optimized", rr.Points2D(np.c_[z.real, z.imag], colors=[_color("optimized")],
-                                                     radii=0.025), static=True)
+        _log_multipliers(rec, "optimized", result.validation.multipliers, 0.025)
 
     # The paper's 100-step convergence on the step timeline.
     if passive is not None and passive.simulation is not None:
