@@ -353,7 +353,7 @@ def sweep_figure(result):
                 mid = 0.5 * (lo + hi)
                 ax.set_ylim(mid - 5 * TORQUE_NOISE_FLOOR, mid + 5 * TORQUE_NOISE_FLOOR)
             if any(flat):
-                ax.text(0.02, 0.5, f"span < {TORQUE_NOISE_FLOOR:g} rad/s$^2$ (solver round-off):\n"
+                ax.text(0.02, 0.75, f"span < {TORQUE_NOISE_FLOOR:g} rad/s$^2$ (solver round-off):\n"
                         "drawn flat at the mean", transform=ax.transAxes, fontsize=7, va="center")
         else:
             if np.any(np.isfinite(column(a))):

@@ -107,6 +107,8 @@ def read_blueprint(path) -> tuple[str, dict[str, dict]]:
             view["legend"] = cols["PlotLegend:visible"][0]
         elif parts[2] == "VisualBounds2D":
             view["bounds"] = cols["VisualBounds2D:range"][0]
+        elif parts[2] == "TimeAxis" and "TimeAxis:view_range" in cols:
+            view["time_range"] = cols["TimeAxis:view_range"][0]
     return timeline, views
 
 
@@ -130,6 +132,11 @@ def test_every_view_shows_data_on_the_timeline_it_opens_on(runs, name):
         on_timeline = [e for e, batches in _under(data, v["origin"]).items()
                        if any("Scalars:scalars" in b and timeline in b and len(b[timeline]) for b in batches)]
         assert on_timeline, f"{name}: view {v['name']!r} has no scalars on {timeline}"
+        # its x axis spans its data: all of it, and not a short walk in a corner
+        t = np.concatenate([np.asarray(b[timeline], float) for e in on_timeline for b in data[e]
+                            if "Scalars:scalars" in b and timeline in b])
+        lo, hi = v["time_range"]["start"], v["time_range"]["end"]
+        assert lo <= t.min() and t.max() <= hi and t.max() - t.min() >= 0.95 * (hi - lo), v["name"]
     for v in views.values():
         if v["class"] in ("Spatial2D", "Spatial3D", "TextDocument"):
             assert _under(data, v["origin"]), f"{name}: view {v['name']!r} ({v['origin']}) is empty"
@@ -192,3 +199,24 @@ def test_phase_portrait_draws_both_impact_jumps_within_its_bounds(runs):
     pts = np.vstack(strips)
     assert box["x_range"][0] < pts[:, 0].min() and pts[:, 0].max() < box["x_range"][1]
     assert box["y_range"][0] < pts[:, 1].min() and pts[:, 1].max() < box["y_range"][1]
+
+
+def test_off_scale_multipliers_are_drawn_on_the_view_circle_with_their_value(tmp_path):
+    """|z| = 130 would zoom the view out until the unit circle is a dot: such a
+    multiplier is drawn at MULTIPLIER_VIEW_RADIUS in its direction, labelled; one
+    inside keeps its place and has no label."""
+    import rerun as rr
+
+    from experiments.recording import MULTIPLIER_VIEW_RADIUS, _log_multipliers
+
+    path = tmp_path / "m.rrd"
+    rec = rr.RecordingStream("test", recording_id="m")
+    rec.save(str(path))
+    _log_multipliers(rec, "optimized", np.array([-130.0 + 0j, 0.5 + 0.25j, 3j]), 0.02)
+    rec.flush()
+    (batch,) = [b for b in read(path)["/multipliers/optimized"] if "Points2D:positions" in b]
+    pos = np.asarray(batch["Points2D:positions"][0])
+    labels = batch["Points2D:labels"][0]
+    assert pos == pytest.approx(np.array([[-MULTIPLIER_VIEW_RADIUS, 0.0], [0.5, 0.25], [0.0, MULTIPLIER_VIEW_RADIUS]]))
+    assert labels[0].startswith("-130") and "off scale" in labels[0] and labels[1] == ""
+    assert labels[2].startswith("0+3j")
