@@ -322,9 +322,10 @@ def _plot_torque(ax, x: np.ndarray, y: np.ndarray, fmt: str, color: str, label: 
     return flat
 
 
-def sweep_figure(result):
+def sweep_figure(result, ncol: int = 2):
     """The sweep figure (a matplotlib Figure), or None: passive and optimized values
-    of each SWEEP_PANELS metric against the swept value, and the optimized RMS torques."""
+    of each SWEEP_PANELS metric against the swept value, and the optimized RMS
+    torques, in ``ncol`` columns (the recording's wide panel takes 4)."""
     sw = result.sweep
     if sw is None or not len(sw.values):
         return None
@@ -341,9 +342,8 @@ def sweep_figure(result):
         panels.append(("opt/torque_rms_ankle", "opt/torque_rms_hip", r"RMS torque / $M_H L^2$ [rad/s$^2$]"))
     if not panels:
         return None
-    ncol = 2
-    nrow = (len(panels) + 1) // 2
-    fig, axes = plt.subplots(nrow, ncol, figsize=(9.0, 2.6 * nrow + 0.5), squeeze=False, sharex=True)
+    nrow = -(-len(panels) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.5 * ncol, 2.6 * nrow + 0.5), squeeze=False, sharex=True)
     for ax, (a, b, label) in zip(axes.ravel(), panels):
         if a.startswith("opt/torque"):
             flat = [_plot_torque(ax, x, column(a), "o-", C_OPT, "ankle (optimized)"),

@@ -749,7 +749,7 @@ def _log_sweep_figure(rec: rr.RecordingStream, result) -> None:
 
     from experiments import figures
 
-    fig = figures.sweep_figure(result)
+    fig = figures.sweep_figure(result, ncol=4)  # wide: the panel is wider than tall
     if fig is None:
         return
     buf = io.BytesIO()
