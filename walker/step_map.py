@@ -29,7 +29,6 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from walker.compiled import compiled_integrator
 from walker.model import THETA_S, NumericFunction, model, numeric
 from walker.params import N_PARAMS
 from walker.simulate import _POLY_DEGREE, PiecewiseTorque, _collect, _scan
@@ -76,14 +75,15 @@ def _flows(K: int, samples: int, rtol: float = 1e-12, atol: float = 1e-12):
     P = ca.vertcat(t0, D, h, ca.vec(c), p)
     dae = {"x": x, "t": tau, "p": P, "ode": D * m.dynamics(x, u, p)}
     opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams", "disable_internal_warnings": True}
-    # Right-hand sides compiled (walker.compiled), one library per K: CVODES spends
-    # most of a forward check in them.
-    G = compiled_integrator("schedule_grid", dae, 0.0, np.linspace(0.0, 1.0, samples + 1)[1:], opts)
-    F = compiled_integrator("schedule_end", dae, 0.0, 1.0, opts)
+    # Interpreted, not walker.compiled: a compiled right-hand side halves an uphill
+    # forward check (39 -> 16 ms) but costs 3.5 s of gcc per number of intervals K
+    # on first use, which a first run (and the test suite, K = 10..80) would pay.
+    G = ca.integrator("schedule_grid", "cvodes", dae, 0.0, np.linspace(0.0, 1.0, samples + 1)[1:], opts)
+    F = ca.integrator("schedule_end", "cvodes", dae, 0.0, 1.0, opts)
     Phi = ca.MX.sym("Phi", 4, 4)
     variational = {"x": ca.vertcat(x, ca.vec(Phi)), "t": tau, "p": P,
                    "ode": ca.vertcat(dae["ode"], ca.vec(D * m.dynamics_jacobian(x, u, p) @ Phi))}
-    S = compiled_integrator("schedule_sens", variational, 0.0, 1.0, {
+    S = ca.integrator("schedule_sens", "cvodes", variational, 0.0, 1.0, {
         **opts, "abstol": SENSITIVITY_TOL, "reltol": SENSITIVITY_TOL, "nonlinear_solver_iteration": "functional"})
     xs, ts, Ds, hs = ca.MX.sym("x0", 4), ca.MX.sym("t0"), ca.MX.sym("D"), ca.MX.sym("h")
     cs, ps = ca.MX.sym("c", 6 * K), ca.MX.sym("p", N_PARAMS)
