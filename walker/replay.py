@@ -1370,8 +1370,19 @@ def _run(
                 c_ankle = u_ff[0] + kp[0] * x_ref[THETA_S] + kd[0] * x_ref[RATE_S]
                 c_hip = u_ff[1] + kp[1] * (x_ref[THETA_N] - x_ref[THETA_S]) + kd[1] * (x_ref[RATE_N] - x_ref[RATE_S])
                 w.set_ctrl(stance, c_ankle, c_hip)
-        if armed or batched:  # else no strike can be found in this advance, nor is it redone
+        if batched:
             mujoco.mj_getState(m, d, w.saved, _STATE_SIG)
+        elif armed:
+            # find_impact redoes this advance from the saved state, and runs only if
+            # the swing foot ends it within 1 mm of the floor (the test below).
+            # Skip the save (4 % of a tracking replay) when it cannot get there: a
+            # drop of 2 (sink + a tau) tau with a = 1000 m/s^2, far above any
+            # acceleration of these walkers, stays clear of that 1 mm.
+            tau = n * dt
+            v = d.qvel
+            sink = -(v[w.hip_v[1]] + w.length[swing] * math.sin(qpos[hinge_q[swing]]) * v[w.hinge_v[swing]])
+            if float(points[foot[swing], 2]) - lift - 1e-3 <= 2.0 * (max(sink, 0.0) + 1000.0 * tau) * tau:
+                mujoco.mj_getState(m, d, w.saved, _STATE_SIG)
         mujoco.mj_step(m, d, n)
         mujoco.mj_kinematics(m, d)  # mj_step leaves the kinematics of the last stage
         reset = d.time < t_start + half_dt  # MuJoCo reset its data after a bad state
