@@ -18,7 +18,9 @@ from walker.params import LEGS, AsymmetricWalkerParams, WalkerParams
 
 
 @cache
-def _points() -> NumericFunction:
+def points() -> NumericFunction:
+    """walker.model's ``points``: (q (2,), p) -> hip, stance mass, swing mass, swing
+    foot, each (2,) (s, n) in the slope frame from the stance foot [m]."""
     return NumericFunction(model().points)
 
 
@@ -68,7 +70,7 @@ def walk(params: WalkerParams | AsymmetricWalkerParams, slope: float, t: np.ndar
         vectors = [params.vector(slope, side) for side in LEGS]
     else:
         vectors = [params.vector(slope)] * 2
-    pts = _points()
+    pts = points()
     K = len(t)
     hip = np.zeros((K, 2))
     feet = np.zeros((K, 2, 2))

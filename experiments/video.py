@@ -42,6 +42,10 @@ from typing import Any
 
 import numpy as np
 
+from experiments import kinematics
+from experiments.options import params_of
+from walker.params import LEGS, as_asymmetric
+
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco reads it (at its import); a user's choice wins
 
 MODE_ORDER = ("tracking", "open_loop", "passive")  # the replay filmed: the first the run has
@@ -146,15 +150,17 @@ class Poses:
     step: np.ndarray
 
 
-def poses(res: Any, slope: float, fps: int) -> Poses:
-    """The walkers' positions at the frame times of a ReplayResult ``res``.
+def poses(res: Any, slope: float, fps: int, params: Any) -> Poses:
+    """The walkers' positions at the frame times of a ReplayResult ``res`` of the
+    walker ``params`` (WalkerParams or AsymmetricWalkerParams).
 
     The MuJoCo positions are interpolated linearly between log samples (they are
     physical, continuous through a strike); the stance leg is the last sample's at
     or before the frame, and the reference state is interpolated only between two
     samples of that step, so a frame never mixes two steps.
-    The analytic walker stands on the MuJoCo stance foot: hip = foot - L_S e(theta_S),
-    swing foot = hip + L_N e(theta_N), e(q) = (sin q, 0, -cos q) (DESIGN.md angles).
+    The analytic walker stands on the MuJoCo stance foot, its hip and swing foot
+    placed from there by walker.model's ``points`` (the one model's kinematics, in
+    the slope frame; each step with its stance leg's parameter vector).
     """
     t = np.asarray(res.t, float)
     ft = frame_times(float(t[0]), float(t[-1]), fps)
@@ -172,16 +178,20 @@ def poses(res: Any, slope: float, fps: int) -> Poses:
     span = np.where(j > i, t[j] - t[np.minimum(i, j)], 1.0)
     w = np.where(legs[j] == stance, np.clip((ft - t[i]) / span, 0.0, 1.0), 0.0)[:, None]
     x_ref = (1 - w) * refs[i] + w * refs[j]
-    lengths = np.asarray(res.leg_lengths, float)
     n = len(ft)
     rows = np.arange(n)
     foot = feet_s[rows, stance]
-    e_s = np.stack([np.sin(x_ref[:, 0]), np.zeros(n), -np.cos(x_ref[:, 0])], axis=1)
-    e_n = np.stack([np.sin(x_ref[:, 1]), np.zeros(n), -np.cos(x_ref[:, 1])], axis=1)
-    g_hip = foot - lengths[stance][:, None] * e_s
+    vectors = [as_asymmetric(params).vector(slope, side) for side in LEGS]  # per physical stance leg
+    points = kinematics.points()
+    hip_rel, swing_rel = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+    for k in np.flatnonzero(np.all(np.isfinite(x_ref[:, :2]), axis=1)):
+        h, _, _, f = points(x_ref[k, :2], vectors[stance[k]])  # (s, n) from the stance foot [m]
+        hip_rel[k] = (h[0], 0.0, h[1])
+        swing_rel[k] = (f[0], 0.0, f[1])
+    g_hip = foot + hip_rel
     g_feet = np.empty_like(feet_s)
     g_feet[rows, stance] = foot
-    g_feet[rows, 1 - stance] = g_hip + lengths[1 - stance][:, None] * e_n
+    g_feet[rows, 1 - stance] = foot + swing_rel
     step = np.searchsorted(np.asarray(res.strike_times, float), ft, side="right")
     return Poses(t=ft, hip=hip_s @ rot.T, feet=feet_s @ rot.T, ghost_hip=g_hip @ rot.T,
                  ghost_feet=g_feet @ rot.T, stance=stance, step=step)
@@ -327,10 +337,11 @@ class _Encoder:
             raise VideoError(f"ffmpeg failed (exit status {code}): {self._stderr()}")
 
 
-def render(res: Any, mode: str, slope: float, path: Path, options: VideoOptions = VideoOptions(),
+def render(res: Any, mode: str, slope: float, path: Path, params: Any, options: VideoOptions = VideoOptions(),
            gif_path: Path | None = None) -> dict[str, Any]:
-    """Render the replay ``res`` (a ReplayResult of ``mode``) on the slope ``slope``
-    [rad] to the H.264 file ``path`` (and the GIF ``gif_path``); its video/* metrics.
+    """Render the replay ``res`` (a ReplayResult of ``mode``, walker ``params``) on
+    the slope ``slope`` [rad] to the H.264 file ``path`` (and the GIF ``gif_path``);
+    its video/* metrics.
     Raises VideoError when the machine cannot render or encode."""
     import mujoco
 
@@ -338,7 +349,7 @@ def render(res: Any, mode: str, slope: float, path: Path, options: VideoOptions 
 
     t_start = time.perf_counter()
     w, h = options.width - options.width % 2, options.height - options.height % 2
-    pz = poses(res, slope, options.fps)
+    pz = poses(res, slope, options.fps, params)
     _, data, renderer = _renderer(slope, w, h)
     text = _Text(h)
     cam = mujoco.MjvCamera()
@@ -423,7 +434,7 @@ def write_video(result: Any, path: Path) -> None:
     else:
         mode, res = picked
         try:
-            status = render(res, mode, math.radians(cfg.slope_deg), path, opts,
+            status = render(res, mode, math.radians(cfg.slope_deg), path, params_of(cfg), opts,
                             path.with_suffix(".gif") if opts.gif else None)
         except VideoError as err:
             with contextlib.suppress(OSError):

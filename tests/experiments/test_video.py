@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 from experiments import config, interrupts, pipeline
+from experiments.options import params_of
 
 imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
 
@@ -111,7 +112,8 @@ def test_ghost_geometry_agrees_with_mujoco(computed):
     from experiments import video
 
     res = computed.replays["tracking"]
-    own = video.poses(dataclasses.replace(res, x_ref=res.x), math.radians(computed.config.slope_deg), FPS)
+    own = video.poses(dataclasses.replace(res, x_ref=res.x), math.radians(computed.config.slope_deg), FPS,
+                      params_of(computed.config))
     dt = float(np.median(np.diff(res.t)))
     away = np.all(np.abs(own.t[:, None] - res.strike_times[None, :]) > dt, axis=1)
     assert away.sum() > 0.8 * len(own.t)
