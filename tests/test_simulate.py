@@ -127,3 +127,35 @@ def test_deterministic(params, slope):
     b = simulate(params, slope, x0, 3)
     np.testing.assert_array_equal(a.x, b.x)
     _ = find_limit_cycle  # imported for the fixtures' module
+
+
+def test_compiled_dop853_path_matches_cvodes_and_a_tight_reference(params, slope, monkeypatch):
+    """The passive fast path (fixed-step DOP853, compiled, accepted where its error
+    estimate meets the tolerances) gives the steps CVODES gives, and is closer than
+    CVODES at 1e-12 to CVODES at 1e-14; a fall ends the same way on both paths."""
+    import sys
+
+    from walker import compiled
+
+    sim_mod = sys.modules["walker.simulate"]
+    if not compiled.enabled():
+        pytest.skip("no C compiler: the fast path is off")
+    assert sim_mod._dop853_flows(1e-12, 1e-12) is not None
+    x0 = np.deg2rad([15.0, -15.0, -60.0, 0.0])
+    fast = simulate(params, slope, x0, 20)
+    fell_fast = simulate(params, float(np.deg2rad(5.0)), x0, 20)
+    with monkeypatch.context() as m:
+        m.setattr(sim_mod, "_dop853_flows", lambda rtol, atol: None)
+        slow = simulate(params, slope, x0, 20)
+        fell_slow = simulate(params, float(np.deg2rad(5.0)), x0, 20)
+        tight = simulate(params, slope, x0, 20, options=SimulationOptions(rtol=1e-14, atol=1e-14))
+    assert fast.ok and slow.ok
+    # CVODES at 1e-12 is ~2e-11 per step off (test above); the two paths agree to that.
+    np.testing.assert_allclose(fast.post_impact_states, slow.post_impact_states, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.strike_times, slow.strike_times, rtol=0, atol=1e-9)
+    err_fast = np.abs(fast.post_impact_states - tight.post_impact_states).max()
+    err_slow = np.abs(slow.post_impact_states - tight.post_impact_states).max()
+    assert err_fast < err_slow
+    # A fall (5 deg from this start) ends the same way on both paths.
+    ends = [(r.status, r.steps_completed) for r in (fell_fast, fell_slow)]
+    assert ends[0] == ends[1] and ends[0][0] == "fell"

@@ -16,7 +16,11 @@ passing and the emergence) has not struck.
 Two integration engines share that event logic:
 
 * ``engine="casadi"`` (default without torque): CVODES (Adams, rtol = atol = 1e-12)
-  on a time-scaled ODE, through low-overhead buffers. The strike function, the
+  on a time-scaled ODE, through low-overhead buffers. Passive swings first try a
+  compiled fixed-step DOP853 (``_dop853_flows``: 10x faster, and closer to a
+  rtol 1e-14 reference than CVODES), accepted only where its embedded error
+  estimate meets the same rtol and atol at every step; CVODES runs elsewhere (falls,
+  huge rates, no C compiler). The strike function, the
   swing foot's lead and the elevation's rate are evaluated on the whole dense output
   grid in one vectorized call; only the intervals where a strike or a fall can
   happen are examined. A passive strike is first located on the cubic Hermite
@@ -277,6 +281,61 @@ def _casadi_flows(rtol: float = 1e-12, atol: float = 1e-12) -> tuple[NumericFunc
     grid_fn = ca.Function("grid", [xs, Ts, ps], [G(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
     end_fn = ca.Function("end", [xs, Ts, ps], [F(x0=xs, p=ca.vertcat(Ts, ps))["xf"]])
     return NumericFunction(grid_fn), NumericFunction(end_fn)
+
+
+# The fast path of the CVODES engine: DOP853's eighth-order step with a fixed step
+# size, _DOP853_SUBSTEPS steps per dense sample, compiled to C (walker.compiled) with
+# its embedded error estimate. On the default gait (3 deg) it is 10x faster than
+# CVODES for a whole chunk (0.08 against 0.86 ms) and more accurate (5e-14 against
+# 6e-11 rad from a rtol 1e-14 reference): at a 4-dimensional state CVODES's cost is
+# its per-step bookkeeping, not the right-hand side. It is accepted only where the
+# error estimate of every step meets rtol and atol (the test of an adaptive DOP853);
+# elsewhere (wild states, falls, long chunks), and without a C compiler, CVODES runs.
+_DOP853_SUBSTEPS = 3
+
+
+@cache
+def _dop853_flows(rtol: float, atol: float) -> tuple[NumericFunction, NumericFunction] | None:
+    """(grid flow, end flow) of the passive swing phase by fixed-step DOP853, compiled,
+    or None when compiling is off or fails (its interpreted form is slower than CVODES).
+
+    Both take z0 = (x0 (4,), 0) and (duration [s], p). grid -> Z (5, _GRID_POINTS) at
+    duration * k / _GRID_POINTS, k = 1.._GRID_POINTS; end -> z (5,) at duration, by
+    _DOP853_SUBSTEPS steps. Row 4 is the largest error norm so far: max over steps and
+    components of |err| / (atol + rtol max(|x|, |x_new|)), with DOP853's estimate
+    (err5 |err5| / hypot(err5, 0.1 err3), as scipy's); <= 1 is an accepted step."""
+    from scipy.integrate._ivp import dop853_coefficients as dop
+
+    from walker import compiled
+
+    if not compiled.enabled():
+        return None
+    m = model()
+    x, p = ca.SX.sym("x", 4), ca.SX.sym("p", N_PARAMS)
+    f = ca.Function("dop853_rhs", [x, p], [ca.cse(m.dynamics(x, ca.DM.zeros(2), p))])
+    z, h = ca.SX.sym("z", 5), ca.SX.sym("h")
+    xs, k = z[:4], []
+    for s in range(dop.N_STAGES):
+        terms = [dop.A[s, j] * k[j] for j in range(s) if dop.A[s, j] != 0.0]
+        k.append(f(xs + h * sum(terms) if terms else xs, p))
+    xn = xs + h * sum(dop.B[j] * k[j] for j in range(dop.N_STAGES) if dop.B[j] != 0.0)
+    k.append(f(xn, p))  # first same as last: the estimate uses f at the new state
+    e5 = h * sum(dop.E5[j] * k[j] for j in range(len(k)) if dop.E5[j] != 0.0)
+    e3 = h * sum(dop.E3[j] * k[j] for j in range(len(k)) if dop.E3[j] != 0.0)
+    err = e5 * e5 / ca.sqrt(e5 * e5 + 0.01 * e3 * e3 + 1e-300)  # |err5| |err5| / hypot(err5, 0.1 err3)
+    norm = ca.mmax(err / (atol + rtol * ca.fmax(ca.fabs(xs), ca.fabs(xn))))
+    step = ca.Function("dop853_step", [z, h, p], [ca.vertcat(xn, ca.fmax(z[4], norm))])
+    steps = step.fold(_DOP853_SUBSTEPS)
+    zs, D, ps = ca.MX.sym("z0", 5), ca.MX.sym("D"), ca.MX.sym("p", N_PARAMS)
+    samples = steps.mapaccum("dop853_samples", _GRID_POINTS, [0], [0])
+    tag = f"{rtol:.0e}_{atol:.0e}".replace("-", "m").replace("+", "")
+    grid_fn = ca.Function(f"dop853_grid_{tag}", [zs, D, ps], [samples(zs, D / (_GRID_POINTS * _DOP853_SUBSTEPS), ps)])
+    end_fn = ca.Function(f"dop853_end_{tag}", [zs, D, ps], [steps(zs, D / _DOP853_SUBSTEPS, ps)])
+    lib = compiled.library(f"dop853_flows_{tag}", [grid_fn, end_fn])  # one library: one compile (~0.5 s)
+    loaded = None if lib is None else [compiled.load(f.name(), lib) for f in (grid_fn, end_fn)]
+    if loaded is None or None in loaded:  # not compiled, or a bad entry: CVODES
+        return None
+    return NumericFunction(loaded[0]), NumericFunction(loaded[1])
 
 
 @cache
@@ -711,18 +770,41 @@ def _collect(ts: list, xs: list, times: np.ndarray, states: np.ndarray, hit):
     return np.concatenate(ts), np.vstack(xs), times[k] + tau, out, None
 
 
+def _checked_end_flow(fast_end: NumericFunction, cvodes_end: NumericFunction) -> Callable:
+    """The end flow (x0 (4,), duration [s], p) -> x (4,) by compiled DOP853 where its
+    error estimate meets the tolerances, else by CVODES (see _dop853_flows)."""
+
+    def end(x0: np.ndarray, duration: float, p: np.ndarray) -> np.ndarray:
+        z = fast_end(np.r_[x0, 0.0], duration, p)
+        return z[:4] if z[4] <= 1.0 and np.isfinite(z).all() else cvodes_end(x0, duration, p)
+
+    return end
+
+
 def _step_casadi(x0: np.ndarray, p: np.ndarray, max_time: float, chunk: float, opts: SimulationOptions):
     """One swing phase with CVODES (or fixed-step RK4 with engine "rk4"). Returns
     (times, states, strike_time, x_minus, bad)."""
+    fast = None
     if opts.engine == "rk4":
         grid_flow, end_flow = _rk4_flows(int(opts.rk4_substeps))
     else:
         grid_flow, end_flow = _casadi_flows(opts.rtol, opts.atol)
+        fast = _dop853_flows(opts.rtol, opts.atol)
+        if fast is not None:
+            end_flow = _checked_end_flow(fast[1], end_flow)
     ts, xs = [np.zeros(1)], [x0[None, :]]
     t_start, x_start = 0.0, x0.copy()
     while t_start < max_time:
         duration = min(chunk, max_time - t_start)
-        X = grid_flow(x_start, duration, p).T  # (G, 4)
+        X = None
+        if fast is not None:
+            Z = fast[0](np.r_[x_start, 0.0], duration, p)  # (5, G)
+            # Every step's error estimate within the tolerances, and every sample finite
+            # (C's fmax drops a NaN estimate): a NaN or overflow is CVODES's to report.
+            if Z[4, -1] <= 1.0 and np.isfinite(Z).all():
+                X = Z[:4].T
+        if X is None:
+            X = grid_flow(x_start, duration, p).T  # (G, 4)
         times = np.r_[t_start, t_start + duration * np.arange(1, _GRID_POINTS + 1) / _GRID_POINTS]
         states = np.vstack([x_start, X])
         hit = _scan(times, states, lambda k, states=states: lambda dt: end_flow(states[k], dt, p), p, True, x0[THETA_S])
