@@ -91,3 +91,30 @@ def test_validate_multipliers_by_both_methods(uphill):
     assert a.strike_times[0] == b.strike_times[0]  # the same forward check
     with pytest.raises(ValueError, match="method"):
         validate(uphill, method="exact")
+
+
+def test_compiled_dop853_path_matches_cvodes(uphill, monkeypatch):
+    """integrate_step's fast path (compiled fixed-step DOP853, one step per sample,
+    accepted where its error estimate meets the tolerances) against the CVODES path
+    it skips: the same strike and states; and a sample that crosses a torque
+    interval's end is refused (the pieces are smooth only inside one)."""
+    import walker.step_map as step_map
+    from walker import compiled
+
+    if not compiled.enabled():
+        pytest.skip("no C compiler: the fast path is off")
+    sol = uphill
+    T, torque, p = float(sol.step_periods[0]), sol.torque_schedule(0), sol._vectors[0]
+    assert step_map._fast_flows() is not None
+    fast = integrate_step(p, sol.x[0, 0], torque, 3 * T)
+    with monkeypatch.context() as m:
+        m.setattr(step_map, "_fast_flows", lambda *a: None)
+        slow = integrate_step(p, sol.x[0, 0], torque, 3 * T)
+    assert fast[4] is None and slow[4] is None
+    assert abs(fast[2] - slow[2]) < INTEGRATION_ERROR
+    np.testing.assert_allclose(fast[3], slow[3], atol=INTEGRATION_ERROR)
+    np.testing.assert_allclose(fast[5], slow[5], atol=INTEGRATION_ERROR)
+    h = float(torque.h)
+    assert step_map._pieces(torque, np.array([0.5 * h]), np.array([0.75 * h])) is None
+    s, c = step_map._pieces(torque, np.array([1.5 * h]), np.array([0.5 * h]))
+    assert s[0] == pytest.approx(0.5 * h) and np.allclose(c[:, 0], step_map._coefficients(torque)[6:12])

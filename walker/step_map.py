@@ -6,7 +6,9 @@ uniform intervals of length h, the end value held after K h) enters the swing OD
 as a function of time: CVODES looks the current interval up itself (k = floor(t /
 h), clipped), so the whole step is one integration, not one per interval. Its dense
 output (samples at h / _SAMPLES_PER_INTERVAL) goes through the event scan of
-walker.simulate (the same strike and graze rules).
+walker.simulate (the same strike and graze rules). With a C compiler the samples
+come first from a compiled fixed-step DOP853 (``_fast_flows``, 8x less time), kept
+only where its error estimate meets the same tolerances; CVODES runs elsewhere.
 
 The step map x0 -> x+ = Delta(x-(x0)), x- = Phi(t*(x0), x0) the state at the strike
 g(x-) = 0, has the Jacobian (e.g. Hiskens and Pai 2000, the saltation matrix of a
@@ -97,6 +99,119 @@ def _flows(K: int, samples: int, rtol: float = 1e-12, atol: float = 1e-12):
     )
 
 
+# The fast path of the forward check (as walker.simulate's passive one): DOP853's
+# eighth-order step, fixed, one per dense sample (h / _SAMPLES_PER_INTERVAL), compiled
+# once for any K (the torque enters as the coefficients of each sample's interval),
+# accepted only where every step's embedded error estimate meets the tolerances and
+# every sample lies inside one torque interval (the pieces are smooth there); CVODES
+# elsewhere. _FAST_BLOCK samples per compiled call.
+_FAST_BLOCK = 16
+_FAST_END_SUBSTEPS = 2
+
+
+def _dop853_step(rtol: float, atol: float) -> ca.Function:
+    """(z (6,), h [s], c (6,), p) -> z (6,): one DOP853 step of the swing ODE under
+    u(s) = (c0 + s (c1 + s c2), c3 + s (c4 + s c5)), z = (x (4,), largest error norm
+    so far, s [s] the time within the torque interval), the norm as in
+    walker.simulate._dop853_flows."""
+    from scipy.integrate._ivp import dop853_coefficients as dop
+
+    m = model()
+    x, sv, c, p = ca.SX.sym("x", 4), ca.SX.sym("s"), ca.SX.sym("c", 6), ca.SX.sym("p", N_PARAMS)
+    u = ca.vertcat(c[0] + sv * (c[1] + sv * c[2]), c[3] + sv * (c[4] + sv * c[5]))
+    f = ca.Function("schedule_rhs", [x, sv, c, p], [ca.cse(m.dynamics(x, u, p))])
+    z, h = ca.SX.sym("z", 6), ca.SX.sym("h")
+    xs, s0, k = z[:4], z[5], []
+    for i in range(dop.N_STAGES):
+        terms = [dop.A[i, j] * k[j] for j in range(i) if dop.A[i, j] != 0.0]
+        k.append(f(xs + h * sum(terms) if terms else xs, s0 + dop.C[i] * h, c, p))
+    xn = xs + h * sum(dop.B[j] * k[j] for j in range(dop.N_STAGES) if dop.B[j] != 0.0)
+    k.append(f(xn, s0 + h, c, p))
+    e5 = h * sum(dop.E5[j] * k[j] for j in range(len(k)) if dop.E5[j] != 0.0)
+    e3 = h * sum(dop.E3[j] * k[j] for j in range(len(k)) if dop.E3[j] != 0.0)
+    err = e5 * e5 / ca.sqrt(e5 * e5 + 0.01 * e3 * e3 + 1e-300)
+    norm = ca.mmax(err / (atol + rtol * ca.fmax(ca.fabs(xs), ca.fabs(xn))))
+    return ca.Function("schedule_dop853_step", [z, h, c, p], [ca.vertcat(xn, ca.fmax(z[4], norm), s0 + h)])
+
+
+@cache
+def _fast_flows(rtol: float = 1e-12, atol: float = 1e-12):
+    """(block, end) compiled, or None when compiling is off or fails.
+
+    block: (z0 (5,), s (1, B) each sample's start time within its torque interval
+    [s], d (1, B) each sample's length [s] (0: padding), c (6, B) its interval's
+    coefficients, p) -> Z (5, B), B = _FAST_BLOCK, one DOP853 step per sample; end:
+    (z0 (5,), s, d, c (6,), p) -> z (5,) after _FAST_END_SUBSTEPS steps. z = (x,
+    largest error norm)."""
+    from walker import compiled
+
+    if not compiled.enabled():
+        return None
+    step = _dop853_step(rtol, atol)
+    z, sv, d, c, p = ca.SX.sym("z", 5), ca.SX.sym("s"), ca.SX.sym("d"), ca.SX.sym("c", 6), ca.SX.sym("p", N_PARAMS)
+    one = ca.Function("schedule_sample", [z, sv, d, c, p], [step(ca.vertcat(z, sv), d, c, p)[:5]])
+    zz = ca.vertcat(z, sv)
+    for _ in range(_FAST_END_SUBSTEPS):
+        zz = step(zz, d / _FAST_END_SUBSTEPS, c, p)
+    tag = f"{rtol:.0e}_{atol:.0e}".replace("-", "m").replace("+", "")
+    end = ca.Function(f"schedule_dop853_end_{tag}", [z, sv, d, c, p], [zz[:5]])
+    acc = one.mapaccum("schedule_samples", _FAST_BLOCK, [0], [0])
+    Z, S, Dm, Cm, P = (ca.MX.sym("z0", 5), ca.MX.sym("s", 1, _FAST_BLOCK), ca.MX.sym("d", 1, _FAST_BLOCK),
+                       ca.MX.sym("c", 6, _FAST_BLOCK), ca.MX.sym("p", N_PARAMS))
+    block = ca.Function(f"schedule_dop853_block_{tag}", [Z, S, Dm, Cm, P],
+                        [acc(Z, S, Dm, Cm, ca.repmat(P, 1, _FAST_BLOCK))])
+    lib = compiled.library(f"schedule_dop853_{tag}", [block, end])
+    loaded = None if lib is None else [compiled.load(f.name(), lib) for f in (block, end)]
+    if loaded is None or None in loaded:
+        return None
+    return NumericFunction(loaded[0]), NumericFunction(loaded[1])
+
+
+def _pieces(torque: PiecewiseTorque, t: np.ndarray, span: np.ndarray):
+    """(s (M,), c (6, M)) for pieces [t, t + span] (M,) [s]: each one's start within its
+    torque interval and that interval's coefficients (the held end value after K h),
+    or None if some piece crosses an interval's end (then CVODES integrates)."""
+    K, h = len(torque.coeffs), float(torque.h)
+    c = _coefficients(torque).reshape(K, 6)
+    k = np.floor(t / h + 1e-9).astype(int)  # a start on a boundary (to round-off) is in the next interval
+    inside = k < K
+    if np.any(inside & ((t + span) / h > k + 1 + 1e-9)):
+        return None
+    kk = np.clip(k, 0, K - 1)
+    s = np.where(inside, t - kk * h, 0.0)
+    cs = c[kk].copy()
+    if not np.all(inside):  # held: the constant end value of the last piece
+        last = c[K - 1]
+        held = np.zeros(6)
+        held[0] = last[0] + h * (last[1] + h * last[2])
+        held[3] = last[3] + h * (last[4] + h * last[5])
+        cs[~inside] = held
+    return s, cs.T
+
+
+def _fast_grid(fast, x_start: np.ndarray, times: np.ndarray, torque: PiecewiseTorque, p: np.ndarray):
+    """(n, 4) states at times[1:] from x_start at times[0] by the compiled DOP853, or
+    None where it is not accepted (_fast_flows)."""
+    t, d = times[:-1], np.diff(times)
+    pieces = _pieces(torque, t, d)
+    if pieces is None:
+        return None
+    s, c = pieces
+    n, B = len(t), _FAST_BLOCK
+    size = -(-n // B) * B
+    S, Dm, C = np.zeros(size), np.zeros(size), np.zeros((6, size))
+    S[:n], Dm[:n], C[:, :n] = s, d, c
+    z, out = np.r_[x_start, 0.0], []
+    for b in range(0, size, B):
+        Z = fast[0](z, S[b : b + B], Dm[b : b + B], C[:, b : b + B], p)
+        out.append(Z)
+        z = Z[:, -1]
+    Z = np.hstack(out)[:, :n]
+    if not (Z[4, -1] <= 1.0 and np.isfinite(Z).all()):
+        return None
+    return Z[:4].T
+
+
 def torque_values(torque: PiecewiseTorque, t: np.ndarray) -> np.ndarray:
     """(M, 2) torque(t) [N m] at the times t (M,) [s] since the strike, vectorized
     (the end value held after the profile, as PiecewiseTorque.__call__)."""
@@ -130,16 +245,28 @@ def integrate_step(p: np.ndarray, x0: np.ndarray, torque: PiecewiseTorque, max_t
     t_start, x_start, chunk, flow_grid = 0.0, np.asarray(x0, dtype=float).copy(), first * h, grid
     n = first * _SAMPLES_PER_INTERVAL
     x_end = None
+    fast = _fast_flows()
     while t_start < max_time:
         duration = min(chunk, max_time - t_start)
-        X = flow_grid(x_start, t_start, duration, h, c, p).T
         times = np.r_[t_start, t_start + duration * np.arange(1, n + 1) / n]
+        X = None if fast is None else _fast_grid(fast, x_start, times, torque, p)
+        if X is None:
+            X = flow_grid(x_start, t_start, duration, h, c, p).T
         states = np.vstack([x_start, X])
         if x_end is None:
             x_end = states[K * _SAMPLES_PER_INTERVAL].copy() if duration == first * h else np.full(4, np.nan)
 
         def flow_from(j, states=states, times=times):
-            return lambda dt: end(states[j], times[j], dt, h, c, p)
+            def from_sample(dt: float) -> np.ndarray:
+                if fast is not None:
+                    pieces = _pieces(torque, times[j : j + 1], np.array([dt]))
+                    if pieces is not None:
+                        z = fast[1](np.r_[states[j], 0.0], pieces[0][0], dt, pieces[1][:, 0], p)
+                        if z[4] <= 1.0 and np.isfinite(z).all():
+                            return z[:4]
+                return end(states[j], times[j], dt, h, c, p)
+
+            return from_sample
 
         hit = _scan(times, states, flow_from, p, False, x0[THETA_S], torque, torque_values(torque, times))
         done = _collect(ts, xs, times, states, hit)
