@@ -237,8 +237,8 @@ def test_the_problem_record_round_trips():
             np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]))
     assert set(back.stab) == set(prob.stab) - {"J"}
     for k in back.stab:
-        for a, b in zip(np.atleast_1d(prob.stab[k]) if k not in ("S", "Sc") else prob.stab[k],
-                        np.atleast_1d(back.stab[k]) if k not in ("S", "Sc") else back.stab[k]):
+        for a, b in zip(np.atleast_1d(prob.stab[k]) if k != "S" else prob.stab[k],
+                        np.atleast_1d(back.stab[k]) if k != "S" else back.stab[k]):
             np.testing.assert_array_equal(a, b)
 
 

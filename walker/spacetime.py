@@ -1320,18 +1320,15 @@ class _Problem:
         hs = key.transcription == "hermite_simpson"
         base = self.n_w
         variables, sens_rows = [], []
-        self.stab["S"], self.stab["Sc"] = [], []
+        self.stab["S"] = []
         Jn = ca.SX.eye(4)
         for k, ph in enumerate(phases):
             S = ca.SX.sym(f"S{k}", 4, 4 * (N + 1))
-            Sc = ca.SX.sym(f"Sc{k}", 4, 4 * N) if hs else ca.SX(4, 0)
             offset = base + sum(v.numel() for v in variables)
             # Column-major vec: entry (r, 4 j + c) of S at offset + (4 j + c) * 4 + r.
             self.stab["S"].append(offset + np.arange(16 * (N + 1)).reshape(N + 1, 4, 4).transpose(0, 2, 1))
-            off_c = offset + S.numel()
-            self.stab["Sc"].append(off_c + np.arange(Sc.numel()).reshape(-1, 4, 4).transpose(0, 2, 1))
-            variables += [ca.vec(S), ca.vec(Sc)]
-            sens_rows.append(sensitivity_rows(key.transcription, ph.X, ph.U, ph.Xc, ph.Uc, S, Sc, dts[k], ps[k]))
+            variables.append(ca.vec(S))
+            sens_rows.append(sensitivity_rows(key.transcription, ph.X, ph.U, ph.Xc, ph.Uc, S, dts[k], ps[k]))
             Jn = step_jacobian(ph.X[:, N], ph.U[:, N], ps[k], S[:, 4 * N : 4 * N + 4]) @ Jn
         rho = ca.SX.sym("rho")
         self.stab["rho"] = base + sum(v.numel() for v in variables)
@@ -1379,11 +1376,20 @@ class _Problem:
         self._stab_jacobian_expr = Jn
         return ca.vertcat(*variables), parts
 
-    def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool, max_time: float) -> ca.Function:
-        key = (tol, max_iter, verbose, warm, max_time)
+    def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool, max_time: float,
+               far: bool = False) -> ca.Function:
+        """The IPOPT solver of these options (ipopt_options), built on first use. A
+        symbolic problem's later solvers reuse the first one's derivative functions
+        (nlpsol's grad_f, jac_g and hess_lag options) instead of generating them
+        again: 0.4 s instead of 4.0 s for the stability problem at N = 40."""
+        key = (tol, max_iter, verbose, warm, max_time, far)
         if key not in self._solvers:
             t0 = time.perf_counter()
-            opts = ipopt_options(tol, max_iter, verbose, warm, max_time)
+            opts = ipopt_options(tol, max_iter, verbose, warm, max_time, far)
+            if self._solvers and isinstance(self.nlp, dict):
+                first = next(iter(self._solvers.values()))
+                opts.update({o: first.get_function(f"nlp_{n}") for o, n in
+                             (("grad_f", "grad_f"), ("jac_g", "jac_g"), ("hess_lag", "hess_l"))})
             self._solvers[key] = ca.nlpsol("spacetime", "ipopt", self.nlp, opts)
             self.build_time += time.perf_counter() - t0
         return self._solvers[key]
@@ -1413,11 +1419,16 @@ class _Problem:
         return np.stack([w[ix[key]].reshape(-1, width) for ix in self.idx])
 
 
-def ipopt_options(tol: float, max_iter: int, verbose: bool, warm: bool, max_time: float) -> dict:
+def ipopt_options(tol: float, max_iter: int, verbose: bool, warm: bool, max_time: float, far: bool = False) -> dict:
     """nlpsol options of the space-time problems: MUMPS, silent unless verbose, no
     'acceptable' early exit, a wall-time limit max_time [s] per call, and the
     warm-start settings that roughly halve the iterations along a continuation
-    (LIBRARY-NOTES)."""
+    (LIBRARY-NOTES). ``far``: a warm start far from the solution, whose new rows'
+    multipliers are only a guess (the first stability solve, from the gait without
+    the bound and its Jury rows violated by O(1)): a larger barrier and bound push
+    (mu_init 1e-2, pushes 1e-3). From mu_init 1e-6, IPOPT crept there for 20
+    iterations at step sizes of 0.01-0.1: 35 iterations against 20 on the 2 deg
+    uphill gait at rho <= 0.8 (benchmarks/bench_stability.py)."""
     opts = {
         "ipopt.max_wall_time": float(max_time),
         "print_time": verbose,
@@ -1437,6 +1448,9 @@ def ipopt_options(tol: float, max_iter: int, verbose: bool, warm: bool, max_time
                 "ipopt.warm_start_mult_bound_push": 1e-9,
             }
         )
+        if far:
+            opts.update({"ipopt.mu_init": 1e-2, "ipopt.warm_start_bound_push": 1e-3,
+                         "ipopt.warm_start_mult_bound_push": 1e-3})
     return opts
 
 
@@ -1483,7 +1497,7 @@ def _problem_record(prob: _Problem) -> bytes:
     """The index bookkeeping of a built problem, as JSON (no pickles in the cache)."""
     stab = {}
     for k, v in prob.stab.items():
-        if k in ("S", "Sc"):
+        if k == "S":
             stab[k] = [_encode(a) for a in v]
         elif k in ("L", "M"):
             stab[k] = _encode(v)
@@ -1507,7 +1521,7 @@ def _from_record(data: bytes) -> _Problem:
         setattr(prob, f, record[f])
     prob.idx = [{k: (_decode(v) if isinstance(v, dict) else v) for k, v in ix.items()} for ix in record["idx"]]
     prob.groups = {k: slice(a, b) for k, (a, b) in record["groups"].items()}
-    prob.stab = {k: ([_decode(a) for a in v] if k in ("S", "Sc") else _decode(v) if k in ("L", "M") else v)
+    prob.stab = {k: ([_decode(a) for a in v] if k == "S" else _decode(v) if k in ("L", "M") else v)
                  for k, v in record["stab"].items()}
     prob._solvers = {}
     return prob
@@ -2203,9 +2217,8 @@ def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: in
         w0 = np.zeros(prob.n_w)
         w0[:n_base] = base.warm["x"]
         J, _, sens = map_jacobian(opts.transcription, base.x, base.u, base.x_mid, base.u_mid, base.dt, ps)
-        for k, (S, Sc) in enumerate(sens):
+        for k, (S, _) in enumerate(sens):
             w0[prob.stab["S"][k]] = S
-            w0[prob.stab["Sc"][k]] = Sc
         start_rho = max(rho0, RHO_MIN)
         if "L" in prob.stab:
             w0[prob.stab["L"]], w0[prob.stab["M"]] = stein_seed(J, min(cap, start_rho))
@@ -2226,7 +2239,8 @@ def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: in
         w, lx, lg = start
         hi = target * (1 - BOUND_MARGIN)
         bnds = _bounds(prob, walker, opts, stance, (T_lo, T_hi), (hi, hi))
-        res, stats, seconds, built = _call(prob, opts, P, bnds, w, lx, lg)
+        # From the gait without the bound, the new rows' multipliers are zeros: far.
+        res, stats, seconds, built = _call(prob, opts, P, bnds, w, lx, lg, far=start is seeded)
         if not stats.get("success") and lx is not None:
             res, stats, s2, b2 = _call(prob, opts, P, bnds, w, None, None)
             seconds, built = seconds + s2, built + b2
@@ -2249,6 +2263,7 @@ def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: in
         return np.array(res["x"]).ravel(), np.array(res["lam_x"]).ravel(), np.array(res["lam_g"]).ravel()
 
     start = (w0, lam_x, lam_g)
+    seeded = start if not (warm_stable and len(initial.warm["x"]) == prob.n_w) else None
     done: list[float] = []  # the bounds solved, in order
     failed_at = math.nan
     best = None  # (res, stats, bnds) of the last success
@@ -2352,20 +2367,21 @@ def _parameters(walker, opts: GaitOptions, ps: Sequence[np.ndarray]) -> np.ndarr
 
 
 def _call(prob: _Problem, opts: GaitOptions, P: np.ndarray, bnds: tuple, w_init: np.ndarray,
-          lam_x: np.ndarray | None, lam_g: np.ndarray | None) -> tuple[dict, dict, float, float]:
+          lam_x: np.ndarray | None, lam_g: np.ndarray | None, far: bool = False) -> tuple[dict, dict, float, float]:
     """One solver call (opts.solver: IPOPT, or fatrop on the stage-wise form with
     IPOPT as its fallback): (result, stats, solve time [s], build time spent [s]);
-    a warm start when multipliers are given."""
+    a warm start when multipliers are given, ``far`` from the solution if so
+    (ipopt_options)."""
     if opts.solver != "ipopt" and prob.stage_form() is not None:
         res, stats, seconds, built = _call_fatrop(prob, opts, P, bnds, w_init, lam_x, lam_g)
         if stats.get("success") or opts.solver == "fatrop":
             return res, stats, seconds, built
         failed = stats
         # "auto": IPOPT is the fallback of a fatrop call that fails.
-        res, stats, more, built2 = _call_ipopt(prob, opts, P, bnds, w_init, lam_x, lam_g)
+        res, stats, more, built2 = _call_ipopt(prob, opts, P, bnds, w_init, lam_x, lam_g, far)
         stats = {**stats, "fallback": f"fatrop: {failed.get('return_status')}"}
         return res, stats, seconds + more, built + built2
-    return _call_ipopt(prob, opts, P, bnds, w_init, lam_x, lam_g)
+    return _call_ipopt(prob, opts, P, bnds, w_init, lam_x, lam_g, far)
 
 
 def _call_fatrop(prob: _Problem, opts: GaitOptions, P: np.ndarray, bnds: tuple, w_init: np.ndarray,
@@ -2404,11 +2420,13 @@ def _call_fatrop(prob: _Problem, opts: GaitOptions, P: np.ndarray, bnds: tuple, 
 
 
 def _call_ipopt(prob: _Problem, opts: GaitOptions, P: np.ndarray, bnds: tuple, w_init: np.ndarray,
-                lam_x: np.ndarray | None, lam_g: np.ndarray | None) -> tuple[dict, dict, float, float]:
+                lam_x: np.ndarray | None, lam_g: np.ndarray | None, far: bool = False
+                ) -> tuple[dict, dict, float, float]:
     """One IPOPT call (see _call)."""
     lbx, ubx, lbg, ubg = bnds
     before = prob.build_time
-    solver = prob.solver(opts.tol, opts.max_iter, opts.verbose, lam_x is not None, opts.max_solve_time)
+    solver = prob.solver(opts.tol, opts.max_iter, opts.verbose, lam_x is not None, opts.max_solve_time,
+                         far and lam_x is not None)
     built = prob.build_time - before
     args = {"x0": np.clip(w_init, lbx, ubx), "p": P, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
     if lam_x is not None:

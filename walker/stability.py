@@ -121,10 +121,18 @@ def step_jacobian(x_minus, u_minus, p, Phi):
     return D @ (Phi - f @ (g @ Phi) / rate)
 
 
-def sensitivity_rows(transcription: str, X, U, Xc, Uc, S, Sc, dt, p) -> ca.SX:
+def sensitivity_rows(transcription: str, X, U, Xc, Uc, S, dt, p) -> ca.SX:
     """The transcription's equations differentiated with respect to x_0 at fixed
-    torques and dt: S (4, 4 (N+1)) node sensitivities with S_0 = I, Sc (4, 4 N) the
-    Hermite-Simpson midpoint ones (or (4, 0)). Returns the stacked residuals."""
+    torques and dt: S (4, 4 (N+1)) node sensitivities with S_0 = I. Returns the
+    stacked residuals.
+
+    Hermite-Simpson's midpoint row is explicit in the midpoint, so its derivative
+    gives the midpoint sensitivity S_c = (S_j + S_{j+1}) / 2 + dt / 8 (A_j S_j -
+    A_{j+1} S_{j+1}) as an expression, substituted into the Simpson row: one 4 x 4
+    block of rows and variables per interval instead of two. (Carried as 16 more
+    variables and rows per interval, the midpoint sensitivities doubled the
+    sensitivity part of the KKT system and its band: 56 IPOPT iterations in 0.86 s
+    against 0.12 s for the solve without the bound; benchmarks/bench_stability.py.)"""
     m = model()
     N = X.shape[1] - 1
 
@@ -139,9 +147,8 @@ def sensitivity_rows(transcription: str, X, U, Xc, Uc, S, Sc, dt, p) -> ca.SX:
             rows.append(ca.vec(S1 - S0 - dt / 2 * (A[j] @ S0 + A[j + 1] @ S1)))
             continue
         Ac = m.dynamics_jacobian(Xc[:, j], Uc[:, j], p)
-        Sm = block(Sc, j)
+        Sm = (S0 + S1) / 2 + dt / 8 * (A[j] @ S0 - A[j + 1] @ S1)
         rows.append(ca.vec(S1 - S0 - dt / 6 * (A[j] @ S0 + 4 * Ac @ Sm + A[j + 1] @ S1)))
-        rows.append(ca.vec(Sm - (S0 + S1) / 2 - dt / 8 * (A[j] @ S0 - A[j + 1] @ S1)))
     return ca.vertcat(*rows)
 
 
