@@ -1426,9 +1426,11 @@ def ipopt_options(tol: float, max_iter: int, verbose: bool, warm: bool, max_time
     (LIBRARY-NOTES). ``far``: a warm start far from the solution, whose new rows'
     multipliers are only a guess (the first stability solve, from the gait without
     the bound and its Jury rows violated by O(1)): a larger barrier and bound push
-    (mu_init 1e-2, pushes 1e-3). From mu_init 1e-6, IPOPT crept there for 20
-    iterations at step sizes of 0.01-0.1: 35 iterations against 20 on the 2 deg
-    uphill gait at rho <= 0.8 (benchmarks/bench_stability.py)."""
+    (mu_init 1e-2, pushes 1e-2) and the adaptive barrier update. From mu_init 1e-6,
+    IPOPT crept there for 20 iterations at step sizes of 0.01-0.1; on the 2 deg
+    uphill gait at rho <= 0.8: 35 iterations from the plain warm start, 20 with the
+    larger barrier and monotone updates, 13 with these settings, the same optimum
+    to 3e-9 in effort (benchmarks/bench_stability.py)."""
     opts = {
         "ipopt.max_wall_time": float(max_time),
         "print_time": verbose,
@@ -1449,8 +1451,8 @@ def ipopt_options(tol: float, max_iter: int, verbose: bool, warm: bool, max_time
             }
         )
         if far:
-            opts.update({"ipopt.mu_init": 1e-2, "ipopt.warm_start_bound_push": 1e-3,
-                         "ipopt.warm_start_mult_bound_push": 1e-3})
+            opts.update({"ipopt.mu_init": 1e-2, "ipopt.mu_strategy": "adaptive",
+                         "ipopt.warm_start_bound_push": 1e-2, "ipopt.warm_start_mult_bound_push": 1e-2})
     return opts
 
 

@@ -168,19 +168,24 @@ def phase_sensitivities(
     jac = numeric("dynamics_jacobian")
     N = len(x) - 1
     I4 = np.eye(4)
-    A = [np.asarray(jac(x[j], u[j], p)) for j in range(N + 1)]
+    A = np.array([jac(x[j], u[j], p) for j in range(N + 1)])
+    # Each interval's transition, solved for all intervals at once (a batched solve:
+    # the per-interval loop of small numpy calls cost 6 ms at N = 40), then chained.
+    if transcription == "trapezoidal":
+        T = np.linalg.solve(I4 - h / 2 * A[1:], I4 + h / 2 * A[:-1])
+    else:
+        Ac = np.array([jac(x_mid[j], u_mid[j], p) for j in range(N)])
+        lhs = np.zeros((N, 8, 8))
+        lhs[:, :4, :4] = I4 - h / 6 * A[1:]
+        lhs[:, :4, 4:] = -4 * h / 6 * Ac
+        lhs[:, 4:, :4] = -I4 / 2 + h / 8 * A[1:]
+        lhs[:, 4:, 4:] = I4
+        T = np.linalg.solve(lhs, np.concatenate([I4 + h / 6 * A[:-1], I4 / 2 + h / 8 * A[:-1]], axis=1))
     S = np.zeros((N + 1, 4, 4))
     S[0] = I4
-    Sc = np.zeros((N if transcription == "hermite_simpson" else 0, 4, 4))
     for j in range(N):
-        if transcription == "trapezoidal":
-            S[j + 1] = np.linalg.solve(I4 - h / 2 * A[j + 1], (I4 + h / 2 * A[j]) @ S[j])
-            continue
-        Ac = np.asarray(jac(x_mid[j], u_mid[j], p))
-        lhs = np.block([[I4 - h / 6 * A[j + 1], -4 * h / 6 * Ac], [-I4 / 2 + h / 8 * A[j + 1], I4]])
-        rhs = np.vstack([(I4 + h / 6 * A[j]) @ S[j], (I4 / 2 + h / 8 * A[j]) @ S[j]])
-        sol = np.linalg.solve(lhs, rhs)
-        S[j + 1], Sc[j] = sol[:4], sol[4:]
+        S[j + 1] = T[j, :4] @ S[j]
+    Sc = T[:, 4:] @ S[:-1] if transcription == "hermite_simpson" else np.zeros((0, 4, 4))
     return S, Sc
 
 
