@@ -173,17 +173,19 @@ def test_sample_and_schedule_are_consistent(uphill):
 
 
 def test_warm_started_continuation_reuses_the_solver(params):
-    sols = continue_gait(params, [1.0 * DEG, 1.5 * DEG, 2.0 * DEG], GaitOptions())
+    sols = continue_gait(params, [1.0 * DEG, 1.5 * DEG, 2.0 * DEG, 2.5 * DEG], GaitOptions())
     assert all(s.success for s in sols)
-    assert sols[1].build_time == 0.0 and sols[2].build_time == 0.0
+    assert all(s.build_time == 0.0 for s in sols[1:])
     assert sols[1].iterations < sols[0].iterations
-    # The third starts on the secant through the first two (continue_gait's
-    # predictor): it must end at the gait a cold solve finds. Both stop at IPOPT's
-    # tol 1e-10 on a torque-free optimum, whose nodes are fixed to far better than
-    # 1e-6 rad (the transcription's own error, 1e-5 at N = 40, is the same in both).
-    cold = optimize_gait(params, 2.0 * DEG, GaitOptions())
-    np.testing.assert_allclose(sols[2].x, cold.x, atol=1e-6)
-    assert abs(sols[2].step_period - cold.step_period) < 1e-7
+    # The third starts on the secant through the first two, the fourth on the
+    # parabola through the first three (continue_gait's predictor): each must end
+    # at the gait a cold solve finds. Both stop at IPOPT's tol 1e-10 on a
+    # torque-free optimum, whose nodes are fixed to far better than 1e-6 rad (the
+    # transcription's own error, 1e-5 at N = 40, is the same in both).
+    for sol, slope in ((sols[2], 2.0 * DEG), (sols[3], 2.5 * DEG)):
+        cold = optimize_gait(params, slope, GaitOptions())
+        np.testing.assert_allclose(sol.x, cold.x, atol=1e-6)
+        assert abs(sol.step_period - cold.step_period) < 1e-7
 
 
 def test_ipopt_is_quiet(params, slope, capfd):

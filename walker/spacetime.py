@@ -2538,7 +2538,8 @@ def continue_gait(
     """Continuation along a list of slopes (or, with ``values``, along a list of
     options that differ in constraint values at one slope): each solve is
     warm-started from the previous successful one (along slopes, moved on the
-    secant through the last two: ``_secant_start``), with the built solver reused.
+    polynomial through the last few: ``_predicted_start``), with the built solver
+    reused.
     A warm-started solve that fails is retried cold.
 
     Args:
@@ -2561,33 +2562,50 @@ def continue_gait(
     else:
         runs = [(float(s), opts) for s in slopes]
     out: list[GaitSolution] = []
-    previous: GaitSolution | None = None
-    before: GaitSolution | None = None  # the success before ``previous``
+    successes: list[GaitSolution] = []  # the last few successes, oldest first
     for slope, o in runs:
-        start = _secant_start(before, previous, slope, values is None)
+        start = _predicted_start(successes, slope, values is None)
         sol = optimize_gait(params, slope, o, initial=start, steps=steps)
-        if not sol.success and previous is not None:
+        if not sol.success and successes:
             sol = optimize_gait(params, slope, o, steps=steps)
         out.append(sol)
         if sol.success:
-            before, previous = previous, sol
+            successes = [*successes[-(PREDICTOR_POINTS - 1):], sol]
     return out
 
 
-def _secant_start(a: GaitSolution | None, b: GaitSolution | None, slope: float, along_slope: bool):
-    """The warm start of a slope continuation's next solve: ``b``'s solution moved
-    along the secant through ``a`` and ``b`` to ``slope`` [rad] (their multipliers
-    kept: a sign change of an extrapolated bound multiplier would mislead IPOPT);
-    ``b`` itself when there is no secant (fewer than two successes, equal slopes,
-    a continuation in option values, different NLP sizes). Measured on the 32-slope
-    eq. 14 sweep (0.25-8 deg): 163 IPOPT iterations instead of 187, the same gaits."""
-    if a is None or b is None or not along_slope or a.slope == b.slope:
-        return b
-    wa, wb = a.warm.get("x"), b.warm.get("x")
-    if wa is None or wb is None or len(wa) != len(wb):
-        return b
-    f = (slope - b.slope) / (b.slope - a.slope)
-    return replace(b, warm={**b.warm, "x": wb + f * (wb - wa)})
+PREDICTOR_POINTS = 4  # successes the slope continuation's predictor extrapolates through
+
+
+def _predicted_start(successes: Sequence[GaitSolution], slope: float, along_slope: bool):
+    """The warm start of a slope continuation's next solve: the last success's
+    solution moved to ``slope`` [rad] along the polynomial through the last (up to
+    PREDICTOR_POINTS) successes' primal variables, against the slope (Lagrange
+    extrapolation; their multipliers kept: a sign change of an extrapolated bound
+    multiplier would mislead IPOPT); the last success itself when there is no such
+    polynomial (one success, a continuation in option values) and None before the
+    first. Points with another NLP size or a repeated slope are left out. Measured
+    on the 32-slope eq. 14 sweep (0.25-8 deg): 187 IPOPT iterations from the last
+    success, 163 along the secant (2 points), 149 with 4 points (the same gaits to
+    2e-15); a failed warm-started solve is retried cold anyway."""
+    if not successes:
+        return None
+    last = successes[-1]
+    wb = last.warm.get("x")
+    if not along_slope or wb is None:
+        return last
+    pts = [last]
+    for s in reversed(successes[:-1]):
+        w = s.warm.get("x")
+        if w is not None and len(w) == len(wb) and all(s.slope != p.slope for p in pts):
+            pts.append(s)
+    if len(pts) < 2:
+        return last
+    x = np.zeros_like(wb)
+    for i, pi in enumerate(pts):
+        weight = math.prod((slope - pj.slope) / (pi.slope - pj.slope) for j, pj in enumerate(pts) if j != i)
+        x = x + weight * pi.warm["x"]
+    return replace(last, warm={**last.warm, "x": x})
 
 
 # ------------------------------------------------------------------ validation
