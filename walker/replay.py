@@ -1264,27 +1264,59 @@ def _run(
     table = reference.control_table(step, t_strike, d.time, dt, chunk, kp, kd) if use_ff else None
 
     rec = _Record(post=[x0.copy()], section=[x0.copy()], step_legs=[stance])
-    # MjData's arrays keep their memory for the life of d: views taken once
-    ctrl, qpos = d.ctrl, d.qpos
-    hip_motor, hip_z_q, hinge_q = w.hip_motor, w.hip_q[1], w.hinge_q
+    # MjData's arrays keep their memory for the life of d: views taken once. The loop
+    # below runs once per control interval (about 10 us of Python against 50 us of C
+    # for 10 mj_steps), so it reads and writes them through memoryviews: an element is
+    # a Python float, the same double as the numpy scalar (whose reads and arithmetic
+    # take about twice as long), so the replay is the same to the last bit.
+    ctrl, qpos, qvel = d.ctrl, d.qpos, d.qvel
+    ctrl_m, qpos_m, qvel_m = memoryview(ctrl), memoryview(qpos), memoryview(qvel)
+    hip_motor, hip_z_q, hip_vz, hinge_q = w.hip_motor, w.hip_q[1], w.hip_v[1], w.hinge_q
     # _Walker.clearance, ground_x and rolling_anchor, inlined below for the loop:
-    # ground points in `points` rows `foot`, `lift` below the centre, rolling `roll` per rad
+    # ground points in `points` rows `foot`, `lift` below the centre, rolling `roll` per
+    # rad; pts_m is `points` flattened (row-major, the same memory): x of row k at 3 k, z at 3 k + 2
     points = d.site_xpos if w.pinned else d.geom_xpos
+    pts_m = memoryview(points).cast("B").cast("d")
     foot = w.foot_site if w.pinned else w.foot_geom
     lift = roll = 0.0 if w.pinned else w.radius
+    warnings_m = memoryview(d.warning.number)  # per-kind warning counts (_Walker.warning reads them)
+    force, sites = d.actuator_force, d.site_xpos
+    mj_step, mj_kinematics = mujoco.mj_step, mujoco.mj_kinematics
+    max_slip, log_span, save_tau = opts.max_slip, log_every * dt, chunk * dt
     pending_post = False
     status, reason, fall_time = "completed", "", math.nan
     advances = 0
     careful_until = -math.inf  # redo a batch per control interval up to this time
 
+    def roles() -> tuple:
+        """The current step's indices (they change only at a strike): the stance
+        ankle's actuator, x of the stance ground point, x and z of the swing one, the
+        stance and swing hinges' qpos and the swing hinge's dof, the swing leg's L."""
+        return (w.ankle[stance], 3 * foot[stance], 3 * foot[swing], 3 * foot[swing] + 2, hinge_q[stance],
+                hinge_q[swing], w.hinge_v[swing], w.length[swing])
+
+    def rows(table: _ControlTable | None) -> tuple:
+        """The table's columns as the loop reads them: times, finite flags, ankle ctrl,
+        hip ctrl with the stance leg's sign (a negation: exact), feedforward rows (views
+        of table.u), and the first time, spacing and last row index."""
+        if table is None:
+            return None, None, None, None, None, 0.0, 1.0, 0
+        hip = table.c_hip if stance == 0 else [-c for c in table.c_hip]
+        return (table.t, table.finite, table.c_ankle, hip, list(table.u), table.t[0], table.spacing,
+                len(table.t) - 1)
+
+    swing = 1 - stance
+    ankle_s, st_x, sw_x, sw_z, st_hq, sw_hq, sw_hv, len_sw = roles()
+    tab_t, tab_fin, tab_ca, tab_ch, tab_u, tab_t0, tab_sp, tab_last = rows(table)
+
     def log() -> None:
         rec.t.append(d.time)
-        rec.q.append(d.qpos.copy())
-        rec.v.append(d.qvel.copy())
+        rec.q.append(qpos.copy())
+        rec.v.append(qvel.copy())
         rec.leg.append(stance)
         rec.ff.append(u_ff.copy())
-        rec.force.append(d.actuator_force.copy())
-        rec.site.append(d.site_xpos.copy())  # all sites; the feet are picked in _result
+        rec.force.append(force.copy())
+        rec.site.append(sites.copy())  # all sites; the feet are picked in _result
         # the reference state there is evaluated after the run, all at once (_reference_log)
         rec.ref.append((step, min(d.time - t_strike, period)) if use_ref else None)
 
@@ -1329,38 +1361,41 @@ def _run(
     half_chunk, half_dt = 0.5 * chunk * dt, 0.5 * dt
     settle_due = opts.settle_time - 0.5 * dt
     while True:
-        swing = 1 - stance
         t_start = d.time
         phase = t_start - t_strike
-        if batched and d.time >= careful_until - 0.5 * dt:
+        if batched and t_start >= careful_until - half_dt:
             # to the first control-interval boundary at or after the next log time
             # (or, just after a strike, the time to measure the post-impact state)
             target = min(next_log, t_strike + opts.settle_time) if pending_post else next_log
-            n = chunk * max(1, math.ceil((target - d.time - 0.5 * dt) / (chunk * dt)))
+            n = chunk * max(1, math.ceil((target - t_start - half_dt) / (chunk * dt)))
             if armed and n > chunk:
                 # end the batch before the armed swing foot is due on the floor
                 # (leg tip speed; a batch that still catches the strike is searched)
-                q, v = d.qpos, d.qvel
-                k = w.hinge_q[swing]
-                sink = -(v[w.hip_v[1]] + w.length[swing] * math.sin(q[k]) * v[w.hinge_v[swing]])
+                sink = -(qvel[hip_vz] + len_sw * math.sin(qpos[sw_hq]) * qvel[sw_hv])
                 if sink > 0.0:
                     n = min(n, chunk * max(1, math.floor(0.8 * w.clearance(swing) / (sink * chunk * dt))))
         else:
             n = chunk
         if use_ff:
-            t_ref = min(phase + (half_chunk if n == chunk else 0.5 * n * dt), period)
+            # min(.., period) and min(max(0, ..), last) below as comparisons: the same values
+            t_ref = phase + (half_chunk if n == chunk else 0.5 * n * dt)
+            if t_ref > period:
+                t_ref = period
             # the precomputed row of this sample time (table.row, inlined: this loop
             # runs once per control interval): the same numbers, no interpolation
             i = -1
-            if table is not None:
-                tab_t = table.t
-                i = min(max(0, round((t_ref - tab_t[0]) / table.spacing)), len(tab_t) - 1)
-                if tab_t[i] != t_ref or not table.finite[i]:
+            if tab_t is not None:
+                i = round((t_ref - tab_t0) / tab_sp)
+                if i > tab_last:
+                    i = tab_last
+                elif i < 0:
+                    i = 0
+                if tab_t[i] != t_ref or not tab_fin[i]:
                     i = -1
             if i >= 0:
-                u_ff = table.u[i]
-                ctrl[w.ankle[stance]] = table.c_ankle[i]
-                ctrl[hip_motor] = table.c_hip[i] if stance == 0 else -table.c_hip[i]
+                u_ff = tab_u[i]
+                ctrl_m[ankle_s] = tab_ca[i]
+                ctrl_m[hip_motor] = tab_ch[i]
             else:
                 x_ref, u = reference.sample(step, t_ref)
                 u_ff = np.asarray(u, dtype=float)
@@ -1377,27 +1412,25 @@ def _run(
             # the swing foot ends it within 1 mm of the floor (the test below).
             # Skip the save (4 % of a tracking replay) when it cannot get there: a
             # drop of 2 (sink + a tau) tau with a = 1000 m/s^2, far above any
-            # acceleration of these walkers, stays clear of that 1 mm.
-            tau = n * dt
-            v = d.qvel
-            sink = -(v[w.hip_v[1]] + w.length[swing] * math.sin(qpos[hinge_q[swing]]) * v[w.hinge_v[swing]])
-            if float(points[foot[swing], 2]) - lift - 1e-3 <= 2.0 * (max(sink, 0.0) + 1000.0 * tau) * tau:
+            # acceleration of these walkers, stays clear of that 1 mm (here n = chunk).
+            sink = -(qvel_m[hip_vz] + len_sw * math.sin(qpos_m[sw_hq]) * qvel_m[sw_hv])
+            if pts_m[sw_z] - lift - 1e-3 <= 2.0 * ((0.0 if sink < 0.0 else sink) + 1000.0 * save_tau) * save_tau:
                 mujoco.mj_getState(m, d, w.saved, _STATE_SIG)
-        mujoco.mj_step(m, d, n)
-        mujoco.mj_kinematics(m, d)  # mj_step leaves the kinematics of the last stage
-        reset = d.time < t_start + half_dt  # MuJoCo reset its data after a bad state
+        mj_step(m, d, n)
+        mj_kinematics(m, d)  # mj_step leaves the kinematics of the last stage
+        now = d.time
+        reset = now < t_start + half_dt  # MuJoCo reset its data after a bad state
         if n > chunk:
             # A batch: anything that the per-interval checks below would have caught
             # inside it (a fall, a late strike, a slip, a MuJoCo reset) sends the
             # walker back to its start, to redo it per control interval.
-            q = d.qpos
             if (
                 reset
-                or q[w.hip_q[1]] < min_hip
-                or d.time - t_strike > max_step_time
+                or qpos[hip_z_q] < min_hip
+                or now - t_strike > max_step_time
                 or (
                     not pending_post
-                    and abs(w.rolling_anchor(stance, q[w.hinge_q[stance]]) - slip_anchor) > opts.max_slip
+                    and abs(w.rolling_anchor(stance, qpos[st_hq]) - slip_anchor) > max_slip
                 )
             ):
                 careful_until = t_start + n * dt
@@ -1406,12 +1439,17 @@ def _run(
             # A strike inside the batch leaves the foot on the floor (plastic
             # contact); the looser test also catches a foot that is momentarily
             # out of the contact list at the end.
-            suspect = armed and (w.clearance(swing) <= 0.0 if w.pinned else w.clearance(swing) < 1e-3)
-            struck = suspect and find_impact(n)
+            struck = False
+            if armed and (w.clearance(swing) <= 0.0 if w.pinned else w.clearance(swing) < 1e-3):
+                struck = find_impact(n)
+                now = d.time  # find_impact redid the advance
         else:
             # strike_now, after a clearance pre-test inlined
             # (a necessary condition of both of its tests: the foot is mostly far up)
-            struck = armed and float(points[foot[1 - stance], 2]) - lift < 1e-3 and strike_now() and find_impact(n)
+            struck = False
+            if armed and pts_m[sw_z] - lift < 1e-3 and strike_now():
+                struck = find_impact(n)
+                now = d.time  # find_impact redid the advance
         if struck:
             # d holds the state just before the impact step.
             if pending_post:  # a very short step: measure the last post-impact state now
@@ -1432,6 +1470,7 @@ def _run(
             else:
                 w.set_contact(stance, False)
             stance, swing = swing, stance
+            ankle_s, st_x, sw_x, sw_z, st_hq, sw_hq, sw_hv, len_sw = roles()
             rec.step_legs.append(stance)
             step += 1
             period = reference.period(step)
@@ -1450,15 +1489,16 @@ def _run(
             mujoco.mj_kinematics(m, d)
             if use_ff:
                 table = reference.control_table(step, t_strike, d.time, dt, chunk, kp, kd)
+                tab_t, tab_fin, tab_ca, tab_ch, tab_u, tab_t0, tab_sp, tab_last = rows(table)
             pending_post = True
-            slip_anchor = w.rolling_anchor(stance, d.qpos[w.hinge_q[stance]])
+            slip_anchor = w.rolling_anchor(stance, qpos[st_hq])
             slip_max = 0.0
+            now = d.time
         # --- bookkeeping after the advance --------------------------------------
-        now = d.time
         if pending_post and now - t_strike >= settle_due:
             _post_impact(rec, w, stance, t_strike, dyn, p_of[stance])
             pending_post = False
-            slip_anchor = w.rolling_anchor(stance, d.qpos[w.hinge_q[stance]])
+            slip_anchor = w.rolling_anchor(stance, qpos[st_hq])
             if len(rec.strikes) >= opts.n_steps:
                 break
         # No log sample right after the impact step: MuJoCo's actuator force of a
@@ -1473,11 +1513,11 @@ def _run(
         # The sample is taken one control interval later.
         if now >= next_log - half_dt and not struck:
             log()
-            next_log = now + log_every * dt
+            next_log = now + log_span
         # MuJoCo resets the data (time -> 0) after a bad state; full warning scans
-        # cost 20 us, so they run every 16 advances and at the end.
+        # cost 20 us, so they run every 16 advances (after a look at the counts) and at the end.
         advances += 1
-        if reset or advances % 16 == 0:
+        if reset or (advances % 16 == 0 and any(warnings_m)):
             warning = w.warning()
             if warning is not None or reset:
                 status, fall_time = "error", d.time
@@ -1485,13 +1525,11 @@ def _run(
                 if texts:
                     reason += f": {texts[0].strip()}"
                 break
-        swing = 1 - stance
         if not armed:
-            p_swing = points[foot[swing]]
-            armed = float(p_swing[0]) > float(points[foot[stance], 0]) and float(p_swing[2]) - lift > 0.0
+            armed = pts_m[sw_x] > pts_m[st_x] and pts_m[sw_z] - lift > 0.0
             if armed and not w.pinned:
                 w.set_contact(swing, True)
-        hip_z = qpos[hip_z_q]
+        hip_z = qpos_m[hip_z_q]
         if hip_z < min_hip:
             status, fall_time = "fell", d.time
             reason = f"hip height {hip_z:.3f} m below {min_hip:.3f} m at t = {d.time:.3f} s"
@@ -1501,9 +1539,11 @@ def _run(
             reason = f"no foot strike within {max_step_time:.3f} s of the last one (t = {d.time:.3f} s)"
             break
         if not pending_post:
-            slip = abs(float(points[foot[stance], 0]) + roll * qpos[hinge_q[stance]] - slip_anchor)
-            slip_max = max(slip_max, slip)
-            if slip > opts.max_slip:
+            # max(slip_max, slip) as a comparison: the same value
+            slip = abs(pts_m[st_x] + roll * qpos_m[st_hq] - slip_anchor)
+            if slip > slip_max:
+                slip_max = slip
+            if slip > max_slip:
                 status, fall_time = "slipped", d.time
                 reason = f"stance foot slipped {slip * 1e3:.1f} mm at t = {d.time:.3f} s"
                 break
