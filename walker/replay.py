@@ -1253,7 +1253,9 @@ def _run(
     w.place(stance, x0)
     kp, kd = kp_of[stance], kd_of[stance]
     w.set_gains(stance, kp, kd)
-    armed = False  # is the swing foot's contact (or strike test) on?
+    armed = False  # is the swing foot's strike test (and in passive mode its contact) on?
+    # is the swing foot's contact on? In torque modes it follows arming lazily (below)
+    touching = False
     t_strike = 0.0
     slip_anchor = w.rolling_anchor(stance, x0[THETA_S])
     slip_max = 0.0
@@ -1413,9 +1415,16 @@ def _run(
             # Skip the save (4 % of a tracking replay) when it cannot get there: a
             # drop of 2 (sink + a tau) tau with a = 1000 m/s^2, far above any
             # acceleration of these walkers, stays clear of that 1 mm (here n = chunk).
+            # The armed foot's contact is switched on here too, once the foot may get
+            # within that reach: above the floor it has no effect (margin 0, no
+            # contact is generated), so the steps are the same to the last bit, and
+            # the collision test of a second foot costs 5-10 % of an mj_step.
             sink = -(qvel_m[hip_vz] + len_sw * math.sin(qpos_m[sw_hq]) * qvel_m[sw_hv])
             if pts_m[sw_z] - lift - 1e-3 <= 2.0 * ((0.0 if sink < 0.0 else sink) + 1000.0 * save_tau) * save_tau:
                 mujoco.mj_getState(m, d, w.saved, _STATE_SIG)
+                if not touching and not w.pinned:
+                    w.set_contact(swing, True)
+                    touching = True
         mj_step(m, d, n)
         mj_kinematics(m, d)  # mj_step leaves the kinematics of the last stage
         now = d.time
@@ -1469,6 +1478,7 @@ def _run(
                 w.pin_to(swing)
             else:
                 w.set_contact(stance, False)
+            touching = False
             stance, swing = swing, stance
             ankle_s, st_x, sw_x, sw_z, st_hq, sw_hq, sw_hv, len_sw = roles()
             rec.step_legs.append(stance)
@@ -1527,8 +1537,9 @@ def _run(
                 break
         if not armed:
             armed = pts_m[sw_x] > pts_m[st_x] and pts_m[sw_z] - lift > 0.0
-            if armed and not w.pinned:
+            if armed and batched and not w.pinned:
                 w.set_contact(swing, True)
+                touching = True
         hip_z = qpos_m[hip_z_q]
         if hip_z < min_hip:
             status, fall_time = "fell", d.time
