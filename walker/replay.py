@@ -1260,6 +1260,7 @@ def _run(
     slip_anchor = w.rolling_anchor(stance, x0[THETA_S])
     slip_max = 0.0
     u_ff = np.zeros(2)
+    ff_row = -1  # u_ff is row ff_row of the control table (tab_u), or u_ff itself if < 0
     use_ref = reference.reference is not None
 
     # the reference and ctrl of the current step on its control grid (torque modes)
@@ -1299,13 +1300,12 @@ def _run(
 
     def rows(table: _ControlTable | None) -> tuple:
         """The table's columns as the loop reads them: times, finite flags, ankle ctrl,
-        hip ctrl with the stance leg's sign (a negation: exact), feedforward rows (views
-        of table.u), and the first time, spacing and last row index."""
+        hip ctrl with the stance leg's sign (a negation: exact), feedforward torques,
+        and the first time, spacing and last row index."""
         if table is None:
             return None, None, None, None, None, 0.0, 1.0, 0
         hip = table.c_hip if stance == 0 else [-c for c in table.c_hip]
-        return (table.t, table.finite, table.c_ankle, hip, list(table.u), table.t[0], table.spacing,
-                len(table.t) - 1)
+        return table.t, table.finite, table.c_ankle, hip, table.u, table.t[0], table.spacing, len(table.t) - 1
 
     swing = 1 - stance
     ankle_s, st_x, sw_x, sw_z, st_hq, sw_hq, sw_hv, len_sw = roles()
@@ -1316,7 +1316,7 @@ def _run(
         rec.q.append(qpos.copy())
         rec.v.append(qvel.copy())
         rec.leg.append(stance)
-        rec.ff.append(u_ff.copy())
+        rec.ff.append(tab_u[ff_row].copy() if ff_row >= 0 else u_ff.copy())
         rec.force.append(force.copy())
         rec.site.append(sites.copy())  # all sites; the feet are picked in _result
         # the reference state there is evaluated after the run, all at once (_reference_log)
@@ -1395,12 +1395,12 @@ def _run(
                 if tab_t[i] != t_ref or not tab_fin[i]:
                     i = -1
             if i >= 0:
-                u_ff = tab_u[i]
+                ff_row = i  # u_ff = tab_u[i], formed only where it is logged
                 ctrl_m[ankle_s] = tab_ca[i]
                 ctrl_m[hip_motor] = tab_ch[i]
             else:
                 x_ref, u = reference.sample(step, t_ref)
-                u_ff = np.asarray(u, dtype=float)
+                u_ff, ff_row = np.asarray(u, dtype=float), -1
                 if not (np.all(np.isfinite(u_ff)) and np.all(np.isfinite(x_ref))):
                     status, reason, fall_time = "error", f"reference is not finite at phase {phase:.4f} s", d.time
                     break
@@ -1489,7 +1489,7 @@ def _run(
             w.set_gains(stance, kp, kd)
             if use_ff:
                 x_ref, u = reference.sample(step, 0.5 * dt)
-                u_ff = np.asarray(u, dtype=float)
+                u_ff, ff_row = np.asarray(u, dtype=float), -1
                 w.set_ctrl(
                     stance,
                     u_ff[0] + kp[0] * x_ref[THETA_S] + kd[0] * x_ref[RATE_S],
