@@ -924,12 +924,24 @@ def verify_model(
             (f"dof hinge_{leg} damping", m.dof_damping[m.joint(f"hinge_{leg}").dofadr[0]], 0.0),
         ]
         checks += [(f"{name} ({side} leg)", actual, expected) for name, actual, expected in leg_checks]
-    for name, actual, expected in checks:
-        a, e = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
-        if a.shape != e.shape or not np.allclose(a, e, rtol=1e-12, atol=1e-12 * max(1.0, float(np.max(np.abs(e))))):
-            raise ModelMismatchError(
-                f"MuJoCo model does not match the walker: {name} is {a.tolist()}, expected {e.tolist()}"
-            )
+    # np.allclose per check, rtol 1e-12 and atol 1e-12 max(1, max |expected|), all
+    # checks in one vectorized test (32 allclose calls took 2 ms of every replay);
+    # the loop below names the first failing one
+    pairs = [(np.asarray(actual, dtype=float).ravel(), np.asarray(expected, dtype=float).ravel())
+             for _, actual, expected in checks]
+    ok = all(np.shape(actual) == np.shape(expected) for _, actual, expected in checks)
+    if ok:
+        a, e = np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs])
+        atol = np.concatenate([np.full(len(p[1]), 1e-12 * max(1.0, float(np.max(np.abs(p[1]))))) for p in pairs])
+        ok = bool(np.all(np.isclose(a, e, rtol=1e-12, atol=atol)))
+    if not ok:
+        for name, actual, expected in checks:
+            a, e = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
+            if a.shape != e.shape or not np.allclose(a, e, rtol=1e-12,
+                                                     atol=1e-12 * max(1.0, float(np.max(np.abs(e))))):
+                raise ModelMismatchError(
+                    f"MuJoCo model does not match the walker: {name} is {a.tolist()}, expected {e.tolist()}"
+                )
     # Rotational inertia must be negligible: the analytic legs are point masses.
     inertia = float(np.max(m.body_inertia))
     light = min(walker.leg_mass(side) * walker.leg(side).leg_length ** 2 for side in LEGS)
