@@ -65,8 +65,13 @@ Contact handling (LIBRARY-NOTES, MuJoCo section):
   ahead counts). The foot's contact stays off throughout, so it neither collides
   with the floor nor registers a strike there.
 * Impact step: the state is saved (mj_getState, mjSTATE_INTEGRATION) before every
-  advance. When the armed swing foot shows up in the contact list, the state is
-  restored, the old stance foot's contact is switched off, and the step is taken
+  advance in which the armed swing foot may reach the floor (in torque modes a
+  bound with its sink speed and 1000 m/s^2 decides; passive batches always save).
+  In torque modes the armed foot's contact is switched on at that first save, not
+  at arming: above the floor a contact has no effect (margin 0, none is generated),
+  so the steps are bit for bit the same, and the tracking replay is about 2% faster
+  without the second foot's collision test. When the armed swing foot shows up in
+  the contact list, the state is restored, the old stance foot's contact is switched off, and the step is taken
   again, so the old stance foot takes no share of the impulse (without this, the
   step is about 5% too long). The impact step is found by redoing the advance in
   which the strike showed up, one control interval and then one step at a time.
@@ -1430,7 +1435,7 @@ def _run(
             # The armed foot's contact is switched on here too, once the foot may get
             # within that reach: above the floor it has no effect (margin 0, no
             # contact is generated), so the steps are the same to the last bit, and
-            # the collision test of a second foot costs 5-10 % of an mj_step.
+            # the second foot's collision test costs about 2 % of the replay.
             sink = -(qvel_m[hip_vz] + len_sw * math.sin(qpos_m[sw_hq]) * qvel_m[sw_hv])
             if pts_m[sw_z] - lift - 1e-3 <= 2.0 * ((0.0 if sink < 0.0 else sink) + 1000.0 * save_tau) * save_tau:
                 mujoco.mj_getState(m, d, w.saved, _STATE_SIG)
