@@ -1079,9 +1079,13 @@ class _Walker:
 
     def swing_in_contact(self, swing: int) -> bool:
         d = self.d
-        if d.ncon == 0:
+        ncon = d.ncon
+        if ncon == 0:
             return False
-        return bool(np.any(d.contact.geom[: d.ncon] == self.foot_geom[swing]))
+        # a Python scan of the (ncon, 2) geom pairs: ncon is 1 or 2 here, and the
+        # numpy comparison and any() took 4 us of each call
+        geom, foot = d.contact.geom.tolist(), self.foot_geom[swing]
+        return any(foot in pair for pair in geom[:ncon])
 
 
 @contextmanager
@@ -1379,6 +1383,7 @@ def _run(
     # loop constants, the values of the expressions they replace
     half_chunk, half_dt = 0.5 * chunk * dt, 0.5 * dt
     settle_due = opts.settle_time - 0.5 * dt
+    log_due = next_log - half_dt
     while True:
         t_start = d.time
         phase = t_start - t_strike
@@ -1538,9 +1543,10 @@ def _run(
         # fraction depend on whether a log time fell on a strike (0.60 against
         # 0.02 there, 0.57 against 0.03 for configs/spasticity.yaml's 10 steps).
         # The sample is taken one control interval later.
-        if now >= next_log - half_dt and not struck:
+        if now >= log_due and not struck:
             log()
             next_log = now + log_span
+            log_due = next_log - half_dt
         # MuJoCo resets the data (time -> 0) after a bad state; full warning scans
         # cost 20 us, so they run every 16 advances (after a look at the counts) and at the end.
         advances += 1
