@@ -1384,8 +1384,9 @@ def _run(
     half_chunk, half_dt = 0.5 * chunk * dt, 0.5 * dt
     settle_due = opts.settle_time - 0.5 * dt
     log_due = next_log - half_dt
+    now = d.time  # d.time after each advance; nothing moves it again before the next one
     while True:
-        t_start = d.time
+        t_start = now
         phase = t_start - t_strike
         if batched and t_start >= careful_until - half_dt:
             # to the first control-interval boundary at or after the next log time
@@ -1466,6 +1467,7 @@ def _run(
             ):
                 careful_until = t_start + n * dt
                 restore(w.saved)
+                now = d.time
                 continue
             # A strike inside the batch leaves the foot on the floor (plastic
             # contact); the looser test also catches a foot that is momentarily
