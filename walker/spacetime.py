@@ -136,8 +136,10 @@ from walker.simulate import (
 )
 from walker.stability import FORMS as STABILITY_FORMS
 from walker.stability import (
+    INTERVAL_VARIABLES,
     RHO_MIN,
     STEIN_DIAG,
+    interval_sensitivity_hessian,
     jury_rows,
     lower_triangular,
     map_jacobian,
@@ -1297,6 +1299,9 @@ class _Problem:
                 start += expr.numel()
         self.n_g = start
         self.nlp = {"x": w, "p": P, "f": J, "g": ca.vertcat(*[e for _, e in parts])}
+        self.hess_lag = None  # IPOPT's Hessian of the Lagrangian, if not nlpsol's own
+        if key.stability is not None and key.transcription == "hermite_simpson":
+            self.hess_lag = self._split_hessian(key.intervals, phases, ps, dts)
         self.aux = ca.Function("aux", [w, P], [ca.vertcat(*efforts), ca.vertcat(*leads), J_effort])
         if key.stability is not None:
             self.stab["J"] = ca.Function("map_jacobian", [w, P], [self._stab_jacobian_expr])
@@ -1321,6 +1326,7 @@ class _Problem:
         base = self.n_w
         variables, sens_rows = [], []
         self.stab["S"] = []
+        self._sens_syms: list[ca.SX] = []
         Jn = ca.SX.eye(4)
         for k, ph in enumerate(phases):
             S = ca.SX.sym(f"S{k}", 4, 4 * (N + 1))
@@ -1328,6 +1334,7 @@ class _Problem:
             # Column-major vec: entry (r, 4 j + c) of S at offset + (4 j + c) * 4 + r.
             self.stab["S"].append(offset + np.arange(16 * (N + 1)).reshape(N + 1, 4, 4).transpose(0, 2, 1))
             variables.append(ca.vec(S))
+            self._sens_syms.append(S)
             sens_rows.append(sensitivity_rows(key.transcription, ph.X, ph.U, ph.Xc, ph.Uc, S, dts[k], ps[k]))
             Jn = step_jacobian(ph.X[:, N], ph.U[:, N], ps[k], S[:, 4 * N : 4 * N + 4]) @ Jn
         rho = ca.SX.sym("rho")
@@ -1376,6 +1383,67 @@ class _Problem:
         self._stab_jacobian_expr = Jn
         return ca.vertcat(*variables), parts
 
+    def _split_hessian(self, N: int, phases: list[_Phase], ps: list[ca.SX], dts: list[ca.SX]
+                       ) -> ca.Function | None:
+        """The stability NLP's Hessian of the Lagrangian in two parts, or None without
+        the compiled interval Hessian (walker.stability.interval_sensitivity_hessian):
+        the sensitivity rows' part, that compiled function mapped over every
+        interval of every phase and scattered into place, plus the interpreted
+        Hessian of the other rows. The same matrix as nlpsol's own (a test compares
+        them); 11 -> about 3 ms per IPOPT iteration at N = 40."""
+        local = interval_sensitivity_hessian()
+        if local is None:
+            return None
+        w, P, J, g = self.nlp["x"], self.nlp["p"], self.nlp["f"], self.nlp["g"]
+        n_w, n_g = self.n_w, self.n_g
+        pos_w = {w[i].element_hash(): i for i in range(n_w)}
+        pos_p = {P[i].element_hash(): i for i in range(P.numel())}
+
+        def at(expr: ca.SX, pos: dict) -> list[int]:
+            return [pos[expr[i].element_hash()] for i in range(expr.numel())]
+
+        sens = self.groups["sensitivity"]
+        z_idx, p_idx, lam_idx = [], [], []
+        row = sens.start
+        for k, ph in enumerate(phases):
+            S = self._sens_syms[k]
+            row += 16  # the S_0 = I rows: linear
+            pk = at(ps[k], pos_p)
+            for j in range(N):
+                z = ca.vertcat(ph.X[:, j], ph.U[:, j], ph.Xc[:, j], ph.Uc[:, j], ph.X[:, j + 1], ph.U[:, j + 1],
+                               dts[k], ca.vec(S[:, 4 * j : 4 * j + 8]))
+                z_idx.append(at(z, pos_w))
+                p_idx.append(pk)
+                lam_idx.append(list(range(row, row + 16)))
+                row += 16
+        if row != sens.stop or len(z_idx[0]) != INTERVAL_VARIABLES:
+            raise AssertionError("the sensitivity rows are not laid out as _split_hessian assumes")
+        # The other rows' Hessian, interpreted.
+        sigma, lam = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_g)
+        keep = [i for i in range(n_g) if not sens.start <= i < sens.stop]
+        rest = ca.Function("hess_rest", [w, P, sigma, lam],
+                           [ca.triu(ca.hessian(sigma * J + ca.dot(lam[keep], g[keep]), w)[0])])
+        # Each interval's local upper triangle to the global one: (r, c) -> sorted (z_r, z_c).
+        lr, lc = local.sparsity_out(0).get_triplet()
+        rows_g, cols_g = [], []
+        for zi in z_idx:
+            for r, c in zip(lr, lc):
+                a, b = zi[r], zi[c]
+                rows_g.append(min(a, b))
+                cols_g.append(max(a, b))
+        sp, mapping = ca.Sparsity.triplet(n_w, n_w, rows_g, cols_g, True)
+        M = len(z_idx)
+        scatter = ca.DM(ca.Sparsity.triplet(sp.nnz(), len(mapping), list(mapping), list(range(len(mapping)))), 1.0)
+        wm, Pm = ca.MX.sym("x", n_w), ca.MX.sym("p", P.numel())
+        sm, lm = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
+        Z = ca.reshape(wm[np.ravel(z_idx).tolist()], INTERVAL_VARIABLES, M)
+        Pk = ca.reshape(Pm[np.ravel(p_idx).tolist()], len(p_idx[0]), M)
+        Lk = ca.reshape(lm[np.ravel(lam_idx).tolist()], 16, M)
+        local_nz = local.map(M)(Z, Pk, Lk).nz[:]
+        H = rest(wm, Pm, sm, lm) + ca.MX(sp, ca.mtimes(scatter, local_nz))
+        return ca.Function("nlp_hess_l", [wm, Pm, sm, lm], [H], ["x", "p", "lam_f", "lam_g"],
+                           ["triu_hess_gamma_x_x"])
+
     def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool, max_time: float,
                far: bool = False) -> ca.Function:
         """The IPOPT solver of these options (ipopt_options), built on first use. A
@@ -1386,6 +1454,8 @@ class _Problem:
         if key not in self._solvers:
             t0 = time.perf_counter()
             opts = ipopt_options(tol, max_iter, verbose, warm, max_time, far)
+            if getattr(self, "hess_lag", None) is not None:
+                opts["hess_lag"] = self.hess_lag
             if self._solvers and isinstance(self.nlp, dict):
                 first = next(iter(self._solvers.values()))
                 opts.update({o: first.get_function(f"nlp_{n}") for o, n in
@@ -1567,7 +1637,10 @@ def _new_problem(key: _Key) -> _Problem:
     source = _nlp_key_source(key)
     lib = compiled.cached(NLP_LIBRARY, source, NLP_FLAGS, ("problem",))
     prob = None
-    if lib is None and os.environ.get(COMPILE_NLP_ENV) == "1":
+    # A stability NLP is never compiled whole: gcc -O1 ran for more than 12 minutes in
+    # 7 GB on it (N = 40). Its costly part, the sensitivity rows' Hessian, is compiled
+    # per interval instead (_Problem._split_hessian).
+    if lib is None and os.environ.get(COMPILE_NLP_ENV) == "1" and key.stability is None:
         prob = _Problem(key)
         lib = compile_problem(key, prob)
     if lib is not None:

@@ -50,6 +50,7 @@ built and measured (the report of issue 14, and benchmarks/bench_stability.py):
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import cache
 
 import casadi as ca
 import numpy as np
@@ -150,6 +151,43 @@ def sensitivity_rows(transcription: str, X, U, Xc, Uc, S, dt, p) -> ca.SX:
         Sm = (S0 + S1) / 2 + dt / 8 * (A[j] @ S0 - A[j + 1] @ S1)
         rows.append(ca.vec(S1 - S0 - dt / 6 * (A[j] @ S0 + 4 * Ac @ Sm + A[j + 1] @ S1)))
     return ca.vertcat(*rows)
+
+
+# Hermite-Simpson interval's local variables, in this order: x_j (4), u_j (2), x_c (4),
+# u_c (2), x_{j+1} (4), u_{j+1} (2), dt (1), vec S_j (16), vec S_{j+1} (16).
+INTERVAL_VARIABLES = 51
+
+
+@cache
+def interval_sensitivity_hessian() -> ca.Function | None:
+    """The Hessian of one Hermite-Simpson interval's sensitivity rows, compiled: (z
+    (51,) the interval's variables (INTERVAL_VARIABLES), p the step's parameter
+    vector, lam (16,) the rows' multipliers) -> the upper triangle of d^2 (lam . rows)
+    / dz^2 (51, 51), or None without a C compiler.
+
+    These rows carry the third derivatives of the dynamics: 47.7k instructions per
+    interval, 1.78M for the stability NLP's whole Hessian at N = 40 against 236k
+    without the rows, 11 ms per IPOPT iteration interpreted. Compiled once (about 14
+    s, cached), the 40 intervals take 0.9 ms; the stability NLP's Hessian is then
+    this function mapped over the intervals plus the interpreted Hessian of the
+    other rows (_Problem._split_hessian). Whole-NLP compilation is no substitute:
+    gcc -O1 on the stability NLP ran for more than 12 minutes in 7 GB."""
+    from walker import compiled
+
+    if not compiled.enabled():
+        return None
+    m = model()
+    x0, xc, x1 = (ca.SX.sym(n, 4) for n in ("x0", "xc", "x1"))
+    u0, uc, u1 = (ca.SX.sym(n, 2) for n in ("u0", "uc", "u1"))
+    dt, p = ca.SX.sym("dt"), ca.SX.sym("p", m.dynamics.size1_in(2))
+    S = ca.SX.sym("S", 4, 8)
+    rows = sensitivity_rows("hermite_simpson", ca.horzcat(x0, x1), ca.horzcat(u0, u1), xc, uc, S, dt, p)[16:]
+    z = ca.vertcat(x0, u0, xc, uc, x1, u1, dt, ca.vec(S))
+    lam = ca.SX.sym("lam", rows.numel())
+    H = ca.triu(ca.hessian(ca.dot(lam, rows), z)[0])
+    fn = ca.Function("hs_sensitivity_hessian", [z, p, lam], [H])
+    lib = compiled.library("hs_sensitivity_hessian", [fn])
+    return None if lib is None else compiled.load(fn.name(), lib)
 
 
 # ----------------------------------------------------------------------------- numeric
