@@ -94,10 +94,11 @@ def main() -> None:
     args = ap.parse_args()
     if args.warm:
         # The problem's structure (eq. 13, Hermite-Simpson, N) is what keys the NLP: the
-        # uphill config with eq. 13 and no replays builds exactly that one.
+        # uphill config with eq. 13 and no replays builds exactly that one (and without
+        # its replays, without its expected open-loop fall, which would fail the run).
         subprocess.run([sys.executable, "-m", "experiments", "cache", "warm", "configs/uphill.yaml",
                         "--set", f"optimizer.intervals={args.intervals}", "--set", "optimizer.objective=effort",
-                        "--set", "mujoco.modes=[]"], check=True, cwd=REPO)
+                        "--set", "mujoco.modes=[]", "--set", "expect={}"], check=True, cwd=REPO)
     rows = {}
     for label, on in (("interpreted", False), ("compiled", True)):
         load = os.getloadavg()[0]
