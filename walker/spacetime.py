@@ -140,6 +140,7 @@ from walker.stability import (
     RHO_MIN,
     STEIN_DIAG,
     interval_sensitivity_hessian,
+    interval_variables,
     jury_rows,
     lower_triangular,
     map_jacobian,
@@ -1410,9 +1411,7 @@ class _Problem:
             row += 16  # the S_0 = I rows: linear
             pk = at(ps[k], pos_p)
             for j in range(N):
-                z = ca.vertcat(ph.X[:, j], ph.U[:, j], ph.Xc[:, j], ph.Uc[:, j], ph.X[:, j + 1], ph.U[:, j + 1],
-                               dts[k], ca.vec(S[:, 4 * j : 4 * j + 8]))
-                z_idx.append(at(z, pos_w))
+                z_idx.append(at(interval_variables(ph.X, ph.U, ph.Xc, ph.Uc, S, dts[k], j), pos_w))
                 p_idx.append(pk)
                 lam_idx.append(list(range(row, row + 16)))
                 row += 16
@@ -1454,12 +1453,12 @@ class _Problem:
         if key not in self._solvers:
             t0 = time.perf_counter()
             opts = ipopt_options(tol, max_iter, verbose, warm, max_time, far)
-            if getattr(self, "hess_lag", None) is not None:
-                opts["hess_lag"] = self.hess_lag
             if self._solvers and isinstance(self.nlp, dict):
                 first = next(iter(self._solvers.values()))
                 opts.update({o: first.get_function(f"nlp_{n}") for o, n in
                              (("grad_f", "grad_f"), ("jac_g", "jac_g"), ("hess_lag", "hess_l"))})
+            elif getattr(self, "hess_lag", None) is not None:  # (a problem loaded compiled has none)
+                opts["hess_lag"] = self.hess_lag
             self._solvers[key] = ca.nlpsol("spacetime", "ipopt", self.nlp, opts)
             self.build_time += time.perf_counter() - t0
         return self._solvers[key]
@@ -2283,7 +2282,8 @@ def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: in
     build_time += base.build_time
     P = _parameters(walker, opts, ps)
     cap = so.max_multiplier if so.max_multiplier is not None else 10.0
-    if warm_stable and len(initial.warm["x"]) == prob.n_w:
+    from_stable = warm_stable and len(initial.warm["x"]) == prob.n_w
+    if from_stable:
         w0, lam_x, lam_g = initial.warm["x"], initial.warm["lam_x"], initial.warm["lam_g"]
         start_rho = initial.stability.rho
         seed = f"warm start from a stability solution (rho {start_rho:.4g})"
@@ -2338,7 +2338,7 @@ def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: in
         return np.array(res["x"]).ravel(), np.array(res["lam_x"]).ravel(), np.array(res["lam_g"]).ravel()
 
     start = (w0, lam_x, lam_g)
-    seeded = start if not (warm_stable and len(initial.warm["x"]) == prob.n_w) else None
+    seeded = None if from_stable else start  # the start whose new multipliers are zeros
     done: list[float] = []  # the bounds solved, in order
     failed_at = math.nan
     best = None  # (res, stats, bnds) of the last success

@@ -153,15 +153,22 @@ def sensitivity_rows(transcription: str, X, U, Xc, Uc, S, dt, p) -> ca.SX:
     return ca.vertcat(*rows)
 
 
-# Hermite-Simpson interval's local variables, in this order: x_j (4), u_j (2), x_c (4),
-# u_c (2), x_{j+1} (4), u_{j+1} (2), dt (1), vec S_j (16), vec S_{j+1} (16).
-INTERVAL_VARIABLES = 51
+INTERVAL_VARIABLES = 51  # the length of interval_variables
+
+
+def interval_variables(X, U, Xc, Uc, S, dt, j: int):
+    """Hermite-Simpson interval j's local variables in the order of
+    interval_sensitivity_hessian: x_j (4), u_j (2), x_c (4), u_c (2), x_{j+1} (4),
+    u_{j+1} (2), dt (1), vec S_j (16), vec S_{j+1} (16) (the arguments as in
+    sensitivity_rows)."""
+    return ca.vertcat(X[:, j], U[:, j], Xc[:, j], Uc[:, j], X[:, j + 1], U[:, j + 1], dt,
+                      ca.vec(S[:, 4 * j : 4 * j + 8]))
 
 
 @cache
 def interval_sensitivity_hessian() -> ca.Function | None:
     """The Hessian of one Hermite-Simpson interval's sensitivity rows, compiled: (z
-    (51,) the interval's variables (INTERVAL_VARIABLES), p the step's parameter
+    (51,) the interval's variables (interval_variables), p the step's parameter
     vector, lam (16,) the rows' multipliers) -> the upper triangle of d^2 (lam . rows)
     / dz^2 (51, 51), or None without a C compiler.
 
@@ -181,8 +188,9 @@ def interval_sensitivity_hessian() -> ca.Function | None:
     u0, uc, u1 = (ca.SX.sym(n, 2) for n in ("u0", "uc", "u1"))
     dt, p = ca.SX.sym("dt"), ca.SX.sym("p", m.dynamics.size1_in(2))
     S = ca.SX.sym("S", 4, 8)
-    rows = sensitivity_rows("hermite_simpson", ca.horzcat(x0, x1), ca.horzcat(u0, u1), xc, uc, S, dt, p)[16:]
-    z = ca.vertcat(x0, u0, xc, uc, x1, u1, dt, ca.vec(S))
+    X, U = ca.horzcat(x0, x1), ca.horzcat(u0, u1)
+    rows = sensitivity_rows("hermite_simpson", X, U, xc, uc, S, dt, p)[16:]
+    z = interval_variables(X, U, xc, uc, S, dt, 0)
     lam = ca.SX.sym("lam", rows.numel())
     H = ca.triu(ca.hessian(ca.dot(lam, rows), z)[0])
     fn = ca.Function("hs_sensitivity_hessian", [z, p, lam], [H])
