@@ -242,31 +242,41 @@ def test_infeasible_bound_fails_and_names_the_constraint() -> None:
 
 
 @pytest.mark.parametrize("steps", [1, 2])
-def test_split_hessian_is_nlpsols_own(steps) -> None:
-    """The stability NLP's Hessian of the Lagrangian assembled from the compiled
-    interval Hessians (_Problem._split_hessian) against the one nlpsol derives from the
-    whole NLP, at random points (variables, parameters and multipliers of order one,
-    so every row's second derivatives count): equal to round-off. The two evaluate the
-    same derivatives in another order; double precision over a few thousand
-    operations per entry bounds the difference by about 1e-12 relative to the largest
-    entry, and a missing or misplaced term is of the order of the entries."""
+def test_split_functions_are_nlpsols_own(steps) -> None:
+    """The stability NLP's rows, their Jacobian and the Hessian of the Lagrangian
+    assembled from the compiled interval functions (_Problem._split_functions)
+    against the ones nlpsol derives from the whole NLP, at random points (variables,
+    parameters and multipliers of order one, so every row's derivatives count):
+    equal to round-off. The two evaluate the same derivatives in another order;
+    double precision over a few thousand operations per entry bounds the difference
+    by about 1e-12 relative to the largest entry, and a missing or misplaced term is
+    of the order of the entries. The sparsity patterns must agree too (a misplaced
+    entry that happens to be small would otherwise hide)."""
     import casadi as ca
 
     from walker.spacetime import _problem, _step_vectors
-    from walker.stability import interval_sensitivity_hessian
+    from walker.stability import interval_sensitivity_functions
 
-    if interval_sensitivity_hessian() is None:
-        pytest.skip("no C compiler: the split Hessian is not used")
+    if interval_sensitivity_functions() is None:
+        pytest.skip("no C compiler: the split functions are not used")
     walker = as_asymmetric(P) if steps == 2 else P
     stance = ("left", "right")[:steps]
     opts = replace(UPHILL, intervals=6, stability=StabilityOptions(max_multiplier=0.9))
     prob, _ = _problem(opts, _step_vectors(walker, -2 * DEG, stance))
-    assert prob.hess_lag is not None
-    own = ca.nlpsol("own", "ipopt", prob.nlp, {"ipopt.print_level": 0, "print_time": False}).get_function("nlp_hess_l")
+    assert prob.split is not None
+    own = ca.nlpsol("own", "ipopt", prob.nlp, {"ipopt.print_level": 0, "print_time": False})
+    pairs = [(own.get_function("nlp_g"), prob.split["g"], 0), (own.get_function("nlp_jac_g"), prob.split["jac_g"], 1),
+             (own.get_function("nlp_hess_l"), prob.split["hess_lag"], 0)]
     rng = np.random.default_rng(7)
     for _ in range(3):
         w = 0.3 * rng.standard_normal(prob.n_w)
         w[prob.stab["rho"]] = 0.9  # the Jury rows scale by 1 / rho^3: a random rho near 0 blows up their round-off
-        args = (w, 0.5 + rng.random(prob.nlp["p"].numel()), rng.random(), rng.standard_normal(prob.n_g))
-        a, b = (np.array(ca.densify(f(*args))) for f in (own, prob.hess_lag))
-        assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a))
+        p = 0.5 + rng.random(prob.nlp["p"].numel())
+        lam = (rng.random(), rng.standard_normal(prob.n_g))
+        for theirs, ours, out in pairs:
+            args = (w, p) + (lam if theirs.n_in() == 4 else ())
+            x, y = theirs(*args), ours(*args)
+            x, y = (x[out], y[out]) if isinstance(x, (list, tuple)) else (x, y)
+            assert ca.DM(x).sparsity() == ca.DM(y).sparsity()
+            a, b = np.array(ca.densify(x)), np.array(ca.densify(y))
+            assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a))

@@ -139,7 +139,7 @@ from walker.stability import (
     INTERVAL_VARIABLES,
     RHO_MIN,
     STEIN_DIAG,
-    interval_sensitivity_hessian,
+    interval_sensitivity_functions,
     interval_variables,
     jury_rows,
     lower_triangular,
@@ -1300,9 +1300,9 @@ class _Problem:
                 start += expr.numel()
         self.n_g = start
         self.nlp = {"x": w, "p": P, "f": J, "g": ca.vertcat(*[e for _, e in parts])}
-        self.hess_lag = None  # IPOPT's Hessian of the Lagrangian, if not nlpsol's own
+        self.split = None  # IPOPT's g, jac_g and hess_lag, if not nlpsol's own (_split_functions)
         if key.stability is not None and key.transcription == "hermite_simpson":
-            self.hess_lag = self._split_hessian(key.intervals, phases, ps, dts)
+            self.split = self._split_functions(key.intervals, phases, ps, dts)
         self.aux = ca.Function("aux", [w, P], [ca.vertcat(*efforts), ca.vertcat(*leads), J_effort])
         if key.stability is not None:
             self.stab["J"] = ca.Function("map_jacobian", [w, P], [self._stab_jacobian_expr])
@@ -1384,15 +1384,18 @@ class _Problem:
         self._stab_jacobian_expr = Jn
         return ca.vertcat(*variables), parts
 
-    def _split_hessian(self, N: int, phases: list[_Phase], ps: list[ca.SX], dts: list[ca.SX]
-                       ) -> ca.Function | None:
-        """The stability NLP's Hessian of the Lagrangian in two parts, or None without
-        the compiled interval Hessian (walker.stability.interval_sensitivity_hessian):
-        the sensitivity rows' part, that compiled function mapped over every
-        interval of every phase and scattered into place, plus the interpreted
-        Hessian of the other rows. The same matrix as nlpsol's own (a test compares
-        them); 11 -> about 3 ms per IPOPT iteration at N = 40."""
-        local = interval_sensitivity_hessian()
+    def _split_functions(self, N: int, phases: list[_Phase], ps: list[ca.SX], dts: list[ca.SX]
+                         ) -> dict[str, ca.Function] | None:
+        """The stability NLP's functions for IPOPT in two parts, or None without the
+        compiled interval functions (walker.stability.interval_sensitivity_functions):
+        each Hermite-Simpson interval's sensitivity rows, with their Jacobian and
+        Hessian, from those compiled functions mapped over every interval of every
+        phase and scattered into place, plus the interpreted functions of the other
+        rows. Returns nlpsol's "g" (x, p) -> g, "jac_g" (x, p) -> (g, jac_g_x) and
+        "hess_lag" (x, p, lam_f, lam_g) -> the upper triangle. The same values as
+        nlpsol's own to round-off (a test compares them). At N = 40 this takes an
+        IPOPT iteration's evaluations from 6.3 to about 3.5 ms."""
+        local = interval_sensitivity_functions()
         if local is None:
             return None
         w, P, J, g = self.nlp["x"], self.nlp["p"], self.nlp["f"], self.nlp["g"]
@@ -1404,44 +1407,68 @@ class _Problem:
             return [pos[expr[i].element_hash()] for i in range(expr.numel())]
 
         sens = self.groups["sensitivity"]
-        z_idx, p_idx, lam_idx = [], [], []
+        z_idx, p_idx, row_idx = [], [], []
         row = sens.start
         for k, ph in enumerate(phases):
             S = self._sens_syms[k]
-            row += 16  # the S_0 = I rows: linear
+            row += 16  # the S_0 = I rows: linear, left with the other rows
             pk = at(ps[k], pos_p)
             for j in range(N):
                 z_idx.append(at(interval_variables(ph.X, ph.U, ph.Xc, ph.Uc, S, dts[k], j), pos_w))
                 p_idx.append(pk)
-                lam_idx.append(list(range(row, row + 16)))
+                row_idx.append(list(range(row, row + 16)))
                 row += 16
         if row != sens.stop or len(z_idx[0]) != INTERVAL_VARIABLES:
-            raise AssertionError("the sensitivity rows are not laid out as _split_hessian assumes")
-        # The other rows' Hessian, interpreted.
+            raise AssertionError("the sensitivity rows are not laid out as _split_functions assumes")
+        inner = set(np.ravel(row_idx).tolist())
+        keep = [i for i in range(n_g) if i not in inner]
+        # The other rows, interpreted.
         sigma, lam = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_g)
-        keep = [i for i in range(n_g) if not sens.start <= i < sens.stop]
-        rest = ca.Function("hess_rest", [w, P, sigma, lam],
-                           [ca.triu(ca.hessian(sigma * J + ca.dot(lam[keep], g[keep]), w)[0])])
-        # Each interval's local upper triangle to the global one: (r, c) -> sorted (z_r, z_c).
-        lr, lc = local.sparsity_out(0).get_triplet()
-        rows_g, cols_g = [], []
-        for zi in z_idx:
-            for r, c in zip(lr, lc):
-                a, b = zi[r], zi[c]
-                rows_g.append(min(a, b))
-                cols_g.append(max(a, b))
-        sp, mapping = ca.Sparsity.triplet(n_w, n_w, rows_g, cols_g, True)
+        g_rest = ca.Function("g_rest", [w, P], [g[keep]])
+        jac_rest = ca.Function("jac_rest", [w, P], [ca.jacobian(g[keep], w)])
+        hess_rest = ca.Function("hess_rest", [w, P, sigma, lam],
+                                [ca.triu(ca.hessian(sigma * J + ca.dot(lam[keep], g[keep]), w)[0])])
+
+        def scatter(fn: ca.Function, shape: tuple[int, int], place, values: ca.MX) -> ca.MX:
+            """The mapped interval outputs ``values`` (one column of nonzeros per
+            interval) as one sparse matrix of ``shape``: the local (r, c) of interval m
+            goes to place(m, r, c)."""
+            lr, lc = fn.sparsity_out(0).get_triplet()
+            rows_g, cols_g = [], []
+            for m in range(len(z_idx)):
+                for r, c in zip(lr, lc):
+                    a, b = place(m, r, c)
+                    rows_g.append(a)
+                    cols_g.append(b)
+            sp, mapping = ca.Sparsity.triplet(*shape, rows_g, cols_g, True)
+            perm = ca.DM(ca.Sparsity.triplet(sp.nnz(), len(mapping), list(mapping), list(range(len(mapping)))), 1.0)
+            return ca.MX(sp, ca.mtimes(perm, values.nz[:]))
+
+        def upper(m: int, r: int, c: int) -> tuple[int, int]:
+            a, b = z_idx[m][r], z_idx[m][c]
+            return min(a, b), max(a, b)
+
         M = len(z_idx)
-        scatter = ca.DM(ca.Sparsity.triplet(sp.nnz(), len(mapping), list(mapping), list(range(len(mapping)))), 1.0)
         wm, Pm = ca.MX.sym("x", n_w), ca.MX.sym("p", P.numel())
         sm, lm = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
         Z = ca.reshape(wm[np.ravel(z_idx).tolist()], INTERVAL_VARIABLES, M)
         Pk = ca.reshape(Pm[np.ravel(p_idx).tolist()], len(p_idx[0]), M)
-        Lk = ca.reshape(lm[np.ravel(lam_idx).tolist()], 16, M)
-        local_nz = local.map(M)(Z, Pk, Lk).nz[:]
-        H = rest(wm, Pm, sm, lm) + ca.MX(sp, ca.mtimes(scatter, local_nz))
-        return ca.Function("nlp_hess_l", [wm, Pm, sm, lm], [H], ["x", "p", "lam_f", "lam_g"],
-                           ["triu_hess_gamma_x_x"])
+        Lk = ca.reshape(lm[np.ravel(row_idx).tolist()], 16, M)
+        # Rows `keep` of g to their places: a 0/1 matrix (n_g, len(keep)).
+        embed = ca.DM(ca.Sparsity.triplet(n_g, len(keep), keep, list(range(len(keep)))), 1.0)
+        inner_order = np.ravel(row_idx).tolist()
+        rows_all = ca.MX.zeros(n_g, 1)
+        rows_all[keep] = g_rest(wm, Pm)
+        rows_all[inner_order] = ca.vec(local.rows.map(M)(Z, Pk))
+        jac = ca.mtimes(embed, jac_rest(wm, Pm)) + scatter(
+            local.jacobian, (n_g, n_w), lambda m, r, c: (row_idx[m][r], z_idx[m][c]), local.jacobian.map(M)(Z, Pk))
+        hess = hess_rest(wm, Pm, sm, lm) + scatter(local.hessian, (n_w, n_w), upper, local.hessian.map(M)(Z, Pk, Lk))
+        return {
+            "g": ca.Function("nlp_g", [wm, Pm], [rows_all], ["x", "p"], ["g"]),
+            "jac_g": ca.Function("nlp_jac_g", [wm, Pm], [rows_all, jac], ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": ca.Function("nlp_hess_l", [wm, Pm, sm, lm], [hess], ["x", "p", "lam_f", "lam_g"],
+                                    ["triu_hess_gamma_x_x"]),
+        }
 
     def solver(self, tol: float, max_iter: int, verbose: bool, warm: bool, max_time: float,
                far: bool = False) -> ca.Function:
@@ -1453,13 +1480,23 @@ class _Problem:
         if key not in self._solvers:
             t0 = time.perf_counter()
             opts = ipopt_options(tol, max_iter, verbose, warm, max_time, far)
+            split = getattr(self, "split", None)  # (a problem loaded compiled has none)
+            nlp = self.nlp
+            if split is not None:
+                # g from the split functions (nlp_g), f and its gradient from the SX.
+                w, P = self.nlp["x"], self.nlp["p"]
+                wm, Pm = ca.MX.sym("x", w.shape), ca.MX.sym("p", P.shape)
+                f = ca.Function("f", [w, P], [self.nlp["f"]])
+                nlp = {"x": wm, "p": Pm, "f": f(wm, Pm), "g": split["g"](wm, Pm)}
             if self._solvers and isinstance(self.nlp, dict):
                 first = next(iter(self._solvers.values()))
                 opts.update({o: first.get_function(f"nlp_{n}") for o, n in
                              (("grad_f", "grad_f"), ("jac_g", "jac_g"), ("hess_lag", "hess_l"))})
-            elif getattr(self, "hess_lag", None) is not None:  # (a problem loaded compiled has none)
-                opts["hess_lag"] = self.hess_lag
-            self._solvers[key] = ca.nlpsol("spacetime", "ipopt", self.nlp, opts)
+            elif split is not None:
+                J = self.nlp["f"]
+                opts.update({"jac_g": split["jac_g"], "hess_lag": split["hess_lag"], "grad_f": ca.Function(
+                    "nlp_grad_f", [w, P], [J, ca.gradient(J, w)], ["x", "p"], ["f", "grad_f_x"])})
+            self._solvers[key] = ca.nlpsol("spacetime", "ipopt", nlp, opts)
             self.build_time += time.perf_counter() - t0
         return self._solvers[key]
 
@@ -1638,7 +1675,7 @@ def _new_problem(key: _Key) -> _Problem:
     prob = None
     # A stability NLP is never compiled whole: gcc -O1 ran for more than 12 minutes in
     # 7 GB on it (N = 40). Its costly part, the sensitivity rows' Hessian, is compiled
-    # per interval instead (_Problem._split_hessian).
+    # per interval instead (_Problem._split_functions).
     if lib is None and os.environ.get(COMPILE_NLP_ENV) == "1" and key.stability is None:
         prob = _Problem(key)
         lib = compile_problem(key, prob)

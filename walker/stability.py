@@ -51,6 +51,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from functools import cache
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -158,27 +159,38 @@ INTERVAL_VARIABLES = 51  # the length of interval_variables
 
 def interval_variables(X, U, Xc, Uc, S, dt, j: int):
     """Hermite-Simpson interval j's local variables in the order of
-    interval_sensitivity_hessian: x_j (4), u_j (2), x_c (4), u_c (2), x_{j+1} (4),
+    interval_sensitivity_functions: x_j (4), u_j (2), x_c (4), u_c (2), x_{j+1} (4),
     u_{j+1} (2), dt (1), vec S_j (16), vec S_{j+1} (16) (the arguments as in
     sensitivity_rows)."""
     return ca.vertcat(X[:, j], U[:, j], Xc[:, j], Uc[:, j], X[:, j + 1], U[:, j + 1], dt,
                       ca.vec(S[:, 4 * j : 4 * j + 8]))
 
 
-@cache
-def interval_sensitivity_hessian() -> ca.Function | None:
-    """The Hessian of one Hermite-Simpson interval's sensitivity rows, compiled: (z
-    (51,) the interval's variables (interval_variables), p the step's parameter
-    vector, lam (16,) the rows' multipliers) -> the upper triangle of d^2 (lam . rows)
-    / dz^2 (51, 51), or None without a C compiler.
+class IntervalFunctions(NamedTuple):
+    """One Hermite-Simpson interval's sensitivity rows and their derivatives, compiled
+    (interval_sensitivity_functions). Arguments: z (51,) the interval's variables
+    (interval_variables), p the step's parameter vector, and for the Hessian lam (16,)
+    the rows' multipliers."""
 
-    These rows carry the third derivatives of the dynamics: 47.7k instructions per
-    interval, 1.78M for the stability NLP's whole Hessian at N = 40 against 236k
-    without the rows, 11 ms per IPOPT iteration interpreted. Compiled once (about 14
-    s, cached), the 40 intervals take 0.9 ms; the stability NLP's Hessian is then
-    this function mapped over the intervals plus the interpreted Hessian of the
-    other rows (_Problem._split_hessian). Whole-NLP compilation is no substitute:
-    gcc -O1 on the stability NLP ran for more than 12 minutes in 7 GB."""
+    rows: ca.Function  # (z, p) -> the 16 rows
+    jacobian: ca.Function  # (z, p) -> d rows / dz (16, 51)
+    hessian: ca.Function  # (z, p, lam) -> the upper triangle of d^2 (lam . rows) / dz^2 (51, 51)
+
+
+@cache
+def interval_sensitivity_functions() -> IntervalFunctions | None:
+    """One Hermite-Simpson interval's sensitivity rows, their Jacobian and their
+    Hessian, compiled in one library, or None without a C compiler.
+
+    The sensitivity rows are most of the stability NLP's cost: at N = 40 they are
+    88k of its 118k instructions of rows, 392k of 484k of Jacobian, and in the
+    Hessian, where they carry the third derivatives of the dynamics, 47.7k per
+    interval, 1.78M in all against 236k without them (11 ms per IPOPT iteration
+    interpreted). Compiled once (about 15 s, cached), the three run over the 40
+    intervals in about 1 ms; the stability NLP's functions are these mapped over the
+    intervals plus the interpreted functions of the other rows
+    (_Problem._split_functions). Whole-NLP compilation is no substitute: gcc -O1 on
+    the stability NLP ran for more than 12 minutes in 7 GB."""
     from walker import compiled
 
     if not compiled.enabled():
@@ -192,10 +204,20 @@ def interval_sensitivity_hessian() -> ca.Function | None:
     rows = sensitivity_rows("hermite_simpson", X, U, xc, uc, S, dt, p)[16:]
     z = interval_variables(X, U, xc, uc, S, dt, 0)
     lam = ca.SX.sym("lam", rows.numel())
-    H = ca.triu(ca.hessian(ca.dot(lam, rows), z)[0])
-    fn = ca.Function("hs_sensitivity_hessian", [z, p, lam], [H])
-    lib = compiled.library("hs_sensitivity_hessian", [fn])
-    return None if lib is None else compiled.load(fn.name(), lib)
+    fns = IntervalFunctions(
+        ca.Function("hs_sensitivity_rows", [z, p], [rows]),
+        ca.Function("hs_sensitivity_jacobian", [z, p], [ca.jacobian(rows, z)]),
+        ca.Function("hs_sensitivity_hessian", [z, p, lam], [ca.triu(ca.hessian(ca.dot(lam, rows), z)[0])]),
+    )
+    # adj1_hs_sensitivity_rows: the rows' reverse derivative, which CasADi looks up in
+    # the library (nlpsol builds the Lagrangian's gradient from g once, for the bound
+    # multipliers). Not their full Jacobian: with the parameters' columns it took the
+    # compile from 15 to 70 s.
+    lib = compiled.library("hs_sensitivity", [*fns, fns.rows.reverse(1)])
+    if lib is None:
+        return None
+    loaded = [compiled.load(f.name(), lib) for f in fns]
+    return None if any(f is None for f in loaded) else IntervalFunctions(*loaded)
 
 
 # ----------------------------------------------------------------------------- numeric
