@@ -72,3 +72,24 @@ def test_wrong_torque_sign_is_a_reported_fall(params, uphill_gait):
     )
     assert not res.ok
     assert res.status in ("fell", "slipped", "error") and res.reason
+
+
+def test_the_linear_hold_removes_the_held_references_sawtooth(params, uphill_gait):
+    """Tracking's PD reference held over a control interval stands still while the
+    walker moves, so the feedback answers a sawtooth error of about kp rate (t - t_mid):
+    its RMS grows in proportion to the interval. Ramped through the interval
+    (ReplayOptions.reference_hold = "linear", the default), what is left is the
+    models' mismatch, which does not depend on the interval, and is a fraction of
+    the held one's. Measured on this gait over 5 steps: 0.070 / 0.149 N m held at 1 / 2
+    ms, 0.0138 / 0.0136 ramped; the bounds leave a factor of about 1.5 either way."""
+    def feedback(hold: str, interval: float) -> float:
+        opts = ReplayOptions(n_steps=5, control_interval=interval, reference_hold=hold)
+        res = replay(params, uphill_gait.slope, "tracking", reference=uphill_gait, options=opts)
+        assert res.ok, res.reason
+        return res.metrics()["mujoco/tracking/feedback_torque_rms_nm"]
+
+    held = [feedback("midpoint", dt) for dt in (1e-3, 2e-3)]
+    ramped = [feedback("linear", dt) for dt in (1e-3, 2e-3)]
+    assert 1.5 < held[1] / held[0] < 2.5  # proportional to the interval
+    assert abs(ramped[1] / ramped[0] - 1) < 0.3  # independent of it
+    assert ramped[0] < held[0] / 3

@@ -140,6 +140,7 @@ if TYPE_CHECKING:
 
 MODES: tuple[str, ...] = ("passive", "open_loop", "tracking")
 CONTACTS: tuple[str, ...] = ("contact", "pinned")
+HOLDS: tuple[str, ...] = ("linear", "midpoint")  # ReplayOptions.reference_hold
 STATUSES: tuple[str, ...] = ("completed", "fell", "slipped", "error")
 _INTEGRATORS = {
     "Euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -352,6 +353,14 @@ class _Pattern:
                 )
 
 
+def _pd_input(x: np.ndarray, u: np.ndarray, kp: tuple[float, float], kd: tuple[float, float]):
+    """The affine actuators' input (ankle, hip) in the step's roles [N m]: the
+    feedforward torque u (.., 2) plus kp x_ref + kd rate_ref of the reference state x
+    (.., 4) (the actuators' bias subtracts kp x + kd rate of the walker's own)."""
+    return (u[..., 0] + kp[0] * x[..., THETA_S] + kd[0] * x[..., RATE_S],
+            u[..., 1] + kp[1] * (x[..., THETA_N] - x[..., THETA_S]) + kd[1] * (x[..., RATE_N] - x[..., RATE_S]))
+
+
 @dataclass(frozen=True)
 class _ControlTable:
     """One replayed step's reference samples and PD ctrl, precomputed on its control
@@ -374,6 +383,12 @@ class _ControlTable:
         x: (m, 4) reference states; u: (m, 2) feedforward torques [N m].
         c_ankle, c_hip: (m,) ctrl of the affine actuators, u + kp x_ref + kd rate_ref
             in the step's roles [N m], as Python floats.
+        a_ankle, a_hip, r_ankle, r_hip: (m,) the linear hold's (ReplayOptions.
+            reference_hold) actuator input at the interval's start, c - r spacing / 2
+            [N m], and its slope r [N m/s]: the difference of c half an interval
+            either side of the sample, clamped to [0, period].
+        u_last: (m, 2) the feedforward torque the linear hold applies in the
+            interval's last MuJoCo step [N m] (what a log there compares with).
         finite: (m,) whether row i's reference is finite (otherwise the loop's
             per-interval path reports the error).
     """
@@ -385,6 +400,11 @@ class _ControlTable:
     c_hip: list[float]
     finite: list[bool]
     spacing: float
+    a_ankle: list[float]
+    a_hip: list[float]
+    r_ankle: list[float]
+    r_hip: list[float]
+    u_last: np.ndarray
 
     @staticmethod
     def build(sample_many: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], period: float, t_strike: float,
@@ -397,11 +417,23 @@ class _ControlTable:
             ts = ts[: clamped[0] + 1]
         x, u = sample_many(ts)
         x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
-        c_ankle = u[:, 0] + kp[0] * x[:, THETA_S] + kd[0] * x[:, RATE_S]
-        c_hip = u[:, 1] + kp[1] * (x[:, THETA_N] - x[:, THETA_S]) + kd[1] * (x[:, RATE_N] - x[:, RATE_S])
+        c_ankle, c_hip = _pd_input(x, u, kp, kd)
         finite = np.isfinite(x).all(axis=1) & np.isfinite(u).all(axis=1)
+        # The linear hold's ramp: its slope from samples half an interval either side
+        # (clamped to [0, period]), its input at the interval's start (MuJoCo
+        # evaluates a step's force at the step's start), formed as the loop forms them.
+        half = 0.5 * chunk * dt
+        lo, hi = np.maximum(ts - half, 0.0), np.minimum(ts + half, period)
+        (x_lo, u_lo), (x_hi, u_hi) = sample_many(lo), sample_many(hi)
+        x_lo, u_lo, x_hi, u_hi = (np.asarray(v, dtype=float) for v in (x_lo, u_lo, x_hi, u_hi))
+        span = np.where(hi > lo, hi - lo, np.inf)
+        (a_lo, h_lo), (a_hi, h_hi) = _pd_input(x_lo, u_lo, kp, kd), _pd_input(x_hi, u_hi, kp, kd)
+        r_ankle, r_hip = (a_hi - a_lo) / span, (h_hi - h_lo) / span
+        finite &= np.isfinite(r_ankle) & np.isfinite(r_hip)
         return _ControlTable(t=ts.tolist(), x=x, u=u, c_ankle=c_ankle.tolist(), c_hip=c_hip.tolist(),
-                             finite=finite.tolist(), spacing=chunk * dt)
+                             finite=finite.tolist(), spacing=chunk * dt, a_ankle=(c_ankle - half * r_ankle).tolist(),
+                             a_hip=(c_hip - half * r_hip).tolist(), r_ankle=r_ankle.tolist(), r_hip=r_hip.tolist(),
+                             u_last=u + (half - dt) * (u_hi - u_lo) / span[:, None])
 
     def row(self, t: float) -> int | None:
         """The row whose sample time is t exactly, or None."""
@@ -482,6 +514,17 @@ class ReplayOptions:
             feet stay on the slope (walker.decay.perturbed_state: theta_N -
             initial_offset for equal legs); the rates are unchanged. 0 (default):
             on the cycle. With an offset, ``metrics`` reports the fitted decay rate.
+        reference_hold: how tracking's actuator input (feedforward + kp x_ref + kd
+            rate_ref) varies inside a control interval: "linear" (default), a ramp
+            through the reference sampled at the interval's midpoint with its
+            slope (the actuators get integrator dynamics, act' = ctrl, so MuJoCo
+            ramps them step by step), or "midpoint", held at that sample. Held, the
+            reference stands still while the walker moves, and the PD law answers
+            the sawtooth error kp rate dt: measured on the 2 deg, 80 deg/s
+            spasticity gait, feedback 0.12 N m RMS at a 1 ms interval, 0.055 at 0.5
+            ms, 0.015 at 0.1 ms, the same with the stance foot pinned and with any
+            foot radius, so it is the hold, not MuJoCo's contact. Open loop and
+            passive replays hold their feedforward at the midpoint either way.
     """
 
     timestep: float = 1e-4
@@ -500,6 +543,7 @@ class ReplayOptions:
     min_hip_height: float = 0.5
     max_slip: float = 0.01
     initial_offset: float = 0.0
+    reference_hold: str = "linear"
 
     def __post_init__(self) -> None:
         def real(v: object) -> bool:
@@ -546,6 +590,8 @@ class ReplayOptions:
         if not (real(off) and math.isfinite(off) and abs(off) <= MAX_OFFSET):
             raise ValueError(f"ReplayOptions.initial_offset must be a number within +-{MAX_OFFSET:.4g} rad (10 deg), "
                              f"got {off!r}")
+        if self.reference_hold not in HOLDS:
+            raise ValueError(f"ReplayOptions.reference_hold must be one of {HOLDS}, got {self.reference_hold!r}")
         if self.contact == "pinned" and self.friction != ReplayOptions.friction:
             raise ValueError(
                 f"ReplayOptions.friction = {self.friction!r} has no effect with contact='pinned' (the stance foot "
@@ -821,7 +867,8 @@ class ModelMismatchError(ValueError):
 
 
 def build_model(
-    params: WalkerParams | AsymmetricWalkerParams, slope: float, options: ReplayOptions | None = None
+    params: WalkerParams | AsymmetricWalkerParams, slope: float, options: ReplayOptions | None = None, *,
+    linear_hold: bool = False,
 ) -> mujoco.MjModel:
     """Compile the bundled MJCF walker for these params, slope [rad] and options.
 
@@ -829,7 +876,9 @@ def build_model(
     stiffness are written into the MjSpec before compiling, and the compiled model
     is checked with ``verify_model``. Each leg gets its own values: MJCF ``leg_0`` is
     the left leg and ``leg_1`` the right one (a WalkerParams has two equal legs).
-    For tests and viewers; ``replay`` builds its own.
+    For tests and viewers; ``replay`` builds its own. linear_hold: the actuators get
+    integrator dynamics (act' = ctrl, force = act + bias), for tracking's linear
+    hold (ReplayOptions.reference_hold).
     """
     opts = options or ReplayOptions()
     walker = as_asymmetric(params)
@@ -857,6 +906,9 @@ def build_model(
     # MuJoCo's contact friction is the larger of the two geoms' (the "max rule"), so
     # the floor gets the same coefficient: otherwise the floor's 1 would win.
     spec.geom("floor").friction = [opts.friction, 0.0, 0.0]
+    if linear_hold:
+        for name in ("ankle_0", "ankle_1", "hip_motor"):
+            spec.actuator(name).dyntype = mujoco.mjtDyn.mjDYN_INTEGRATOR
     m = spec.compile()
     # One kinematic tree: island discovery only costs time (about 10% of a step).
     m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_ISLAND
@@ -973,6 +1025,7 @@ class _Walker:
         self.radius = float(m.geom_size[self.foot_geom[0], 0])
         self.length = [float(-m.site_pos[self.foot_site[i], 2]) for i in (0, 1)]  # L of each leg [m]
         self.pinned = opts.contact == "pinned"
+        self.linear = m.na > 0  # the linear hold: each actuator's input is its act (actadr = actuator id)
         self.saved = np.zeros(mujoco.mj_stateSize(m, _STATE_SIG))
 
     # --- state -----------------------------------------------------------------
@@ -1057,12 +1110,22 @@ class _Walker:
         bias[self.ankle[1 - stance], :3] = 0.0
         bias[self.hip_motor, :3] = (0.0, -kp[1], -kd[1])
         self.d.ctrl[self.ankle[1 - stance]] = 0.0
+        if self.linear:
+            self.d.act[self.ankle[1 - stance]] = 0.0
 
-    def set_ctrl(self, stance: int, c_ankle: float, c_hip: float) -> None:
-        """ctrl for the role torques: the hip tendon is q_1 - q_0, so its sign flips
-        with the stance leg."""
-        self.d.ctrl[self.ankle[stance]] = c_ankle
-        self.d.ctrl[self.hip_motor] = c_hip if stance == 0 else -c_hip
+    def set_ctrl(self, stance: int, c_ankle: float, c_hip: float, r_ankle: float = 0.0, r_hip: float = 0.0) -> None:
+        """Actuator input for the role torques: the hip tendon is q_1 - q_0, so its
+        sign flips with the stance leg. With the linear hold, c is the input of the
+        next MuJoCo step (act) and r its slope [N m/s] (ctrl); otherwise ctrl = c."""
+        sign = 1.0 if stance == 0 else -1.0
+        if self.linear:
+            self.d.act[self.ankle[stance]] = c_ankle
+            self.d.act[self.hip_motor] = sign * c_hip
+            self.d.ctrl[self.ankle[stance]] = r_ankle
+            self.d.ctrl[self.hip_motor] = sign * r_hip
+        else:
+            self.d.ctrl[self.ankle[stance]] = c_ankle
+            self.d.ctrl[self.hip_motor] = c_hip if stance == 0 else -c_hip
 
     def role_torques(self, stance: int) -> tuple[float, float]:
         """(τ_A, τ_H) [N m] from MuJoCo's actuator forces of the last evaluation."""
@@ -1249,7 +1312,8 @@ def _run(
 ) -> ReplayResult:
     """The replay loop (see ``replay``), leg ``first`` in stance first; MuJoCo's
     warning texts arrive in ``texts``."""
-    w = _Walker(build_model(params, slope, opts), opts)
+    linear = mode == "tracking" and opts.reference_hold == "linear"
+    w = _Walker(build_model(params, slope, opts, linear_hold=linear), opts)
     m, d = w.m, w.d
     dt = m.opt.timestep
     chunk = max(1, round(opts.control_interval / dt))
@@ -1294,7 +1358,7 @@ def _run(
     # a Python float, the same double as the numpy scalar (whose reads and arithmetic
     # take about twice as long), so the replay is the same to the last bit.
     ctrl, qpos, qvel = d.ctrl, d.qpos, d.qvel
-    ctrl_m, qpos_m, qvel_m = memoryview(ctrl), memoryview(qpos), memoryview(qvel)
+    ctrl_m, qpos_m, qvel_m, act_m = memoryview(ctrl), memoryview(qpos), memoryview(qvel), memoryview(d.act)
     hip_motor, hip_z_q, hip_vz, hinge_q = w.hip_motor, w.hip_q[1], w.hip_v[1], w.hinge_q
     # _Walker.clearance, ground_x and rolling_anchor, inlined below for the loop:
     # ground points in `points` rows `foot`, `lift` below the centre, rolling `roll` per
@@ -1324,13 +1388,19 @@ def _run(
         hip ctrl with the stance leg's sign (a negation: exact), feedforward torques,
         and the first time, spacing and last row index."""
         if table is None:
-            return None, None, None, None, None, 0.0, 1.0, 0
+            return None, None, None, None, None, 0.0, 1.0, 0, None, None
+        if linear:  # the ramps' first inputs and slopes, and the torque a log compares with
+            hip = table.a_hip if stance == 0 else [-c for c in table.a_hip]
+            r_hip = table.r_hip if stance == 0 else [-r for r in table.r_hip]
+            return (table.t, table.finite, table.a_ankle, hip, table.u_last, table.t[0], table.spacing,
+                    len(table.t) - 1, table.r_ankle, r_hip)
         hip = table.c_hip if stance == 0 else [-c for c in table.c_hip]
-        return table.t, table.finite, table.c_ankle, hip, table.u, table.t[0], table.spacing, len(table.t) - 1
+        return (table.t, table.finite, table.c_ankle, hip, table.u, table.t[0], table.spacing, len(table.t) - 1,
+                None, None)
 
     swing = 1 - stance
     ankle_s, st_x, sw_x, sw_z, st_hq, sw_hq, sw_hv, len_sw = roles()
-    tab_t, tab_fin, tab_ca, tab_ch, tab_u, tab_t0, tab_sp, tab_last = rows(table)
+    tab_t, tab_fin, tab_ca, tab_ch, tab_u, tab_t0, tab_sp, tab_last, tab_ra, tab_rh = rows(table)
 
     def log() -> None:
         rec.t.append(d.time)
@@ -1382,6 +1452,7 @@ def _run(
     next_log = log_every * dt
     # loop constants, the values of the expressions they replace
     half_chunk, half_dt = 0.5 * chunk * dt, 0.5 * dt
+    lead = half_chunk  # the linear hold: from an interval's midpoint back to its start (_ControlTable)
     settle_due = opts.settle_time - 0.5 * dt
     log_due = next_log - half_dt
     now = d.time  # d.time after each advance; nothing moves it again before the next one
@@ -1419,17 +1490,35 @@ def _run(
                     i = -1
             if i >= 0:
                 ff_row = i  # u_ff = tab_u[i], formed only where it is logged
-                ctrl_m[ankle_s] = tab_ca[i]
-                ctrl_m[hip_motor] = tab_ch[i]
+                if linear:
+                    act_m[ankle_s] = tab_ca[i]
+                    act_m[hip_motor] = tab_ch[i]
+                    ctrl_m[ankle_s] = tab_ra[i]
+                    ctrl_m[hip_motor] = tab_rh[i]
+                else:
+                    ctrl_m[ankle_s] = tab_ca[i]
+                    ctrl_m[hip_motor] = tab_ch[i]
             else:
                 x_ref, u = reference.sample(step, t_ref)
                 u_ff, ff_row = np.asarray(u, dtype=float), -1
                 if not (np.all(np.isfinite(u_ff)) and np.all(np.isfinite(x_ref))):
                     status, reason, fall_time = "error", f"reference is not finite at phase {phase:.4f} s", d.time
                     break
-                c_ankle = u_ff[0] + kp[0] * x_ref[THETA_S] + kd[0] * x_ref[RATE_S]
-                c_hip = u_ff[1] + kp[1] * (x_ref[THETA_N] - x_ref[THETA_S]) + kd[1] * (x_ref[RATE_N] - x_ref[RATE_S])
-                w.set_ctrl(stance, c_ankle, c_hip)
+                c_ankle, c_hip = _pd_input(x_ref, u_ff, kp, kd)
+                if linear:
+                    # the ramp's slope from samples half an interval either side (as the table's rows)
+                    lo, hi = max(t_ref - half_chunk, 0.0), min(t_ref + half_chunk, period)
+                    (x_lo, u_lo), (x_hi, u_hi) = reference.sample(step, lo), reference.sample(step, hi)
+                    span = hi - lo if hi > lo else math.inf
+                    (a_lo, h_lo), (a_hi, h_hi) = _pd_input(x_lo, u_lo, kp, kd), _pd_input(x_hi, u_hi, kp, kd)
+                    r_a, r_h = (a_hi - a_lo) / span, (h_hi - h_lo) / span
+                    if not (math.isfinite(r_a) and math.isfinite(r_h)):
+                        status, reason, fall_time = "error", f"reference is not finite near phase {phase:.4f} s", d.time
+                        break
+                    w.set_ctrl(stance, c_ankle - lead * r_a, c_hip - lead * r_h, r_a, r_h)
+                    u_ff = u_ff + (lead - dt) * (np.asarray(u_hi, dtype=float) - np.asarray(u_lo, dtype=float)) / span
+                else:
+                    w.set_ctrl(stance, c_ankle, c_hip)
         if batched:
             mujoco.mj_getState(m, d, w.saved, _STATE_SIG)
         elif armed:
@@ -1514,16 +1603,12 @@ def _run(
             if use_ff:
                 x_ref, u = reference.sample(step, 0.5 * dt)
                 u_ff, ff_row = np.asarray(u, dtype=float), -1
-                w.set_ctrl(
-                    stance,
-                    u_ff[0] + kp[0] * x_ref[THETA_S] + kd[0] * x_ref[RATE_S],
-                    u_ff[1] + kp[1] * (x_ref[THETA_N] - x_ref[THETA_S]) + kd[1] * (x_ref[RATE_N] - x_ref[RATE_S]),
-                )
+                w.set_ctrl(stance, *_pd_input(x_ref, u_ff, kp, kd))  # one step, held (either hold)
             mujoco.mj_step(m, d, 1)
             mujoco.mj_kinematics(m, d)
             if use_ff:
                 table = reference.control_table(step, t_strike, d.time, dt, chunk, kp, kd)
-                tab_t, tab_fin, tab_ca, tab_ch, tab_u, tab_t0, tab_sp, tab_last = rows(table)
+                tab_t, tab_fin, tab_ca, tab_ch, tab_u, tab_t0, tab_sp, tab_last, tab_ra, tab_rh = rows(table)
             pending_post = True
             slip_anchor = w.rolling_anchor(stance, qpos[st_hq])
             slip_max = 0.0
