@@ -4,9 +4,10 @@
 SPACETIME_GAIT_COMPILE_NLP=1, so that every NLP the run builds is compiled to C and
 cached (tens of seconds to a few minutes per problem, once per CasADi version and
 platform), along with the small flows (which compile on first use anyway). A
-stability NLP is the exception: it is too large to compile whole, and only its
-interval functions are compiled (walker.stability.interval_sensitivity_functions:
-the sensitivity rows of one interval with their Jacobian and Hessian). Later
+stability NLP is the exception: it is too large to compile whole, so its parts are
+compiled instead: the sensitivity rows of one interval with their Jacobian and
+Hessian (walker.stability.interval_sensitivity_functions, also compiled on first use),
+and its other rows with theirs (walker.spacetime._rest_functions, about a minute). Later
 runs load them in milliseconds instead of building them (0.7-1.1 s each) and solve
 faster. A config is run as ``run`` runs it (a sweep config: its base run, not the
 sweep).

@@ -241,8 +241,8 @@ def test_infeasible_bound_fails_and_names_the_constraint() -> None:
     assert sol.stability is not None and sol.stability.unconstrained_max_multiplier > 1.0
 
 
-@pytest.mark.parametrize("steps", [1, 2])
-def test_split_functions_are_nlpsols_own(steps) -> None:
+@pytest.mark.parametrize("steps,compile_rest", [(1, False), (2, False), (1, True)])
+def test_split_functions_are_nlpsols_own(steps, compile_rest, monkeypatch) -> None:
     """The stability NLP's rows, their Jacobian and the Hessian of the Lagrangian
     assembled from the compiled interval functions (_Problem._split_functions)
     against the ones nlpsol derives from the whole NLP, at random points (variables,
@@ -251,7 +251,9 @@ def test_split_functions_are_nlpsols_own(steps) -> None:
     double precision over a few thousand operations per entry bounds the difference
     by about 1e-12 relative to the largest entry, and a missing or misplaced term is
     of the order of the entries. The sparsity patterns must agree too (a misplaced
-    entry that happens to be small would otherwise hide)."""
+    entry that happens to be small would otherwise hide). compile_rest: the other
+    rows' functions compiled too, as `experiments cache warm` does
+    (spacetime._rest_functions)."""
     import casadi as ca
 
     from walker.spacetime import _problem, _step_vectors
@@ -261,9 +263,16 @@ def test_split_functions_are_nlpsols_own(steps) -> None:
         pytest.skip("no C compiler: the split functions are not used")
     walker = as_asymmetric(P) if steps == 2 else P
     stance = ("left", "right")[:steps]
-    opts = replace(UPHILL, intervals=6, stability=StabilityOptions(max_multiplier=0.9))
+    if compile_rest:
+        monkeypatch.setenv("SPACETIME_GAIT_COMPILE_NLP", "1")
+    opts = replace(UPHILL, intervals=5 if compile_rest else 6, stability=StabilityOptions(max_multiplier=0.9))
     prob, _ = _problem(opts, _step_vectors(walker, -2 * DEG, stance))
     assert prob.split is not None
+    if compile_rest:  # the library _rest_functions loads (not the interpreted fallback)
+        from walker import compiled
+        from walker.spacetime import NLP_FLAGS, REST_LIBRARY, _nlp_key_source
+
+        assert compiled.cached(REST_LIBRARY, _nlp_key_source(prob.key) + " rest", NLP_FLAGS) is not None
     own = ca.nlpsol("own", "ipopt", prob.nlp, {"ipopt.print_level": 0, "print_time": False})
     pairs = [(own.get_function("nlp_g"), prob.split["g"], 0), (own.get_function("nlp_jac_g"), prob.split["jac_g"], 1),
              (own.get_function("nlp_hess_l"), prob.split["hess_lag"], 0)]

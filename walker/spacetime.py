@@ -1302,7 +1302,7 @@ class _Problem:
         self.nlp = {"x": w, "p": P, "f": J, "g": ca.vertcat(*[e for _, e in parts])}
         self.split = None  # IPOPT's g, jac_g and hess_lag, if not nlpsol's own (_split_functions)
         if key.stability is not None and key.transcription == "hermite_simpson":
-            self.split = self._split_functions(key.intervals, phases, ps, dts)
+            self.split = self._split_functions(key, phases, ps, dts)
         self.aux = ca.Function("aux", [w, P], [ca.vertcat(*efforts), ca.vertcat(*leads), J_effort])
         if key.stability is not None:
             self.stab["J"] = ca.Function("map_jacobian", [w, P], [self._stab_jacobian_expr])
@@ -1384,20 +1384,22 @@ class _Problem:
         self._stab_jacobian_expr = Jn
         return ca.vertcat(*variables), parts
 
-    def _split_functions(self, N: int, phases: list[_Phase], ps: list[ca.SX], dts: list[ca.SX]
+    def _split_functions(self, key: _Key, phases: list[_Phase], ps: list[ca.SX], dts: list[ca.SX]
                          ) -> dict[str, ca.Function] | None:
         """The stability NLP's functions for IPOPT in two parts, or None without the
         compiled interval functions (walker.stability.interval_sensitivity_functions):
         each Hermite-Simpson interval's sensitivity rows, with their Jacobian and
         Hessian, from those compiled functions mapped over every interval of every
-        phase and scattered into place, plus the interpreted functions of the other
-        rows. Returns nlpsol's "g" (x, p) -> g, "jac_g" (x, p) -> (g, jac_g_x) and
+        phase and scattered into place, plus the functions of the other rows
+        (interpreted, or compiled once by `experiments cache warm`: _rest_functions).
+        Returns nlpsol's "g" (x, p) -> g, "jac_g" (x, p) -> (g, jac_g_x) and
         "hess_lag" (x, p, lam_f, lam_g) -> the upper triangle. The same values as
         nlpsol's own to round-off (a test compares them). At N = 40 this takes an
         IPOPT iteration's evaluations from 6.3 to about 3.5 ms."""
         local = interval_sensitivity_functions()
         if local is None:
             return None
+        N = key.intervals
         w, P, J, g = self.nlp["x"], self.nlp["p"], self.nlp["f"], self.nlp["g"]
         n_w, n_g = self.n_w, self.n_g
         pos_w = {w[i].element_hash(): i for i in range(n_w)}
@@ -1428,6 +1430,7 @@ class _Problem:
         jac_rest = ca.Function("jac_rest", [w, P], [ca.jacobian(g[keep], w)])
         hess_rest = ca.Function("hess_rest", [w, P, sigma, lam],
                                 [ca.triu(ca.hessian(sigma * J + ca.dot(lam[keep], g[keep]), w)[0])])
+        g_rest, jac_rest, hess_rest = _rest_functions(key, (g_rest, jac_rest, hess_rest))
 
         def scatter(fn: ca.Function, shape: tuple[int, int], place, values: ca.MX) -> ca.MX:
             """The mapped interval outputs ``values`` (one column of nonzeros per
@@ -1665,6 +1668,28 @@ def compile_problem(key: _Key, prob: _Problem | None = None) -> Path | None:
     functions += [prob.aux, prob.x_fn] + ([prob.stab["J"]] if key.stability is not None else [])
     return compiled.library(NLP_LIBRARY, functions, key_source=_nlp_key_source(key), flags=NLP_FLAGS,
                             attachments={"problem": _problem_record(prob)})
+
+
+REST_LIBRARY = "spacetime_rest"
+
+
+def _rest_functions(key: _Key, functions: tuple[ca.Function, ...]) -> tuple[ca.Function, ...]:
+    """The stability NLP's rows other than the interval sensitivity rows, their
+    Jacobian and their Hessian (_Problem._split_functions): compiled from the cache if
+    there, compiled now if SPACETIME_GAIT_COMPILE_NLP=1 (`experiments cache warm`:
+    about a minute, like a plain NLP), else ``functions`` as they are. Compiled they
+    take an IPOPT iteration's evaluations of the 2 deg uphill problem at N = 40 from
+    about 3.3 to 0.6 ms. The library also holds the rows' reverse derivative, which
+    nlpsol asks for once (the Lagrangian's gradient for the bound multipliers)."""
+    source = _nlp_key_source(key) + " rest"
+    lib = compiled.cached(REST_LIBRARY, source, NLP_FLAGS)
+    if lib is None and os.environ.get(COMPILE_NLP_ENV) == "1":
+        lib = compiled.library(REST_LIBRARY, [*functions, functions[0].reverse(1)], key_source=source,
+                               flags=NLP_FLAGS)
+    if lib is None:
+        return functions
+    loaded = tuple(compiled.load(f.name(), lib) for f in functions)
+    return functions if any(f is None for f in loaded) else loaded
 
 
 def _new_problem(key: _Key) -> _Problem:
