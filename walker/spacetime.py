@@ -1394,8 +1394,9 @@ class _Problem:
         (interpreted, or compiled once by `experiments cache warm`: _rest_functions).
         Returns nlpsol's "g" (x, p) -> g, "jac_g" (x, p) -> (g, jac_g_x) and
         "hess_lag" (x, p, lam_f, lam_g) -> the upper triangle. The same values as
-        nlpsol's own to round-off (a test compares them). At N = 40 this takes an
-        IPOPT iteration's evaluations from 6.3 to about 3.5 ms."""
+        nlpsol's own to round-off (a test compares them). On the 2 deg uphill problem
+        at N = 40 this takes an IPOPT iteration's evaluations from 6.9 to 4.1 ms, and
+        to 1.8 ms with the other rows compiled."""
         local = interval_sensitivity_functions()
         if local is None:
             return None
@@ -1424,7 +1425,7 @@ class _Problem:
             raise AssertionError("the sensitivity rows are not laid out as _split_functions assumes")
         inner = set(np.ravel(row_idx).tolist())
         keep = [i for i in range(n_g) if i not in inner]
-        # The other rows, interpreted.
+        # The other rows: interpreted, unless the cache has them compiled.
         sigma, lam = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_g)
         g_rest = ca.Function("g_rest", [w, P], [g[keep]])
         jac_rest = ca.Function("jac_rest", [w, P], [ca.jacobian(g[keep], w)])
@@ -1679,8 +1680,9 @@ def _rest_functions(key: _Key, functions: tuple[ca.Function, ...]) -> tuple[ca.F
     there, compiled now if SPACETIME_GAIT_COMPILE_NLP=1 (`experiments cache warm`:
     about a minute, like a plain NLP), else ``functions`` as they are. Compiled they
     take an IPOPT iteration's evaluations of the 2 deg uphill problem at N = 40 from
-    about 3.3 to 0.6 ms. The library also holds the rows' reverse derivative, which
-    nlpsol asks for once (the Lagrangian's gradient for the bound multipliers)."""
+    4.1 to 1.8 ms (benchmarks/bench_stability.py: 3.3x -> 2.8x the plain solve). The
+    library also holds the rows' reverse derivative, which nlpsol asks for once (the
+    Lagrangian's gradient for the bound multipliers)."""
     source = _nlp_key_source(key) + " rest"
     lib = compiled.cached(REST_LIBRARY, source, NLP_FLAGS)
     if lib is None and os.environ.get(COMPILE_NLP_ENV) == "1":
