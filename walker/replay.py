@@ -415,17 +415,16 @@ class _ControlTable:
         clamped = np.flatnonzero(ts >= period)
         if clamped.size:
             ts = ts[: clamped[0] + 1]
-        x, u = sample_many(ts)
-        x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
-        c_ankle, c_hip = _pd_input(x, u, kp, kd)
-        finite = np.isfinite(x).all(axis=1) & np.isfinite(u).all(axis=1)
         # The linear hold's ramp: its slope from samples half an interval either side
         # (clamped to [0, period]), its input at the interval's start (MuJoCo
         # evaluates a step's force at the step's start), formed as the loop forms them.
+        # One call for the three sample sets (sample_many is elementwise).
         half = 0.5 * chunk * dt
         lo, hi = np.maximum(ts - half, 0.0), np.minimum(ts + half, period)
-        (x_lo, u_lo), (x_hi, u_hi) = sample_many(lo), sample_many(hi)
-        x_lo, u_lo, x_hi, u_hi = (np.asarray(v, dtype=float) for v in (x_lo, u_lo, x_hi, u_hi))
+        xs, us = sample_many(np.concatenate([ts, lo, hi]))
+        (x, x_lo, x_hi), (u, u_lo, u_hi) = (np.split(np.asarray(v, dtype=float), 3) for v in (xs, us))
+        c_ankle, c_hip = _pd_input(x, u, kp, kd)
+        finite = np.isfinite(x).all(axis=1) & np.isfinite(u).all(axis=1)
         span = np.where(hi > lo, hi - lo, np.inf)
         (a_lo, h_lo), (a_hi, h_hi) = _pd_input(x_lo, u_lo, kp, kd), _pd_input(x_hi, u_hi, kp, kd)
         r_ankle, r_hip = (a_hi - a_lo) / span, (h_hi - h_lo) / span
