@@ -519,10 +519,11 @@ class ReplayOptions:
             slope (the actuators get integrator dynamics, act' = ctrl, so MuJoCo
             ramps them step by step), or "midpoint", held at that sample. Held, the
             reference stands still while the walker moves, and the PD law answers
-            the sawtooth error kp rate dt: measured on the 2 deg, 80 deg/s
-            spasticity gait, feedback 0.12 N m RMS at a 1 ms interval, 0.055 at 0.5
-            ms, 0.015 at 0.1 ms, the same with the stance foot pinned and with any
-            foot radius, so it is the hold, not MuJoCo's contact. Open loop and
+            the sawtooth error rate (t - t_mid) with kp times it: measured on the
+            2 deg, 80 deg/s spasticity gait, feedback 0.12 N m RMS at a 1 ms
+            interval, 0.055 at 0.5 ms, 0.015 at 0.1 ms, the same with the stance
+            foot pinned and with any foot radius, so it is the hold, not MuJoCo's
+            contact; ramped, 0.013 N m at any interval. Open loop and
             passive replays hold their feedforward at the midpoint either way.
     """
 
