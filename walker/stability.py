@@ -186,7 +186,7 @@ def interval_sensitivity_functions() -> IntervalFunctions | None:
     88k of its 118k instructions of rows, 392k of 484k of Jacobian, and in the
     Hessian, where they carry the third derivatives of the dynamics, 47.7k per
     interval, 1.78M in all against 236k without them (11 ms per IPOPT iteration
-    interpreted). Compiled once (about 15 s, cached), the three run over the 40
+    interpreted). Compiled once (about 30 s at -O2, cached), the three run over the 40
     intervals in about 1 ms; the stability NLP's functions are these mapped over the
     intervals plus the interpreted functions of the other rows
     (_Problem._split_functions). Whole-NLP compilation is no substitute: gcc -O1 on
@@ -213,7 +213,10 @@ def interval_sensitivity_functions() -> IntervalFunctions | None:
     # the library (nlpsol builds the Lagrangian's gradient from g once, for the bound
     # multipliers). Not their full Jacobian: with the parameters' columns it took the
     # compile from 15 to 70 s.
-    lib = compiled.library("hs_sensitivity", [*fns, fns.rows.reverse(1)])
+    # -O2: the mapped Hessian of 40 intervals takes 0.73 ms against 1.40 ms at the
+    # project's usual -O1, for 22 s of gcc once instead of 12 (a small function, unlike
+    # the whole NLPs, for which -O2 only doubles the compile; LIBRARY-NOTES).
+    lib = compiled.library("hs_sensitivity", [*fns, fns.rows.reverse(1)], flags=("-O2", "-shared", "-fPIC"))
     if lib is None:
         return None
     loaded = [compiled.load(f.name(), lib) for f in fns]
