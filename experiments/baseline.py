@@ -145,9 +145,12 @@ def make(metrics: dict[str, Any], config: str, overrides: list[str], previous: d
         tol = default_tolerance(name)
         if name in old and not reset_tolerances:
             tol = {k: v for k, v in old[name].items() if k != "value"}
+            if tol.get("ignore"):  # a hand-written "not compared", kept with its reason
+                out[name] = {"value": value, **tol}
+                continue
         else:
             tol = round_off_bound(name, value, tol) or tol
-        if tol.get("ignore"):
+        if tol.get("ignore"):  # a default one (wall-clock timings): left out
             continue
         entry = {"value": value}
         if isinstance(value, (int, float)) and not isinstance(value, bool):

@@ -312,3 +312,16 @@ def test_reproduce_bad_input_exits_2_and_creates_nothing(capsys, tmp_path, monke
     code, _, err = run_cli(capsys, "reproduce", "--out", tmp_path / "out", *argv)
     assert code == 2 and problem in err
     assert list(tmp_path.iterdir()) == [] and tree(docs) == tracked
+
+
+def test_a_refresh_keeps_hand_written_ignores_with_their_reasons():
+    """`baseline --update` keeps a metric the file marks as not compared (a chaotic
+    figure, with its reason) instead of dropping it, and still leaves out the
+    default-ignored wall-clock timings."""
+    previous = {"metrics": {"mujoco/open_loop/steps_completed": {"value": 21, "ignore": True, "why": "chaotic"},
+                            "opt/step_period_s": {"value": 0.85, "abs": 1e-6, "rel": 0.0}}}
+    again = bl.make({"mujoco/open_loop/steps_completed": 17, "opt/step_period_s": 0.85, "run/wall_time_s": 3.0},
+                    "c", [], previous=previous)
+    assert again["metrics"]["mujoco/open_loop/steps_completed"] == {"value": 17, "ignore": True, "why": "chaotic"}
+    assert "run/wall_time_s" not in again["metrics"]
+    assert bl.compare({"mujoco/open_loop/steps_completed": 5, "opt/step_period_s": 0.85}, bl.validate(again)) == []
