@@ -223,6 +223,13 @@ def load(name: str, lib: Path) -> ca.Function | None:
         return None
 
 
+def load_all(functions: Sequence[ca.Function], lib: Path) -> list[ca.Function] | None:
+    """Each of ``functions`` loaded by its name from ``lib`` (``load``), or None if any
+    does not load: a library is used whole or not at all."""
+    loaded = [load(f.name(), lib) for f in functions]
+    return None if any(f is None for f in loaded) else loaded
+
+
 def compiled_function(fn: ca.Function, derivatives: Sequence[str] = ("jacobian",)) -> ca.Function:
     """``fn`` compiled and loaded from the cache, with the named derivatives
     ("jacobian", "forward", "reverse": first order) compiled beside it so that

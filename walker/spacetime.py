@@ -1688,10 +1688,8 @@ def _rest_functions(key: _Key, functions: tuple[ca.Function, ...]) -> tuple[ca.F
     if lib is None and os.environ.get(COMPILE_NLP_ENV) == "1":
         lib = compiled.library(REST_LIBRARY, [*functions, functions[0].reverse(1)], key_source=source,
                                flags=NLP_FLAGS)
-    if lib is None:
-        return functions
-    loaded = tuple(compiled.load(f.name(), lib) for f in functions)
-    return functions if any(f is None for f in loaded) else loaded
+    loaded = compiled.load_all(functions, lib) if lib is not None else None
+    return functions if loaded is None else tuple(loaded)
 
 
 def _new_problem(key: _Key) -> _Problem:

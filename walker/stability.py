@@ -188,9 +188,10 @@ def interval_sensitivity_functions() -> IntervalFunctions | None:
     interval, 1.78M in all against 236k without them (11 ms per IPOPT iteration
     interpreted). Compiled once (about 30 s at -O2, cached), the three run over the 40
     intervals in about 1 ms; the stability NLP's functions are these mapped over the
-    intervals plus the interpreted functions of the other rows
-    (_Problem._split_functions). Whole-NLP compilation is no substitute: gcc -O1 on
-    the stability NLP ran for more than 12 minutes in 7 GB."""
+    intervals plus the functions of the other rows, interpreted or compiled by
+    `experiments cache warm` (walker.spacetime._Problem._split_functions). Whole-NLP
+    compilation is no substitute: gcc -O1 on the stability NLP ran for more than 12
+    minutes in 7 GB."""
     from walker import compiled
 
     if not compiled.enabled():
@@ -217,10 +218,8 @@ def interval_sensitivity_functions() -> IntervalFunctions | None:
     # project's usual -O1, for 22 s of gcc once instead of 12 (a small function, unlike
     # the whole NLPs, for which -O2 only doubles the compile; LIBRARY-NOTES).
     lib = compiled.library("hs_sensitivity", [*fns, fns.rows.reverse(1)], flags=("-O2", "-shared", "-fPIC"))
-    if lib is None:
-        return None
-    loaded = [compiled.load(f.name(), lib) for f in fns]
-    return None if any(f is None for f in loaded) else IntervalFunctions(*loaded)
+    loaded = compiled.load_all(fns, lib) if lib is not None else None
+    return None if loaded is None else IntervalFunctions(*loaded)
 
 
 # ----------------------------------------------------------------------------- numeric
