@@ -1384,9 +1384,12 @@ def _run(
                 hinge_q[swing], w.hinge_v[swing], w.length[swing])
 
     def rows(table: _ControlTable | None) -> tuple:
-        """The table's columns as the loop reads them: times, finite flags, ankle ctrl,
-        hip ctrl with the stance leg's sign (a negation: exact), feedforward torques,
-        and the first time, spacing and last row index."""
+        """The table's columns as the loop reads them: times, finite flags, ankle input,
+        hip input with the stance leg's sign (a negation: exact), feedforward torques
+        (the logged ones), the first time, spacing and last row index, and the
+        ankle and hip slopes. Held: the inputs are the ctrl, the slopes None. Linear
+        hold: the inputs are each interval's first act, the slopes its ctrl, and the
+        torques those of its last MuJoCo step."""
         if table is None:
             return None, None, None, None, None, 0.0, 1.0, 0, None, None
         if linear:  # the ramps' first inputs and slopes, and the torque a log compares with
