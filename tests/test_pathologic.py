@@ -15,6 +15,7 @@ import pytest
 
 import walker.spacetime as spacetime_module
 from walker.params import WalkerParams
+from walker.replay import ReplayOptions, replay
 from walker.simulate import SimulationOptions, simulate
 from walker.spacetime import GaitOptions, optimize_gait, validate
 
@@ -140,3 +141,95 @@ def test_the_easy_case_is_one_solve():
     single = optimize_gait(WALKER, math.radians(3), GaitOptions(strategy="single"))
     assert auto.success and len(auto.attempts) == 1
     assert np.array_equal(auto.x, single.x)
+
+
+def hip_angle_signs(sol) -> tuple[np.ndarray, np.ndarray]:
+    """Times (4001,) [s] over step 0 and the sign of theta_N - theta_S there, on the
+    transcription's interpolant."""
+    ts = np.linspace(0.0, float(sol.step_periods[0]), 4001)
+    x, _ = sol.sample_many(0, ts)
+    return ts, np.sign(x[:, 1] - x[:, 0])
+
+
+def test_a_swing_leg_that_swings_back_past_the_stance_leg_is_not_a_step(monkeypatch):
+    """The rule "a step's legs cross once". At 3.5 deg, eq. 13, 35 deg/s, the 'auto'
+    gait is a slow step at the 2.006 s period bound whose legs cross once. Without the
+    NLP's legs-cross-once rows, IPOPT goes on from it to a cheaper shuffle: the swing
+    leg goes ahead, back behind the stance leg and ahead again. The point-foot strike
+    rule misses the return, where the feet meet; validate rejects it, and MuJoCo,
+    whose feet are spheres, strikes there, while it walks the 'auto' gait."""
+    slope = math.radians(3.5)
+    opts = GaitOptions(objective="effort", seed="passive", swing_rate_limit=math.radians(35))
+    auto = optimize_gait(WALKER, slope, opts)
+    assert auto.success, auto.reason
+    assert np.count_nonzero(np.diff(hip_angle_signs(auto)[1])) == 1
+    # (_set_limits decides whether the NLP holds the rows; initial= is one solve)
+    monkeypatch.setattr(spacetime_module, "_set_limits", lambda o: [])
+    shuffle = optimize_gait(WALKER, slope, opts, initial=auto)
+    assert shuffle.status == "Invalid_Step" and shuffle.objective < auto.objective, (shuffle.status, shuffle.objective)
+    check = validate(shuffle, multipliers=False)
+    assert not check.ok and "passes back behind the stance foot" in check.reason, check.reason
+    t_back = float(check.reason.split("stance foot at ")[1].split(" s")[0])
+    ts, signs = hip_angle_signs(shuffle)
+    flips = ts[1:][np.diff(signs) != 0]
+    assert len(flips) == 3, flips  # forward, back, forward
+    # The forward integration's samples are a quarter of a torque interval apart.
+    assert abs(t_back - flips[1]) <= float(shuffle.dt[0]), (t_back, flips)
+    # MuJoCo (feet: 0.5 mm spheres) ends the step at the return. Near it the swing
+    # foot's tip is 2 L sin(sigma) sin(delta) above the slope, sigma ~ 3.3 deg,
+    # delta' ~ -11 deg/s: it descends about 22 mm/s, 23 ms per foot radius; 0.05 s
+    # allows two radii.
+    res = replay(WALKER, slope, "tracking", reference=shuffle, options=ReplayOptions(n_steps=1), allow_failed=True)
+    assert abs(res.strike_times[0] - t_back) < 0.05, (res.strike_times[0], t_back)
+    # The 'auto' gait's step ends at its last node: validate's tolerance, 0.02 T.
+    res = replay(WALKER, slope, "tracking", reference=auto, options=ReplayOptions(n_steps=1))
+    T = float(auto.step_periods[0])
+    assert abs(res.strike_times[0] - T) < STRIKE_TOL * T, (res.strike_times[0], T)
+
+
+def test_a_touch_down_graze_is_not_a_strike(monkeypatch):
+    """1.5 deg, eq. 14, 35 deg/s: the slow step skims the slope ahead of the stance
+    foot and dips 2.6 um below it between two NLP samples, touching down in one
+    torque interval and rising in the next. Both engines of walker.simulate call that
+    a graze (GRAZE_DEPTH = 0.01 mm) and strike at the last node; with the rule's depth
+    set below the dip, both strike at the dip."""
+    sol = optimize_gait(WALKER, math.radians(1.5), GaitOptions(objective="effort_per_length",
+                                                               swing_rate_limit=math.radians(35)))
+    assert sol.success, sol.reason
+    T = float(sol.step_periods[0])
+    ts = np.linspace(0.0, T, 4001)
+    x, _ = sol.sample_many(0, ts)
+    ahead = (x[:, 1] > x[:, 0]) & (ts < (1 - STRIKE_TOL) * T)
+    height = np.cos(x[:, 0]) - np.cos(x[:, 1])  # [m], L = 1 m
+    assert -spacetime_module.GRAZE_DEPTH < height[ahead].min() < 0.0  # a dip, shallower than the rule
+
+    def strikes() -> list[float]:
+        out = []
+        for engine in ("scipy", "casadi"):
+            sim = simulate(sol.params, sol.slope, sol.x[0, 0], 1, torque=sol.torque_schedule(0),
+                           options=SimulationOptions(engine=engine, max_step_time=3 * T))
+            assert sim.ok, sim.reason
+            out.append(float(sim.strike_times[0]))
+        return out
+
+    assert all(t >= (1 - STRIKE_TOL) * T for t in strikes())
+    t_dip = float(ts[ahead][np.argmin(height[ahead])])
+    monkeypatch.setattr(importlib.import_module("walker.simulate"), "GRAZE_DEPTH", 1e-10)
+    # The foot goes below the slope a sample or so before its deepest point.
+    assert all(abs(t - t_dip) < float(sol.dt[0]) for t in strikes())
+
+
+def test_the_longest_step_keeps_the_cost_monotone():
+    """3.5 deg, eq. 13 (a slope of the second grid): tightening the limit from 45 to
+    35 deg/s reaches a slow step at the 2.006 s period bound, which is feasible at
+    45 deg/s too; the continuation at 45 ends on a 0.96 s step that costs more. The
+    longest-step route (period fixed at its bound, then free) finds the slow branch
+    at 45, so the cost does not fall as the limit tightens."""
+    costs = []
+    for rate in (35, 45):
+        sol = optimize_gait(WALKER, math.radians(3.5), GaitOptions(objective="effort",
+                                                                   swing_rate_limit=math.radians(rate)))
+        check_case(sol, "effort", 3.5, "swing_rate")
+        costs.append(sol.objective)
+    assert "the longest step" in sol.strategy, sol.strategy
+    monotone(costs)

@@ -11,7 +11,11 @@ in the paper. A swing foot that passes the stance foot and is below the ground
 when it emerges ahead has struck; this rules out the invalid early-strike orbit of
 DESIGN.md's Known pitfalls. Unless it grazed: a foot that emerges ahead without
 having been deeper than GRAZE_DEPTH = 0.01 mm below the slope (sampled between the
-passing and the emergence) has not struck.
+passing and the emergence) has not struck; nor has one (equal legs) that touches
+the slope ahead and rises above it again without having been deeper
+(_touch_down_graze: the skimming steps of slow swing-rate limits). The torque
+engine scans each torque interval with the next appended, so that such a dip
+across two intervals is seen whole.
 
 Two integration engines share that event logic:
 
@@ -697,6 +701,26 @@ def _abnormal_mask(states: np.ndarray, theta_s0: float) -> np.ndarray:
         return ~finite | fallen | ((rate_s > 0.0) & (th_s > theta_s0 + 1e-3))
 
 
+def _touch_down_graze(i: int, lead: np.ndarray, elev: np.ndarray, times: np.ndarray, flow_from, p: np.ndarray) -> bool:
+    """Whether the downward crossing of the slope ahead in interval i (samples i, i + 1)
+    is a graze: equal legs, the foot ahead from sample i on, above the slope again at
+    a later sample of this grid, and never deeper than GRAZE_DEPTH in between
+    (_GRAZE_PROBES samples of each interval of the dip). The graze rule for a foot
+    that touches down, as for one that emerges ahead (_strike_in_interval): creeping
+    steps at a slow swing-rate limit skim the slope with sigma ~ 0 for 0.1 s, and dip
+    micrometres below it between two NLP samples (2.5 um at 1.5 deg, 35 deg/s, eq. 14)."""
+    if p[7] != p[4] or not (lead[i] > 0.0 and elev[i] > 0.0):
+        return False
+    later = np.flatnonzero(elev[i + 1 :] > 0.0)
+    if later.size == 0:
+        return False
+    j = i + 1 + int(later[0])
+    if not np.all(lead[i : j + 1] > 0.0):
+        return False
+    return all(_emergence_depth(flow_from(m), 0.0, float(times[m + 1] - times[m]), p) < GRAZE_DEPTH
+               for m in range(i, j))
+
+
 def _scan(
     times: np.ndarray,
     states: np.ndarray,
@@ -742,6 +766,8 @@ def _scan(
             found = _strike_in_interval(
                 states[k - 1], states[k], span, flow, p, passive, tuple(map(float, values)), u_at
             )
+            if found is not None and _touch_down_graze(k - 1, lead, elev, times, flow_from, p):
+                continue  # the foot dips ahead and rises again, never GRAZE_DEPTH deep: a graze
             if found is not None:
                 tau, x_minus = found
                 if x_minus is None:
@@ -830,23 +856,43 @@ def _step_schedule(x0: np.ndarray, p: np.ndarray, max_time: float, torque: Piece
         (torque.duration + i * 0.25 * torque.duration, 0.25 * torque.duration, _pad(torque.held()))
         for i in range(n_hold)
     ]
-    for t_start, duration, c in segments:
-        if t_start >= max_time:
-            break
-        duration = min(duration, max_time - t_start)
-        s0 = 0.0
-        X = grid_flow(x_start, duration, s0, c, p).T
+    segments = [(t0, min(d, max_time - t0), c) for t0, d, c in segments if t0 < max_time]
+
+    def integrated(i: int, x_first: np.ndarray):
+        """Segment i's samples from x_first: (times, states, flow_from)."""
+        t_start, duration, c = segments[i]
+        X = grid_flow(x_first, duration, 0.0, c, p).T
         times = np.r_[t_start, t_start + duration * np.arange(1, _POLY_GRID + 1) / _POLY_GRID]
-        states = np.vstack([x_start, X])
+        states = np.vstack([x_first, X])
 
-        def flow_from(j, states=states, times=times, s0=s0, c=c, t_start=t_start):
-            return lambda dt: end_flow(states[j], dt, s0 + (times[j] - t_start), c, p)
+        def flow_from(j, states=states, times=times, c=c, t_start=t_start):
+            return lambda dt: end_flow(states[j], dt, times[j] - t_start, c, p)
 
-        hit = _scan(times, states, flow_from, p, False, x0[THETA_S])
+        return times, states, flow_from
+
+    # Each segment is scanned with the next one appended, so that a graze that
+    # touches down in one torque interval and rises in the next is seen whole
+    # (_touch_down_graze); an event in the appended part is left to its own turn.
+    ahead = integrated(0, x_start) if segments else None
+    for i in range(len(segments)):
+        times, states, flow_from = ahead
+        ahead = integrated(i + 1, states[-1].copy()) if i + 1 < len(segments) else None
+        if ahead is None:
+            hit = _scan(times, states, flow_from, p, False, x0[THETA_S])
+        else:
+            G = len(times) - 1
+            both_t, both_x = np.r_[times, ahead[0][1:]], np.vstack([states, ahead[1][1:]])
+            nxt = ahead[2]
+
+            def both_flow(j, flow_from=flow_from, nxt=nxt, G=G):
+                return flow_from(j) if j < G else nxt(j - G)
+
+            hit = _scan(both_t, both_x, both_flow, p, False, x0[THETA_S])
+            if hit is not None and (hit[0] >= G if hit[1] is not None else hit[0] > G):
+                hit = None  # in the next segment: decided on its own turn
         done = _collect(ts, xs, times, states, hit)
         if done is not None:
             return done
-        x_start = states[-1].copy()
     return np.concatenate(ts), np.vstack(xs), None, None, ("fell", f"no foot strike within {max_time:.3g} s")
 
 

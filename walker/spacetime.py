@@ -166,6 +166,7 @@ PATH_GROUPS = ("stance_angle", "swing_angle", "hip_angle", "swing_rate", "ankle_
 _EARLY_STRIKE_EPS = 1e-4  # [rad] smoothing of the early-strike guard where the feet pass
 _ANGLE_LIMIT = math.pi / 2  # +-90 deg joint-angle bounds (paper)
 _CLEARANCE_RAMP = 0.05  # [-] swing-foot lead / L_N over which the clearance ramps in
+CROSSING_CURVATURE = 30.0  # [-] kappa of the legs-cross-once row (_crossing_row)
 BOUND_MARGIN = 1e-4  # [-] relative margin of the NLP's rho inside the requested bound (_optimize_stable)
 _EFFORT_FLOOR = 1e-9  # effort objective below which a gait is torque-free: no effort ratio (NaN)
 MAX_STEPS = 16  # n beyond the period-8 gait of the cascade is refused (NLP size grows with n N)
@@ -319,6 +320,23 @@ def smooth_behind(d: ca.SX) -> ca.SX:
     behind the stance foot) and about 0 for d > 0, the smooth relaxation of the
     early-strike guard."""
     return (ca.sqrt(d**2 + _EARLY_STRIKE_EPS**2) - d) / 2
+
+
+def _crossing_row(x: ca.SX, p: ca.SX) -> ca.SX:
+    """The legs-cross-once row (>= 0) at a sample x of the swing: q'/omega + kappa q^2,
+    q = lead / L_N (walker.model.swing_foot_ahead), omega = sqrt(g / L_N), kappa =
+    CROSSING_CURVATURE. Near the feet passing (q ~ 0) it requires the swing foot to
+    move forwards relative to the stance foot, so it cannot pass back behind it; away
+    from it, it leaves the swing leg free (at q = 0.3, about a 17 deg step, it allows
+    q'/omega down to -2.7, 8.5 rad/s of retraction at L = 1 m). Held at the samples,
+    it still rules out a return between two of them: that needs |q'| / omega >=
+    4 / (kappa (omega dt)^2), above 20 at the grid's widest sample spacing (omega dt
+    0.08). validate's _back_crossing checks the rule on the forward integration."""
+    lead = model().swing_foot_ahead(x, p)
+    L_N, g = p[7], p[1]
+    rate = ca.dot(ca.gradient(lead, x)[:2], x[2:4]) / L_N
+    q = lead / L_N
+    return rate / ca.sqrt(g / L_N) + CROSSING_CURVATURE * q**2
 
 
 def equal_leg_guard(x: ca.SX) -> ca.SX:
@@ -602,10 +620,12 @@ class GaitOptions:
             ``seed``. "auto" is that solve and, when a pathologic limit is set (a
             swing-rate, angle or torque limit, flat or per side) or that solve
             fails, also: continuation in the limits from the unconstrained gait
-            (tightened in CONTINUATION_STEPS steps, warm-started), and, unless the
-            seed's solve and the continuation reach the same objective (to 1e-6
-            relative), solves from the other seeds; the forward-checked success
-            with the least objective wins. When none
+            (tightened in CONTINUATION_STEPS steps, warm-started), past the limit
+            and back (OVERSHOOT), and, where the limit binds, the longest step (the
+            period fixed at its bound, then free); unless two of these reach the
+            least objective (to 1e-6 relative), solves from the other seeds; the
+            forward-checked success with the least objective wins. With a limit
+            set, the NLP also holds the legs-cross-once rows (_crossing_row). When none
             succeeds and the default step-period bound (max_step_period None) is
             binding, it is relaxed to 1.5 x 2 pi sqrt(L/g) once, and the result
             says so. GaitSolution.strategy and .attempts report what was done.
@@ -1192,6 +1212,7 @@ class _Key:
     period: bool
     stability: str | None = None  # the bound's form (walker.stability.FORMS), or None: no stability rows
     gain: bool = False  # the transient-gain row (StabilityOptions.max_gain)
+    crossing: bool = False  # the legs-cross-once rows (a pathologic limit is set: _crossing_row)
 
 
 class _Problem:
@@ -1226,7 +1247,8 @@ class _Problem:
         w = ca.vertcat(*[ph.w for ph in phases], *dts)
         self.n_w = w.numel()
 
-        dyn_rows, strike_rows, early_rows, impact_rows, efforts, leads, lengths = [], [], [], [], [], [], []
+        dyn_rows, strike_rows, early_rows, crossing_rows, impact_rows, efforts, leads, lengths = \
+            [], [], [], [], [], [], [], []
         path: dict[str, list] = {name: [] for name in PATH_GROUPS}
         for k, ph in enumerate(phases):
             X, U, Xc, Uc, p = ph.X, ph.U, ph.Xc, ph.Uc, ps[k]
@@ -1260,6 +1282,8 @@ class _Problem:
                     row = m.guard(xs, p) / L_N - need + smooth_behind(lead - margin)
                 # guard_on = 0 relaxes the row to "row + 10 >= 0".
                 early_rows.append(row + (1 - guard_on[k]) * 10.0)
+                if key.crossing:
+                    crossing_rows.append(_crossing_row(xs, p) + (1 - guard_on[k]) * 10.0)
             samples_x = [X[:, j] for j in range(N + 1)] + [Xc[:, j] for j in range(n_mid)]
             samples_u = [U[:, j] for j in range(N + 1)] + [Uc[:, j] for j in range(n_mid)]
             path["stance_angle"] += [xs[0] for xs in samples_x]
@@ -1280,6 +1304,7 @@ class _Problem:
             ("impact", ca.vertcat(*impact_rows)),
             ("strike", ca.vertcat(*strike_rows)),
             ("early_strike", ca.vertcat(*early_rows)),
+            ("crossing", ca.vertcat(*crossing_rows) if crossing_rows else ca.SX(0, 1)),
         ]
         parts += [(name, ca.vertcat(*path[name])) for name in PATH_GROUPS]
         parts += [("speed", length / total_T - speed_target)]
@@ -1730,6 +1755,7 @@ def _problem(options: GaitOptions, ps: Sequence[np.ndarray]) -> tuple[_Problem, 
         options.period is not None,
         None if options.stability is None else options.stability.form,
         options.stability is not None and options.stability.max_gain is not None,
+        bool(_set_limits(options)),
     )
     if key in _PROBLEMS:
         return _PROBLEMS[key], 0.0
@@ -1840,6 +1866,7 @@ def _bounds(
             rows = slice(G[name].start + k * ns, G[name].start + (k + 1) * ns)
             lbg[rows], ubg[rows] = lo, hi
     lbg[G["early_strike"]], ubg[G["early_strike"]] = 0.0, np.inf
+    lbg[G["crossing"]], ubg[G["crossing"]] = 0.0, np.inf
     if opts.speed is None:
         lbg[G["speed"]], ubg[G["speed"]] = -np.inf, np.inf
     lbg[G["stride_period"]] = ubg[G["stride_period"]] = opts.period if opts.period is not None else 0.0
@@ -2193,6 +2220,28 @@ def _overshoot(params, slope, opts, start: GaitSolution, steps, first_stance) ->
     return back
 
 
+def _longest_step(params, slope, opts, best: GaitSolution, steps, first_stance) -> GaitSolution | None:
+    """The route to the slow branch at the step-period bound: from ``best`` (a
+    success whose limit binds), solve with every step period fixed at its upper
+    bound, then with the period free again, both warm-started. None where it does not
+    apply: a fixed period, a best gait already at the bound, or no binding limit.
+    The branch is not reached by tightening the limit: at 3.5 deg, eq. 13, the
+    continuation ends at 45 deg/s on a 0.96 s step (12.44), while 35 deg/s reaches a
+    2.006 s one (11.90), which is also feasible at 45 deg/s, where this route finds
+    10.23 (a cost that fell as the limit tightened, before the route)."""
+    if opts.step_period is not None or opts.period is not None:
+        return None
+    if not any(best.active.get(name.removesuffix("_limits").removesuffix("_limit")) for name in _set_limits(opts)):
+        return None
+    T_hi = _period_bounds(_gait_walker(params, steps), opts)[1]
+    if float(np.max(best.step_periods)) >= T_hi * (1 - 1e-6):
+        return None
+    fixed = _solve_single(params, slope, replace(opts, step_period=T_hi), best, steps, first_stance)
+    if not (fixed.success or fixed.status == "Invalid_Step"):
+        return None
+    return _solve_single(params, slope, opts, fixed, steps, first_stance)
+
+
 def _other_seeds(opts: GaitOptions, slope: float) -> list[str]:
     order = ("passive", "paper_small", "paper_large") if slope > 0 else ("paper_small", "paper_large")
     return [s for s in order if s != opts.seed]
@@ -2238,10 +2287,17 @@ def _solve_auto(params, slope: float, opts: GaitOptions, steps: int, first_stanc
     def at_target() -> list[tuple[str, GaitSolution]]:
         return [(label, sol) for label, sol in tried if replace(sol.options, seed=opts.seed) == opts]
 
+    if limits:
+        done = [sol for _, sol in at_target() if sol.success]
+        if done:
+            back = _longest_step(params, slope, opts, min(done, key=lambda s: s.objective), steps, first_stance)
+            if back is not None:
+                tried.append(("the longest step (the period at its bound, then free)", back))
+
     ok = [sol.objective for _, sol in at_target() if sol.success]
-    # Two routes (the seed and the continuation) to one optimum are taken as its
-    # confirmation; otherwise the other seeds are tried too.
-    if not (len(ok) >= 2 and max(ok) - min(ok) <= 1e-6 * max(1.0, abs(min(ok)))):
+    # Two routes (e.g. the seed and the continuation) to the least optimum are taken
+    # as its confirmation; otherwise the other seeds are tried too.
+    if not (ok and sum(j <= min(ok) + 1e-6 * max(1.0, abs(min(ok))) for j in ok) >= 2):
         for seed in _other_seeds(opts, slope):
             attempt(f"seed {seed}", replace(opts, seed=seed))
     ok = [(label, sol) for label, sol in at_target() if sol.success]
@@ -2875,6 +2931,36 @@ def _graze_depth(sol: GaitSolution, k: int, side: str, t_strike: float, tol: flo
     return depth
 
 
+def _back_crossing(times: np.ndarray, states: np.ndarray, p: np.ndarray, t_strike: float) -> float | None:
+    """The first time [s] before the strike at which the swing foot, after it has
+    been ahead of the stance foot and above the slope, is behind it again, or None.
+
+    The rule "a step's legs cross once". A swing leg that swings back past the
+    stance leg meets the slope at the stance foot (both feet are at one point when
+    the legs cross), so any foot of nonzero size strikes there: MuJoCo's spheres do,
+    and the step ends with the feet together. The point-foot strike rule (a downward
+    crossing of the slope ahead) misses it, because the foot's height and lead vanish
+    together. Found on the constrained "shuffle" optima, e.g. 3.5 deg, eq. 13, a
+    35 deg/s swing-rate limit: the swing leg goes ahead, back behind at 1.05 s and
+    ahead again, at the 2.006 s period bound.
+
+    Args: times (M,) [s] and states (M, 4) of one forward-integrated step (its dense
+    samples, integrate_step), p the step's parameter vector, t_strike [s].
+    Sampled at the samples only: a back crossing shorter than one sample interval
+    (a quarter of a torque interval) is not seen.
+    """
+    height, lead = numeric("guard"), numeric("swing_foot_ahead")
+    armed = False
+    for t, x in zip(times, states):
+        if t >= t_strike:
+            break
+        ahead = float(lead(x, p))
+        if armed and ahead < 0.0:
+            return float(t)
+        armed = armed or (ahead > 0.0 and float(height(x, p)) > 0.0)
+    return None
+
+
 def recompute_defects(sol: GaitSolution) -> float:
     """Max dynamics and impact residual of the solution recomputed in numpy from
     its arrays with the compiled model (not the NLP's expression graph)."""
@@ -3066,7 +3152,7 @@ def validate(
         x_end = np.full(4, np.nan)
         if bad is None:
             try:
-                _, _, t_strike, x_minus, bad, x_end = integrate_step(p, x0, torque, max_time)
+                times, states, t_strike, x_minus, bad, x_end = integrate_step(p, x0, torque, max_time)
             except RuntimeError as err:  # CVODES gave up
                 bad = ("error", f"{integrator_message(err)} in step 1")
         if bad is not None:
@@ -3084,7 +3170,12 @@ def validate(
             grazes[k] = graze
             strikes[k] = t_strike = T
             end_err[k] = float(np.max(np.abs(impact(x_end, p) - sol.x[(k + 1) % n, 0])))
-        if t_strike < T - tol * T:
+        if (t_back := _back_crossing(times, states, p, t_strike)) is not None:
+            early = True
+            reasons.append(f"{which}the swing foot passes back behind the stance foot at {t_back:.4f} s, after it "
+                           "was ahead: the legs cross again, where the feet meet (a strike for any foot of nonzero "
+                           "size); a step's legs cross once")
+        elif t_strike < T - tol * T:
             early = True
             reasons.append(f"{which}the forward integration strikes at {t_strike:.4f} s, before the last node at "
                            f"{T:.4f} s: not a valid step")
