@@ -721,6 +721,51 @@ def _touch_down_graze(i: int, lead: np.ndarray, elev: np.ndarray, times: np.ndar
                for m in range(i, j))
 
 
+def _scan_ahead(chunks, p: np.ndarray, theta_s0: float):
+    """_scan over consecutive chunks (times (K,), states (K, 4), flow_from) of one
+    swing. Where a chunk's strike is a touch-down ahead (equal legs) with no sample
+    above the slope after it in the chunk, the chunk is scanned again with the next
+    one appended, so that a graze that touches down in one chunk and rises in the
+    next is seen whole (_touch_down_graze); an event in the appended part is left to
+    its own turn. Yields (times, states, hit) per chunk, and stops after a hit. (With
+    a torque law, that next chunk calls it past the strike.)"""
+    it = iter(chunks)
+    cur = next(it, None)
+    while cur is not None:
+        times, states, flow_from = cur
+        hit = _scan(times, states, flow_from, p, False, theta_s0)
+        nxt = None
+        if hit is not None and hit[1] is not None and _touches_down_for_good(hit[0], states, p):
+            nxt = next(it, None)
+            if nxt is not None:
+                G = len(times) - 1
+
+                def both(j, flow_from=flow_from, later=nxt[2], G=G):
+                    return flow_from(j) if j < G else later(j - G)
+
+                hit = _scan(np.r_[times, nxt[0][1:]], np.vstack([states, nxt[1][1:]]), both, p, False, theta_s0)
+                if hit is not None and (hit[0] >= G if hit[1] is not None else hit[0] > G):
+                    hit = None  # in the next chunk: decided on its own turn
+        yield times, states, hit
+        if hit is not None:
+            return
+        cur = nxt if nxt is not None else next(it, None)
+
+
+def _touches_down_for_good(i: int, states: np.ndarray, p: np.ndarray) -> bool:
+    """Whether the strike in interval i of these samples may still be a graze that
+    rises after the chunk: a touch-down ahead (equal legs), no sample of the chunk
+    above the slope after it, and the foot still ahead and less than GRAZE_DEPTH deep
+    at the chunk's end (a strike at a walking pace is that deep within microseconds,
+    so the next chunk is rarely needed)."""
+    if p[7] != p[4]:
+        return False
+    lead, elev, _ = _grid_values(states, p)
+    if not (lead[i] > 0.0 and elev[i] > 0.0 and not np.any(elev[i + 1 :] > 0.0) and lead[-1] > 0.0):
+        return False
+    return -float(numeric("guard")(states[-1], p)) < GRAZE_DEPTH
+
+
 def _scan(
     times: np.ndarray,
     states: np.ndarray,
@@ -870,26 +915,14 @@ def _step_schedule(x0: np.ndarray, p: np.ndarray, max_time: float, torque: Piece
 
         return times, states, flow_from
 
-    # Each segment is scanned with the next one appended, so that a graze that
-    # touches down in one torque interval and rises in the next is seen whole
-    # (_touch_down_graze); an event in the appended part is left to its own turn.
-    ahead = integrated(0, x_start) if segments else None
-    for i in range(len(segments)):
-        times, states, flow_from = ahead
-        ahead = integrated(i + 1, states[-1].copy()) if i + 1 < len(segments) else None
-        if ahead is None:
-            hit = _scan(times, states, flow_from, p, False, x0[THETA_S])
-        else:
-            G = len(times) - 1
-            both_t, both_x = np.r_[times, ahead[0][1:]], np.vstack([states, ahead[1][1:]])
-            nxt = ahead[2]
+    def chunks():
+        x = x_start
+        for i in range(len(segments)):
+            chunk = integrated(i, x)
+            yield chunk
+            x = chunk[1][-1].copy()
 
-            def both_flow(j, flow_from=flow_from, nxt=nxt, G=G):
-                return flow_from(j) if j < G else nxt(j - G)
-
-            hit = _scan(both_t, both_x, both_flow, p, False, x0[THETA_S])
-            if hit is not None and (hit[0] >= G if hit[1] is not None else hit[0] > G):
-                hit = None  # in the next segment: decided on its own turn
+    for times, states, hit in _scan_ahead(chunks(), p, x0[THETA_S]):
         done = _collect(ts, xs, times, states, hit)
         if done is not None:
             return done
@@ -911,26 +944,32 @@ def _step_scipy(
 
     spacing = chunk / _GRID_POINTS
     ts, xs = [np.zeros(1)], [x0[None, :]]
-    t_start, x_start = 0.0, x0.copy()
-    while t_start < max_time:
-        t_end = min(t_start + chunk, max_time)
-        sol = solve_ivp(
-            rhs, (t_start, t_end), x_start, method="DOP853", rtol=opts.rtol, atol=opts.atol, dense_output=True
-        )
-        if sol.status < 0:
-            return np.concatenate(ts), np.vstack(xs), None, None, ("error", f"integrator failed: {sol.message}")
-        # Sample at least as finely as the CVODES path, and at every solver step.
-        n = max(math.ceil((t_end - t_start) / spacing), 1)
-        times = np.union1d(sol.t, np.linspace(t_start, t_end, n + 1))
-        states = sol.sol(times).T
-        states[0] = x_start
-        hit = _scan(
-            times, states, lambda k, times=times, sol=sol: lambda dt: sol.sol(times[k] + dt), p, False, x0[THETA_S]
-        )
+    failure: list[str] = []
+
+    def chunks():
+        t_start, x_start = 0.0, x0.copy()
+        while t_start < max_time:
+            t_end = min(t_start + chunk, max_time)
+            sol = solve_ivp(
+                rhs, (t_start, t_end), x_start, method="DOP853", rtol=opts.rtol, atol=opts.atol, dense_output=True
+            )
+            if sol.status < 0:
+                failure.append(sol.message)
+                return
+            # Sample at least as finely as the CVODES path, and at every solver step.
+            n = max(math.ceil((t_end - t_start) / spacing), 1)
+            times = np.union1d(sol.t, np.linspace(t_start, t_end, n + 1))
+            states = sol.sol(times).T
+            states[0] = x_start
+            yield times, states, lambda k, times=times, sol=sol: lambda dt: sol.sol(times[k] + dt)
+            t_start, x_start = t_end, states[-1].copy()
+
+    for times, states, hit in _scan_ahead(chunks(), p, x0[THETA_S]):
         done = _collect(ts, xs, times, states, hit)
         if done is not None:
             return done
-        t_start, x_start = t_end, states[-1].copy()
+    if failure:  # (after the chunks before the failed one were scanned, as before)
+        return np.concatenate(ts), np.vstack(xs), None, None, ("error", f"integrator failed: {failure[0]}")
     return np.concatenate(ts), np.vstack(xs), None, None, ("fell", f"no foot strike within {max_time:.3g} s")
 
 
