@@ -187,21 +187,39 @@ def test_a_swing_leg_that_swings_back_past_the_stance_leg_is_not_a_step(monkeypa
     assert abs(res.strike_times[0] - T) < STRIKE_TOL * T, (res.strike_times[0], T)
 
 
-def test_a_touch_down_graze_is_not_a_strike(monkeypatch):
-    """1.5 deg, eq. 14, 35 deg/s: the slow step skims the slope ahead of the stance
-    foot and dips 2.6 um below it between two NLP samples, touching down in one
-    torque interval and rising in the next. Both engines of walker.simulate call that
-    a graze (GRAZE_DEPTH = 0.01 mm) and strike at the last node; with the rule's depth
-    set below the dip, both strike at the dip."""
-    sol = optimize_gait(WALKER, math.radians(1.5), GaitOptions(objective="effort_per_length",
-                                                               swing_rate_limit=math.radians(35)))
-    assert sol.success, sol.reason
+def min_height_ahead(sol) -> tuple[float, float]:
+    """(least height [m] of the swing foot above the slope while ahead of the stance
+    foot, before validate's strike tolerance; its time [s]) on the interpolant, L = 1 m."""
     T = float(sol.step_periods[0])
     ts = np.linspace(0.0, T, 4001)
     x, _ = sol.sample_many(0, ts)
     ahead = (x[:, 1] > x[:, 0]) & (ts < (1 - STRIKE_TOL) * T)
-    height = np.cos(x[:, 0]) - np.cos(x[:, 1])  # [m], L = 1 m
-    assert -spacetime_module.GRAZE_DEPTH < height[ahead].min() < 0.0  # a dip, shallower than the rule
+    height = np.cos(x[:, 0]) - np.cos(x[:, 1])
+    j = int(np.argmin(np.where(ahead, height, np.inf)))
+    return float(height[j]), float(ts[j])
+
+
+def test_a_touch_down_graze_is_not_a_strike_and_the_skim_margin_removes_it(monkeypatch):
+    """1.5 deg, eq. 14, 35 deg/s: a slow step at the period bound. Without the skim
+    margin (SKIM_MARGIN = 0) it skims the slope just after the feet pass and dips
+    micrometres below it between two NLP samples, touching down in one torque
+    interval and rising in the next. Both engines of walker.simulate call that a graze
+    (GRAZE_DEPTH = 0.01 mm) and strike at the last node; with the rule's depth set
+    below the dip both strike at the dip, and so does MuJoCo, whose armed foot touches
+    the floor there. With the margin (the default) the foot stays above the slope."""
+    slope, opts = math.radians(1.5), GaitOptions(objective="effort_per_length", swing_rate_limit=math.radians(35))
+    kept = optimize_gait(WALKER, slope, opts)
+    assert kept.success, kept.reason
+    assert min_height_ahead(kept)[0] > 0.0
+    # The NLP rebuilt, interpreted, without the margin.
+    monkeypatch.setenv("SPACETIME_GAIT_COMPILE", "0")
+    monkeypatch.setattr(spacetime_module, "_PROBLEMS", {})
+    monkeypatch.setattr(spacetime_module, "SKIM_MARGIN", 0.0)
+    sol = optimize_gait(WALKER, slope, opts)
+    assert sol.success, sol.reason
+    T = float(sol.step_periods[0])
+    depth, t_dip = min_height_ahead(sol)
+    assert -spacetime_module.GRAZE_DEPTH < depth < 0.0  # a dip, shallower than the rule
 
     def strikes() -> list[float]:
         out = []
@@ -213,9 +231,10 @@ def test_a_touch_down_graze_is_not_a_strike(monkeypatch):
         return out
 
     assert all(t >= (1 - STRIKE_TOL) * T for t in strikes())
-    t_dip = float(ts[ahead][np.argmin(height[ahead])])
+    # The foot goes below the slope within an NLP interval of its deepest point.
+    res = replay(WALKER, slope, "tracking", reference=sol, options=ReplayOptions(n_steps=1))
+    assert abs(res.strike_times[0] - t_dip) < float(sol.dt[0]), (res.strike_times[0], t_dip)
     monkeypatch.setattr(importlib.import_module("walker.simulate"), "GRAZE_DEPTH", 1e-10)
-    # The foot goes below the slope a sample or so before its deepest point.
     assert all(abs(t - t_dip) < float(sol.dt[0]) for t in strikes())
 
 

@@ -167,6 +167,8 @@ _EARLY_STRIKE_EPS = 1e-4  # [rad] smoothing of the early-strike guard where the 
 _ANGLE_LIMIT = math.pi / 2  # +-90 deg joint-angle bounds (paper)
 _CLEARANCE_RAMP = 0.05  # [-] swing-foot lead / L_N over which the clearance ramps in
 CROSSING_CURVATURE = 30.0  # [-] kappa of the legs-cross-once row (_crossing_row)
+SKIM_MARGIN = 1e-3  # [rad] sigma the swing foot must reach once ahead (_skim_margin)
+SKIM_RAMP = 0.02  # [rad] delta over which SKIM_MARGIN ramps in after the feet pass
 BOUND_MARGIN = 1e-4  # [-] relative margin of the NLP's rho inside the requested bound (_optimize_stable)
 _EFFORT_FLOOR = 1e-9  # effort objective below which a gait is torque-free: no effort ratio (NaN)
 MAX_STEPS = 16  # n beyond the period-8 gait of the cascade is refused (NLP size grows with n N)
@@ -337,6 +339,22 @@ def _crossing_row(x: ca.SX, p: ca.SX) -> ca.SX:
     rate = ca.dot(ca.gradient(lead, x)[:2], x[2:4]) / L_N
     q = lead / L_N
     return rate / ca.sqrt(g / L_N) + CROSSING_CURVATURE * q**2
+
+
+def _skim_margin(x: ca.SX) -> ca.SX:
+    """The equal-leg guard's margin in a limited problem: SKIM_MARGIN tanh(delta+ /
+    SKIM_RAMP), delta+ the smooth positive part of delta = (theta_N - theta_S) / 2.
+    Zero as the feet pass, it asks sigma >= 1e-3 rad once the legs are a few degrees
+    apart (the foot 2 L sin(sigma) sin(delta) above the slope: 35 um at delta = 1 deg,
+    0.1 mm at 3 deg, for L = 1 m). Without it the slow steps of a tight swing-rate
+    limit skim the slope at sigma ~ 0 for 0.1 s after the pass and dip micrometres
+    below it between two samples: a graze by walker.simulate's rule, but a strike for
+    MuJoCo's spheres, which arm the foot once it is above the slope (2 deg, eq. 13,
+    40 deg/s: 3.3 deg RMS tracking). A passive gait leaves the pass with sigma' /
+    delta' ~ 0.3, far above the 0.05 the ramp asks."""
+    delta = (x[1] - x[0]) / 2
+    ahead = (ca.sqrt(delta**2 + _EARLY_STRIKE_EPS**2) + delta) / 2
+    return SKIM_MARGIN * ca.tanh(ahead / SKIM_RAMP)
 
 
 def equal_leg_guard(x: ca.SX) -> ca.SX:
@@ -1274,6 +1292,8 @@ class _Problem:
             for xs, s in zip(interior, frac):
                 if key.angle[k]:
                     row = equal_leg_guard(xs)
+                    if key.crossing:
+                        row -= _skim_margin(xs)
                 else:
                     lead = m.swing_foot_ahead(xs, p) / L_N
                     # Required clearance: zero at both strikes, ramped in with the lead
