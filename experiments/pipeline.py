@@ -462,7 +462,19 @@ def _run_optimizer(cfg: ExperimentConfig, params, metrics: Metrics) -> tuple[Sta
     metrics.update(optimizer_metrics(cfg, sol, "opt"))
     unconstrained = None
     if has_constraints(cfg) and cfg.optimizer.compare_unconstrained:
-        unconstrained = optimize(cfg, params, cfg.slope_rad, optimizer_options(cfg, constrained=False))
+        # The same NLP rules as the limited problem (GaitOptions.crossing_rules), so
+        # that the two differ by the limits alone.
+        free_options = dataclasses.replace(optimizer_options(cfg, constrained=False), crossing_rules=True)
+        unconstrained = optimize(cfg, params, cfg.slope_rad, free_options)
+        if sol.success and not (unconstrained.success and unconstrained.objective <= sol.objective):
+            # The constrained gait is feasible without the limits, so the comparison is
+            # also solved from it: its own search can end on a costlier branch (2 deg
+            # uphill, eq. 14: 45.8 at 0.85 s, against 37.5 at the period bound).
+            warm = optimize(cfg, params, cfg.slope_rad, free_options, initial=sol)
+            if warm.success and not (unconstrained.success and unconstrained.objective <= warm.objective):
+                own = f"{unconstrained.objective:.6g}" if unconstrained.success else unconstrained.status
+                strategy = f"warm start from the constrained gait (its own search: {own})"
+                unconstrained = dataclasses.replace(warm, strategy=strategy)
         metrics.update(optimizer_metrics(cfg, unconstrained, "opt_unconstrained"))
     return optimizer_stage(sol, unconstrained), OptimizationResult(sol, unconstrained)
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib
 import itertools
 import math
+from dataclasses import replace
 from functools import cache
 
 import numpy as np
@@ -151,7 +152,7 @@ def hip_angle_signs(sol) -> tuple[np.ndarray, np.ndarray]:
     return ts, np.sign(x[:, 1] - x[:, 0])
 
 
-def test_a_swing_leg_that_swings_back_past_the_stance_leg_is_not_a_step(monkeypatch):
+def test_a_swing_leg_that_swings_back_past_the_stance_leg_is_not_a_step():
     """The rule "a step's legs cross once". At 3.5 deg, eq. 13, 35 deg/s, the 'auto'
     gait is a slow step at the 2.006 s period bound whose legs cross once. Without the
     NLP's legs-cross-once rows, IPOPT goes on from it to a cheaper shuffle: the swing
@@ -163,9 +164,7 @@ def test_a_swing_leg_that_swings_back_past_the_stance_leg_is_not_a_step(monkeypa
     auto = optimize_gait(WALKER, slope, opts)
     assert auto.success, auto.reason
     assert np.count_nonzero(np.diff(hip_angle_signs(auto)[1])) == 1
-    # (_set_limits decides whether the NLP holds the rows; initial= is one solve)
-    monkeypatch.setattr(spacetime_module, "_set_limits", lambda o: [])
-    shuffle = optimize_gait(WALKER, slope, opts, initial=auto)
+    shuffle = optimize_gait(WALKER, slope, replace(opts, crossing_rules=False), initial=auto)  # one solve
     assert shuffle.status == "Invalid_Step" and shuffle.objective < auto.objective, (shuffle.status, shuffle.objective)
     check = validate(shuffle, multipliers=False)
     assert not check.ok and "passes back behind the stance foot" in check.reason, check.reason
@@ -211,7 +210,7 @@ def test_a_touch_down_graze_is_not_a_strike_and_the_skim_margin_removes_it(monke
     kept = optimize_gait(WALKER, slope, opts)
     assert kept.success, kept.reason
     assert min_height_ahead(kept)[0] > 0.0
-    # The NLP rebuilt, interpreted, without the margin.
+    # The NLP rebuilt, interpreted, with its legs-cross-once rows but without the margin.
     monkeypatch.setenv("SPACETIME_GAIT_COMPILE", "0")
     monkeypatch.setattr(spacetime_module, "_PROBLEMS", {})
     monkeypatch.setattr(spacetime_module, "SKIM_MARGIN", 0.0)

@@ -633,6 +633,12 @@ class GaitOptions:
             "the price of stability" is the ratio), then adds it.
         early_strike_guard: keep the swing foot out of the ground once it is ahead
             (see the module docstring). Turn off only to reproduce the pitfall.
+        crossing_rules: the NLP's legs-cross-once rows (_crossing_row) and, for
+            equal legs, the skim margin of the guard (_skim_margin): None (default)
+            holds them when a pathologic limit is set, where tight limits otherwise
+            reach shuffles and skimming steps; True or False forces them. They
+            raise a limited gait's cost where they bind (0.7% at 3 deg, +-20 deg
+            swing range), so a comparison without the limits should set True.
         staged: the homotopy on the step periods (module docstring).
         strategy: "auto" (default) or "single". "single" is one solve from
             ``seed``. "auto" is that solve and, when a pathologic limit is set (a
@@ -696,6 +702,7 @@ class GaitOptions:
     right: SideLimits | None = None
     stability: StabilityOptions | None = None
     early_strike_guard: bool = True
+    crossing_rules: bool | None = None
     staged: bool = True
     strategy: str = "auto"
     tol: float = 1e-10
@@ -741,6 +748,8 @@ class GaitOptions:
             raise ValueError(f"GaitOptions.swing_clearance must be in [0, 0.1), got {self.swing_clearance!r}")
         if not 0.0 <= self.guard_margin < 1.0:
             raise ValueError(f"GaitOptions.guard_margin must be in [0, 1), got {self.guard_margin!r}")
+        if self.crossing_rules not in (None, True, False):
+            raise ValueError(f"GaitOptions.crossing_rules must be True, False or None, got {self.crossing_rules!r}")
         if self.stability is not None and not isinstance(self.stability, StabilityOptions):
             raise ValueError(f"GaitOptions.stability must be a StabilityOptions or None, got "
                              f"{type(self.stability).__name__}")
@@ -1775,7 +1784,7 @@ def _problem(options: GaitOptions, ps: Sequence[np.ndarray]) -> tuple[_Problem, 
         options.period is not None,
         None if options.stability is None else options.stability.form,
         options.stability is not None and options.stability.max_gain is not None,
-        bool(_set_limits(options)),
+        bool(_set_limits(options)) if options.crossing_rules is None else options.crossing_rules,
     )
     if key in _PROBLEMS:
         return _PROBLEMS[key], 0.0
