@@ -103,9 +103,13 @@ def test_paper_verdicts_hold(paper_runs):
     sp = m["spasticity_3deg"]
     assert sp["opt/objective"] > sp["opt_unconstrained/objective"]
     assert sp["opt/step_period_s"] > sp["opt_unconstrained/step_period_s"]  # slower, as the paper
+    # Uphill the least-effort gait found without the limit (from the limited gait, at the
+    # period bound) keeps its swing under 50 deg/s: the limit does not bind, and both
+    # problems have the same optimum (two routes to one optimum agree to about 1e-8
+    # relative; 1e-6 is round-off with a margin).
     su = m["spasticity_uphill"]
-    assert su["opt/objective"] > su["opt_unconstrained/objective"]
-    assert su["opt/step_period_s"] < su["opt_unconstrained/step_period_s"]  # faster uphill (differs)
+    assert not su["opt/active/swing_rate"] and su["opt_unconstrained/max_swing_rate_deg_s"] <= 50.0
+    assert abs(su["opt/objective"] - su["opt_unconstrained/objective"]) <= 1e-6 * su["opt/objective"]
 
 
 # ----------------------------------------------------------------------------- analyses
