@@ -63,8 +63,11 @@ def check_case(sol, objective: str, slope_deg: int, group: str) -> None:
         # global one, or (non-convex: at 4 deg and 120 deg/s the passive gait breaks
         # the limit, and the cheapest gait within it is the torque-assisted
         # short-step gait, T = 0.58 s) a local one, which the unconstrained
-        # problem started from it keeps.
-        again = optimize_gait(WALKER, math.radians(slope_deg), GaitOptions(objective=objective), initial=sol)
+        # problem started from it keeps. The unconstrained problem with the same NLP
+        # rules (crossing_rules: the skim margin binds on the short step, 6% of its
+        # tiny effort), so that the two differ by the limit alone.
+        again = optimize_gait(WALKER, math.radians(slope_deg), GaitOptions(objective=objective, crossing_rules=True),
+                              initial=sol)
         assert again.success and abs(again.objective - sol.objective) <= COST_TOL * max(1.0, abs(sol.objective)), (
             sol.objective, again.objective, free)
     # a limit never makes the gait cheaper than without it

@@ -121,16 +121,25 @@ def test_level_ground(params):
     assert np.all(paced.torque_rms_normalized > 1e-3)
 
 
-@pytest.mark.parametrize("slope_deg", [3.0, -2.0])
-def test_spasticity_limit_is_active_and_costs_effort(params, slope_deg):
+@pytest.mark.parametrize("slope_deg,limit_deg_s", [(3.0, 50.0), (-2.0, 40.0)])
+def test_spasticity_limit_is_active_and_costs_effort(params, slope_deg, limit_deg_s):
+    """The limit binds at the samples, and it costs effort: the same problem without
+    it (and with the same NLP rules, GaitOptions.crossing_rules), started from the
+    limited gait, moves to a cheaper gait that breaks the limit. (Uphill the
+    unconstrained search from the seed ends on a costlier branch than the limited
+    gait, 45.8 at 0.85 s against 37.6 at the period bound; 50 deg/s does not bind
+    on the latter, so the uphill case is 40 deg/s.)"""
     base = GaitOptions(objective="effort_per_length", seed="paper_large")
+    limit = limit_deg_s * DEG
     free = optimize_gait(params, slope_deg * DEG, base)
-    limited = optimize_gait(params, slope_deg * DEG, GaitOptions(**{**base.__dict__, "swing_rate_limit": 50 * DEG}))
+    limited = optimize_gait(params, slope_deg * DEG, dataclasses.replace(base, swing_rate_limit=limit))
     assert free.success and limited.success, limited.reason
     assert limited.active["swing_rate"]
-    assert np.max(np.abs(limited.x[0, :, 3])) == pytest.approx(50 * DEG, rel=1e-6)
-    assert np.max(np.abs(free.x[0, :, 3])) > 50 * DEG
-    assert limited.objective > free.objective
+    assert np.max(np.abs(limited.x[0, :, 3])) == pytest.approx(limit, rel=1e-6)
+    assert np.max(np.abs(free.x[0, :, 3])) > limit
+    released = optimize_gait(params, slope_deg * DEG, dataclasses.replace(base, crossing_rules=True), initial=limited)
+    assert released.success, released.reason
+    assert limited.objective > released.objective and np.max(np.abs(released.x[0, :, 3])) > limit
     assert validate(limited, multipliers=False).ok
     if slope_deg > 0:
         assert limited.step_period > free.step_period

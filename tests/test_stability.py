@@ -77,7 +77,9 @@ def test_map_jacobian_matches_forward_integration(case: str) -> None:
     elif case == "uphill_2deg_eq14":
         sol = optimize_gait(P, -2 * DEG, UPHILL)
     elif case == "spasticity_3deg_50deg_s":
-        sol = optimize_gait(P, 3 * DEG, GaitOptions(swing_rate_limit=50 * DEG))
+        # (the 0.825 s step: without the period bound of 1 s the optimum is a 2.006 s
+        # step, whose 40 intervals resolve the map Jacobian to only 6%)
+        sol = optimize_gait(P, 3 * DEG, GaitOptions(swing_rate_limit=50 * DEG, max_step_period=1.0))
         assert sol.active["swing_rate"], "the swing-rate limit must bind for this case to test it"
     else:
         sol = optimize_gait(P, 3 * DEG, GaitOptions(transcription="trapezoidal", intervals=80))

@@ -341,12 +341,15 @@ def _crossing_row(x: ca.SX, p: ca.SX) -> ca.SX:
     return rate / ca.sqrt(g / L_N) + CROSSING_CURVATURE * q**2
 
 
-def _skim_margin(x: ca.SX) -> ca.SX:
-    """The equal-leg guard's margin in a limited problem: SKIM_MARGIN tanh(delta+ /
-    SKIM_RAMP), delta+ the smooth positive part of delta = (theta_N - theta_S) / 2.
-    Zero as the feet pass, it asks sigma >= 1e-3 rad once the legs are a few degrees
-    apart (the foot 2 L sin(sigma) sin(delta) above the slope: 35 um at delta = 1 deg,
-    0.1 mm at 3 deg, for L = 1 m). Without it the slow steps of a tight swing-rate
+def _skim_margin(x: ca.SX, s: float) -> ca.SX:
+    """The equal-leg guard's margin in a limited problem at phase fraction s in (0, 1):
+    SKIM_MARGIN 4 s (1 - s) tanh(delta+ / SKIM_RAMP), delta+ the smooth positive part
+    of delta = (theta_N - theta_S) / 2. Zero as the feet pass and at both strikes (the
+    clearance profile of the unequal-leg guard), it asks sigma >= 1e-3 rad in mid-step
+    once the legs are a few degrees apart (the foot 2 L sin(sigma) sin(delta) above the
+    slope: 35 um at delta = 1 deg, 0.1 mm at 3 deg, for L = 1 m). Without the phase
+    factor it also held the foot up just before the strike, where sigma goes to 0: 6%
+    more effort on the 4 deg, 120 deg/s short step. Without it the slow steps of a tight swing-rate
     limit skim the slope at sigma ~ 0 for 0.1 s after the pass and dip micrometres
     below it between two samples: a graze by walker.simulate's rule, but a strike for
     MuJoCo's spheres, which arm the foot once it is above the slope (2 deg, eq. 13,
@@ -354,7 +357,7 @@ def _skim_margin(x: ca.SX) -> ca.SX:
     delta' ~ 0.3, far above the 0.05 the ramp asks."""
     delta = (x[1] - x[0]) / 2
     ahead = (ca.sqrt(delta**2 + _EARLY_STRIKE_EPS**2) + delta) / 2
-    return SKIM_MARGIN * ca.tanh(ahead / SKIM_RAMP)
+    return SKIM_MARGIN * 4.0 * s * (1.0 - s) * ca.tanh(ahead / SKIM_RAMP)
 
 
 def equal_leg_guard(x: ca.SX) -> ca.SX:
@@ -1302,7 +1305,7 @@ class _Problem:
                 if key.angle[k]:
                     row = equal_leg_guard(xs)
                     if key.crossing:
-                        row -= _skim_margin(xs)
+                        row -= _skim_margin(xs, s)
                 else:
                     lead = m.swing_foot_ahead(xs, p) / L_N
                     # Required clearance: zero at both strikes, ramped in with the lead
