@@ -648,8 +648,8 @@ class GaitOptions:
             swing-rate, angle or torque limit, flat or per side) or that solve
             fails, also: continuation in the limits from the unconstrained gait
             (tightened in CONTINUATION_STEPS steps, warm-started), past the limit
-            and back (OVERSHOOT), and, where the limit binds, the longest step (the
-            period fixed at its bound, then free); unless two of these reach the
+            and back (OVERSHOOT), the longest step (the period fixed at its bound,
+            then free, from the cheapest gait so far); unless two of these reach the
             least objective (to 1e-6 relative), solves from the other seeds; the
             forward-checked success with the least objective wins. With a limit
             set, the NLP also holds the legs-cross-once rows (_crossing_row). When none
@@ -2253,17 +2253,18 @@ def _overshoot(params, slope, opts, start: GaitSolution, steps, first_stance) ->
 
 
 def _longest_step(params, slope, opts, best: GaitSolution, steps, first_stance) -> GaitSolution | None:
-    """The route to the slow branch at the step-period bound: from ``best`` (a
-    success whose limit binds), solve with every step period fixed at its upper
-    bound, then with the period free again, both warm-started. None where it does not
-    apply: a fixed period, a best gait already at the bound, or no binding limit.
-    The branch is not reached by tightening the limit: at 3.5 deg, eq. 13, the
+    """The route to the slow branch at the step-period bound: from ``best`` (the
+    cheapest success so far), solve with every step period fixed at its upper bound,
+    then with the period free again, both warm-started. None where it does not apply:
+    a fixed period, a best gait already at the bound, or a torque-free one. The
+    branch is not reached by tightening the limit: at 3.5 deg, eq. 13, the
     continuation ends at 45 deg/s on a 0.96 s step (12.44), while 35 deg/s reaches a
     2.006 s one (11.90), which is also feasible at 45 deg/s, where this route finds
-    10.23 (a cost that fell as the limit tightened, before the route)."""
-    if opts.step_period is not None or opts.period is not None:
-        return None
-    if not any(best.active.get(name.removesuffix("_limits").removesuffix("_limit")) for name in _set_limits(opts)):
+    10.23 (a cost that fell as the limit tightened, before the route). Tried where
+    the limit does not bind too: 2 deg uphill, eq. 14, the seed's gait (45.8, 0.85 s)
+    swings at up to 122 deg/s, so limits of 130-150 deg/s leave it, while 120 deg/s
+    binds and reaches the bound's 37.5, whose swing never exceeds 50 deg/s."""
+    if opts.step_period is not None or opts.period is not None or not best.objective > 1e-12:
         return None
     T_hi = _period_bounds(_gait_walker(params, steps), opts)[1]
     if float(np.max(best.step_periods)) >= T_hi * (1 - 1e-6):
