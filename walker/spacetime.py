@@ -2125,7 +2125,7 @@ _LIMIT_QUANTITY = {
     "hip_angle_limits": lambda x, u: x[..., 1] - x[..., 0],
 }
 CONTINUATION_STEPS = 4  # limit values between the unconstrained gait and the target (geometric for magnitudes)
-OVERSHOOT = (0.85,)  # limits tightened past the target, each then released back to it (_overshoot)
+OVERSHOOT = (0.85, 0.7)  # limits tightened past the target, each then released back to it (_overshoot)
 _FREE_GAITS: dict[tuple, GaitSolution] = {}  # the unconstrained gaits of recent "auto" solves, oldest first
 _FREE_GAITS_KEPT = 32
 PERIOD_RELAXATION = 1.5  # factor on the default step-period bound 2 pi sqrt(L/g) when it binds a failure
@@ -2235,13 +2235,12 @@ def _overshoot(params, slope, opts, start: GaitSolution, steps, first_stance) ->
     at the target, so this reaches a branch that the continuation from above
     misses: at 4 deg, eq. 13, the continuation to 120 deg/s ends on the long-step
     branch (0.0567), while the short-step one (T = 0.58 s, 0.0059) appears below
-    112 deg/s. One factor, 0.85, measured against deeper ones (0.85, 0.7, 0.55):
-    those also reach, at 40-50 deg/s, creeping steps at the 2.006 s period bound
-    (3 deg, 50 deg/s: 7.34 against 8.55 at 0.83 s; strongly unstable, genuine optima
-    that a 2 mm swing clearance keeps), which MuJoCo tracking does not hold (RMS
-    4.6-7 deg, feedback 5-7 times the feedforward); with 0.85 the grid of issue 15 is
-    monotone and tracks within 0.004 deg, but a second grid is not (3.5 deg: 35 deg/s
-    reaches the period-bound step, 45 deg/s does not). Returns the target's solves."""
+    112 deg/s. The second factor, 0.7: at 5 deg, 140 deg/s, 0.85 and back stays on
+    a long step (0.0068) while 0.7 and back reaches the short one (0.0052, which
+    130 deg/s reached with 0.85); 6 deg, 150 deg/s alike (0.021 against 0.0034). The
+    deeper factors once reached shuffles and skimming steps at the period bound that
+    MuJoCo could not track; the legs-cross-once rows and the skim margin exclude
+    those. Returns the target's solves."""
     prev, back = start, []
     for factor in OVERSHOOT:
         sol = _solve_single(params, slope, _tightened(opts, factor), prev, steps, first_stance)
