@@ -16,7 +16,7 @@
 #
 # Each cell is solved on its own with the optimizer's auto strategy (the least effort it
 # finds: continuation in the limit, the other seeds, the overshoot; issue 15), on a
-# local pool of 2 workers (sweep.backend): 74 s here. `--set
+# local pool of 2 workers (sweep.backend): 84 s here. `--set
 # sweep.chain=optimizer.constraints.swing_rate_limit_deg_s` walks each slope as one chain
 # from the loosest limit to the tightest instead, each cell warm-started from the last
 # (24 s): the gait a walker reaches as the limit tightens, not always the least effort
