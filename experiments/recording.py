@@ -731,12 +731,26 @@ def _log_multipliers(rec: rr.RecordingStream, source: str, z: np.ndarray, radius
     """Multipliers z (m,) complex on the complex plane. One far outside the circle
     (|z| = 130 in an unstable two-step gait) would zoom the view out until the unit
     circle is a dot: it is drawn at MULTIPLIER_VIEW_RADIUS in its direction, with its
-    value as a label."""
+    value as a label. Off-scale multipliers in one direction (two real ones, 11.4 and
+    4.01, in the 3 deg spasticity gait) share one point and one label, largest first:
+    drawn apart, the last label hid the others."""
     z = np.asarray(z, complex)
     far = np.abs(z) > MULTIPLIER_VIEW_RADIUS
     shown = np.where(far, z / np.where(far, np.abs(z), 1.0) * MULTIPLIER_VIEW_RADIUS, z)
-    labels = [(f"{w.real:.3g}" if w.imag == 0 else f"{w.real:.3g}{w.imag:+.3g}j") + " (off scale)" if f else ""
-              for w, f in zip(z, far)]
+
+    def value(w: complex) -> str:
+        return f"{w.real:.3g}" if w.imag == 0 else f"{w.real:.3g}{w.imag:+.3g}j"
+
+    labels = [""] * len(z)
+    placed: dict[tuple[float, float], int] = {}  # a drawn point -> the index carrying its label
+    for i in sorted(np.flatnonzero(far), key=lambda i: -abs(z[i])):
+        spot = (round(float(shown[i].real), 6), round(float(shown[i].imag), 6))
+        if spot in placed:
+            j = placed[spot]
+            labels[j] = labels[j].removesuffix(" (off scale)") + f", {value(z[i])} (off scale)"
+        else:
+            placed[spot] = i
+            labels[i] = f"{value(z[i])} (off scale)"
     rec.log(f"multipliers/{source}", rr.Points2D(np.c_[shown.real, shown.imag], colors=[_color(source)],
                                                  radii=radius, labels=labels if np.any(far) else None),
             static=True)

@@ -220,3 +220,21 @@ def test_off_scale_multipliers_are_drawn_on_the_view_circle_with_their_value(tmp
     assert pos == pytest.approx(np.array([[-MULTIPLIER_VIEW_RADIUS, 0.0], [0.5, 0.25], [0.0, MULTIPLIER_VIEW_RADIUS]]))
     assert labels[0].startswith("-130") and "off scale" in labels[0] and labels[1] == ""
     assert labels[2].startswith("0+3j")
+
+
+def test_off_scale_multipliers_in_one_direction_share_one_label(tmp_path):
+    """Two real multipliers beyond the view circle in one direction (11.4 and 4.01,
+    the 3 deg spasticity gait) are drawn at one point: its label carries both, the
+    largest first, so that neither hides the other."""
+    import rerun as rr
+
+    from experiments.recording import _log_multipliers
+
+    path = tmp_path / "m.rrd"
+    rec = rr.RecordingStream("test", recording_id="m")
+    rec.save(str(path))
+    _log_multipliers(rec, "optimized", np.array([4.01 + 0j, 11.4 + 0j, 0.06 + 0j]), 0.02)
+    rec.flush()
+    (batch,) = [b for b in read(path)["/multipliers/optimized"] if "Points2D:positions" in b]
+    labels = list(batch["Points2D:labels"][0])
+    assert labels == ["", "11.4, 4.01 (off scale)", ""]
