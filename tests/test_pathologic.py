@@ -8,6 +8,9 @@ from __future__ import annotations
 import importlib
 import itertools
 import math
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from functools import cache
 
@@ -83,14 +86,32 @@ def monotone(objectives: list[float]) -> None:
 GRID = [(objective, seed) for objective in ("effort", "effort_per_length") for seed in ("passive", "paper_small")]
 
 
+def _solve_case(case: tuple[float, dict]) -> object:
+    """optimize_gait for (slope [deg], GaitOptions fields): a grid case, in a worker."""
+    slope_deg, fields = case
+    return optimize_gait(WALKER, math.radians(slope_deg), GaitOptions(**fields))
+
+
+@pytest.fixture(scope="module")
+def solver_pool():
+    """Two worker processes for the grid's solves (the cases are independent; the
+    checks stay in the test). "spawn": CasADi and OpenBLAS threads do not survive a
+    fork."""
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=max(1, min(2, os.cpu_count() or 1)), mp_context=context) as pool:
+        yield pool
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("objective,seed", GRID)
-def test_swing_rate_grid_solves_and_costs_rise_as_the_limit_tightens(objective, seed):
+def test_swing_rate_grid_solves_and_costs_rise_as_the_limit_tightens(objective, seed, solver_pool):
+    cases = [(slope_deg, {"objective": objective, "seed": seed, "swing_rate_limit": math.radians(rate)})
+             for slope_deg in SLOPES_DEG for rate in RATES_DEG_S]
+    sols = iter(solver_pool.map(_solve_case, cases))
     for slope_deg in SLOPES_DEG:
         costs = []
         for rate in RATES_DEG_S:
-            opts = GaitOptions(objective=objective, seed=seed, swing_rate_limit=math.radians(rate))
-            sol = optimize_gait(WALKER, math.radians(slope_deg), opts)
+            sol = next(sols)
             check_case(sol, objective, slope_deg, "swing_rate")
             assert np.max(np.abs(sol.x[..., 3])) <= math.radians(rate) * (1 + 1e-6)
             costs.append(sol.objective)
@@ -99,13 +120,15 @@ def test_swing_rate_grid_solves_and_costs_rise_as_the_limit_tightens(objective, 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("objective,seed", GRID)
-def test_swing_angle_grid_solves_and_costs_rise_as_the_range_shrinks(objective, seed):
+def test_swing_angle_grid_solves_and_costs_rise_as_the_range_shrinks(objective, seed, solver_pool):
+    cases = [(slope_deg, {"objective": objective, "seed": seed,
+                          "swing_angle_limits": (-math.radians(rom), math.radians(rom))})
+             for slope_deg in ROM_SLOPES_DEG for rom in ROMS_DEG]
+    sols = iter(solver_pool.map(_solve_case, cases))
     for slope_deg in ROM_SLOPES_DEG:
         costs = []
-        for rom in ROMS_DEG:
-            lim = math.radians(rom)
-            opts = GaitOptions(objective=objective, seed=seed, swing_angle_limits=(-lim, lim))
-            sol = optimize_gait(WALKER, math.radians(slope_deg), opts)
+        for _ in ROMS_DEG:
+            sol = next(sols)
             check_case(sol, objective, slope_deg, "swing_angle")
             costs.append(sol.objective)
         monotone(costs)
