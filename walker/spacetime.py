@@ -128,6 +128,7 @@ from walker.simulate import (
     PiecewiseTorque,
     SimulationOptions,
     _abnormal,
+    _grid_values,
     check_slope,
     flow,
     integrator_message,
@@ -347,14 +348,15 @@ def _skim_margin(x: ca.SX, s: float) -> ca.SX:
     of delta = (theta_N - theta_S) / 2. Zero as the feet pass and at both strikes (the
     clearance profile of the unequal-leg guard), it asks sigma >= 1e-3 rad in mid-step
     once the legs are a few degrees apart (the foot 2 L sin(sigma) sin(delta) above the
-    slope: 35 um at delta = 1 deg, 0.1 mm at 3 deg, for L = 1 m). Without the phase
-    factor it also held the foot up just before the strike, where sigma goes to 0: 6%
-    more effort on the 4 deg, 120 deg/s short step. Without it the slow steps of a tight swing-rate
-    limit skim the slope at sigma ~ 0 for 0.1 s after the pass and dip micrometres
-    below it between two samples: a graze by walker.simulate's rule, but a strike for
-    MuJoCo's spheres, which arm the foot once it is above the slope (2 deg, eq. 13,
-    40 deg/s: 3.3 deg RMS tracking). A passive gait leaves the pass with sigma' /
-    delta' ~ 0.3, far above the 0.05 the ramp asks."""
+    slope: 35 um at delta = 1 deg, 0.1 mm at 3 deg, for L = 1 m). The phase factor
+    keeps it off the strikes, where sigma goes to 0. Without the margin the slow steps
+    of a tight swing-rate limit skim the slope at sigma ~ 0 for 0.1 s after the pass
+    and dip micrometres below it between two samples: a graze by walker.simulate's
+    rule, but a strike for MuJoCo's spheres, which arm the foot once it is above the
+    slope (2 deg, eq. 13, 40 deg/s: 3.3 deg RMS tracking; with 3e-4 or 1e-4 rad still
+    3.2 deg, with 1e-3 0.0016 deg). A passive gait leaves the pass with sigma' / delta'
+    ~ 0.3, far above the 0.05 the ramp asks. It costs effort where a gait passes with
+    sigma ~ 0: the 4 deg, 120 deg/s short step 0.0059 -> 0.0063."""
     delta = (x[1] - x[0]) / 2
     ahead = (ca.sqrt(delta**2 + _EARLY_STRIKE_EPS**2) + delta) / 2
     return SKIM_MARGIN * 4.0 * s * (1.0 - s) * ca.tanh(ahead / SKIM_RAMP)
@@ -640,8 +642,9 @@ class GaitOptions:
             equal legs, the skim margin of the guard (_skim_margin): None (default)
             holds them when a pathologic limit is set, where tight limits otherwise
             reach shuffles and skimming steps; True or False forces them. They
-            raise a limited gait's cost where they bind (0.7% at 3 deg, +-20 deg
-            swing range), so a comparison without the limits should set True.
+            raise a limited gait's cost where they bind (6% of the tiny effort of
+            the 4 deg, 120 deg/s short step; 0.7% at 3 deg, +-20 deg), so a
+            comparison without the limits should set True.
         staged: the homotopy on the step periods (module docstring).
         strategy: "auto" (default) or "single". "single" is one solve from
             ``seed``. "auto" is that solve and, when a pathologic limit is set (a
@@ -652,7 +655,8 @@ class GaitOptions:
             then free, from the cheapest gait so far); unless two of these reach the
             least objective (to 1e-6 relative), solves from the other seeds; the
             forward-checked success with the least objective wins. With a limit
-            set, the NLP also holds the legs-cross-once rows (_crossing_row). When none
+            set, the NLP also holds the legs-cross-once rows and the skim margin
+            (crossing_rules). When none
             succeeds and the default step-period bound (max_step_period None) is
             binding, it is relaxed to 1.5 x 2 pi sqrt(L/g) once, and the result
             says so. GaitSolution.strategy and .attempts report what was done.
@@ -2973,24 +2977,22 @@ def _back_crossing(times: np.ndarray, states: np.ndarray, p: np.ndarray, t_strik
     and the step ends with the feet together. The point-foot strike rule (a downward
     crossing of the slope ahead) misses it, because the foot's height and lead vanish
     together. Found on the constrained "shuffle" optima, e.g. 3.5 deg, eq. 13, a
-    35 deg/s swing-rate limit: the swing leg goes ahead, back behind at 1.05 s and
+    35 deg/s swing-rate limit: the swing leg goes ahead, back behind at 1.04 s and
     ahead again, at the 2.006 s period bound.
 
     Args: times (M,) [s] and states (M, 4) of one forward-integrated step (its dense
     samples, integrate_step), p the step's parameter vector, t_strike [s].
     Sampled at the samples only: a back crossing shorter than one sample interval
-    (a quarter of a torque interval) is not seen.
+    (a quarter of a torque interval) is not seen. "Above the slope" is the strike
+    function's sign (walker.simulate's scan values, one mapped call).
     """
-    height, lead = numeric("guard"), numeric("swing_foot_ahead")
-    armed = False
-    for t, x in zip(times, states):
-        if t >= t_strike:
-            break
-        ahead = float(lead(x, p))
-        if armed and ahead < 0.0:
-            return float(t)
-        armed = armed or (ahead > 0.0 and float(height(x, p)) > 0.0)
-    return None
+    before = np.asarray(times) < t_strike
+    if not np.any(before):
+        return None
+    lead, elev, _ = _grid_values(np.asarray(states)[before], p)
+    armed = np.cumsum((lead > 0.0) & (elev > 0.0)) > 0  # ahead and above at this sample or before
+    back = np.flatnonzero(armed[:-1] & (lead[1:] < 0.0))
+    return float(np.asarray(times)[back[0] + 1]) if back.size else None
 
 
 def recompute_defects(sol: GaitSolution) -> float:
