@@ -121,7 +121,7 @@ import numpy as np
 from walker import compiled
 from walker.gait import Gait, NoLimitCycleError, _mean_walker, _step_vectors, _swing_half_period, find_gait, stances
 from walker.model import NumericFunction, model, numeric
-from walker.params import N_PARAMS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
+from walker.params import LEGS, N_PARAMS, AsymmetricWalkerParams, WalkerParams, as_asymmetric
 from walker.simulate import (
     GRAZE_DEPTH,
     MAX_STEP_TIME_FACTOR,
@@ -164,6 +164,11 @@ SOLVERS = ("ipopt", "fatrop", "auto")
 # Constraint groups reported in GaitSolution.violations (and .active for the
 # pathologic/user ones).
 PATH_GROUPS = ("stance_angle", "swing_angle", "hip_angle", "swing_rate", "ankle_torque", "hip_torque")
+# Every constraint group of an NLP, in the order of its rows (a group may be empty).
+# A solution's warm start records its group sizes in this order ("layout"), so that
+# its multipliers can start a problem whose rows differ (_warm_lam_g).
+GROUP_ORDER = ("dynamics", "impact", "strike", "early_strike", "crossing", *PATH_GROUPS, "speed", "stride_period",
+               "sensitivity", "stability", "strike_torque_rate", "torque_rate", "transient_gain")
 _EARLY_STRIKE_EPS = 1e-4  # [rad] smoothing of the early-strike guard where the feet pass
 _ANGLE_LIMIT = math.pi / 2  # +-90 deg joint-angle bounds (paper)
 _CLEARANCE_RAMP = 0.05  # [-] swing-foot lead / L_N over which the clearance ramps in
@@ -302,6 +307,31 @@ def solver_error(err: RuntimeError, w: np.ndarray, n_g: int) -> tuple[dict, dict
     res = {"x": w, "f": math.nan, "g": np.full(n_g, math.nan), "lam_x": np.zeros(len(w)), "lam_g": np.zeros(n_g)}
     stats = {"success": False, "return_status": "Solver_Error", "iter_count": 0, "error": lines[-1] if lines else ""}
     return res, stats
+
+
+def group_layout(groups: dict[str, slice]) -> np.ndarray:
+    """The number of rows of each group of GROUP_ORDER (0: absent), floats (n_groups,)."""
+    return np.array([groups[g].stop - groups[g].start if g in groups else 0 for g in GROUP_ORDER], dtype=float)
+
+
+def _warm_lam_g(groups: dict[str, slice], n_g: int, warm: dict) -> np.ndarray:
+    """Constraint multipliers (n_g,) for a problem with these groups, from a warm
+    start's: group by group where the sizes agree (zero elsewhere: a row the warm
+    start's problem did not have), or its leading n_g entries if it records no
+    layout (a stability problem extends its base problem's rows)."""
+    lam = np.asarray(warm["lam_g"], dtype=float)
+    layout = warm.get("layout")
+    out = np.zeros(n_g)
+    if layout is None:
+        out[: min(n_g, lam.size)] = lam[:n_g]
+        return out
+    start = 0
+    for name, size in zip(GROUP_ORDER, np.asarray(layout, dtype=int)):
+        sl = groups.get(name)
+        if sl is not None and sl.stop - sl.start == size:
+            out[sl] = lam[start:start + size]
+        start += size
+    return out
 
 
 def constraint_violations(
@@ -1247,6 +1277,10 @@ class _Key:
     stability: str | None = None  # the bound's form (walker.stability.FORMS), or None: no stability rows
     gain: bool = False  # the transient-gain row (StabilityOptions.max_gain)
     crossing: bool = False  # the legs-cross-once rows (a pathologic limit is set: _crossing_row)
+    # The PATH_GROUPS whose rows are there: those with a limit on some side. Unbounded,
+    # the 6 (2N + 1) rows of the default problem took a third of its solve time (IPOPT
+    # carries a free row in its KKT system all the same).
+    limits: tuple[str, ...] = ()
 
 
 class _Problem:
@@ -1342,11 +1376,12 @@ class _Problem:
             ("early_strike", ca.vertcat(*early_rows)),
             ("crossing", ca.vertcat(*crossing_rows) if crossing_rows else ca.SX(0, 1)),
         ]
-        parts += [(name, ca.vertcat(*path[name])) for name in PATH_GROUPS]
+        parts += [(name, ca.vertcat(*path[name]) if name in key.limits else ca.SX(0, 1)) for name in PATH_GROUPS]
         parts += [("speed", length / total_T - speed_target)]
         parts += [("stride_period", total_T if key.period else ca.SX(0, 1))]
         self.groups: dict[str, slice] = {}
         start = 0
+        assert [name for name, _ in parts] == [g for g in GROUP_ORDER if g in dict(parts)]
         for name, expr in parts:
             self.groups[name] = slice(start, start + expr.numel())
             start += expr.numel()
@@ -1792,6 +1827,7 @@ def _problem(options: GaitOptions, ps: Sequence[np.ndarray]) -> tuple[_Problem, 
         None if options.stability is None else options.stability.form,
         options.stability is not None and options.stability.max_gain is not None,
         bool(_set_limits(options)) if options.crossing_rules is None else options.crossing_rules,
+        tuple(name for name in PATH_GROUPS if any(_phase_limits(options, side)[name] is not None for side in LEGS)),
     )
     if key in _PROBLEMS:
         return _PROBLEMS[key], 0.0
@@ -1898,6 +1934,10 @@ def _bounds(
         if prob.strike_rows == 3:
             lbg[s + 2], ubg[s + 2] = -np.inf, -strike_rate
         for name, lim in _phase_limits(opts, side).items():
+            if G[name].stop == G[name].start:
+                if lim is not None:
+                    raise ValueError(f"the problem has no rows for the {name} limit (_Key.limits)")
+                continue
             lo, hi = lim if lim is not None else (-np.inf, np.inf)
             rows = slice(G[name].start + k * ns, G[name].start + (k + 1) * ns)
             lbg[rows], ubg[rows] = lo, hi
@@ -2059,7 +2099,7 @@ def _solve_single(params, slope: float, opts: GaitOptions, initial, steps: int, 
         if len(initial.warm.get("x", ())) >= prob.n_w and getattr(initial, "steps", steps) == steps:
             # (a stability solution's vector extends this problem's: its first n_w entries)
             w0, lam_x0 = initial.warm["x"][: prob.n_w], initial.warm["lam_x"][: prob.n_w]
-            lam_g0 = initial.warm["lam_g"][: prob.n_g]
+            lam_g0 = _warm_lam_g(prob.groups, prob.n_g, initial.warm)
             stages.append(f"seed: warm start from a {steps}-step solution")
         elif isinstance(initial, GaitSolution) and initial.steps == 1:
             one = (initial.x[0], initial.u[0], float(initial.dt[0]), initial.x_mid[0], initial.u_mid[0])
@@ -2083,6 +2123,7 @@ def _solve_single(params, slope: float, opts: GaitOptions, initial, steps: int, 
         return res, stats, bnds
 
     half = _swing_half_period(_mean_walker(as_asymmetric(walker)))
+    released = None  # a stage 1 optimum that is already the final problem's (below)
     if opts.staged and lam_x0 is None and T_lo < half < T_hi:
         # The homotopy on the step periods (module docstring); a stage that fails is skipped.
         T_fix = min(1.2 * half, T_hi)
@@ -2096,10 +2137,25 @@ def _solve_single(params, slope: float, opts: GaitOptions, initial, steps: int, 
             if stats.get("success"):
                 w0 = np.array(res["x"]).ravel()
                 lam_x0, lam_g0 = np.array(res["lam_x"]).ravel(), np.array(res["lam_g"]).ravel()
-                # The stage's bounds on the T_k are released: their multipliers must not carry over.
+                # The stage's bounds on the T_k are released: the multiplier of one that
+                # binds must not carry over. That of one that does not is the barrier's
+                # mu / slack, and it is kept: zeroed, it left a dual residual (3e-9 on the
+                # default problem) that cost the final solve 4 iterations and 87 line-search
+                # evaluations to remove, for a step of 1e-11.
                 for ix in prob.idx:
-                    lam_x0[ix["dt"]] = 0.0
-    res, stats, bnds = run(w0, lam_x0, lam_g0, (T_lo, T_hi), "final")
+                    if np.isclose(w0[ix["dt"]], T_range[0] / N, rtol=1e-6, atol=0.0) or \
+                            np.isclose(w0[ix["dt"]], T_range[1] / N, rtol=1e-6, atol=0.0):
+                        lam_x0[ix["dt"]] = 0.0
+                if T_range[0] < T_range[1]:
+                    released = _released_optimum(prob, w0, lam_x0, T_range, T_lo, opts.tol)
+                    if released is not None:
+                        res = {**res, "lam_x": lam_x0}
+    if released is not None:
+        stats, bnds = {**stats, "iter_count": 0}, _bounds(prob, walker, opts, stance, (T_lo, T_hi))
+        stages.append(f"final: T_k in [{T_lo:.4g}, {T_hi:.4g}] s, the last stage's optimum (its lower T_k bounds "
+                      f"inactive; complementarity {released:.1e} <= tol)")
+    else:
+        res, stats, bnds = run(w0, lam_x0, lam_g0, (T_lo, T_hi), "final")
     if not stats.get("success") and lam_x0 is not None:
         # A warm start that fails is retried cold from the same point.
         res, stats, bnds = run(w0, None, None, (T_lo, T_hi), "final, cold retry")
@@ -2114,6 +2170,28 @@ def _solve_single(params, slope: float, opts: GaitOptions, initial, steps: int, 
             sol = replace(sol, success=False, status="Invalid_Step",
                           reason=f"IPOPT converged, but the step is not valid: {check.reason}")
     return sol
+
+
+def _released_optimum(prob: _Problem, w: np.ndarray, lam_x: np.ndarray, T_range: tuple[float, float],
+                      T_lo: float, tol: float) -> float | None:
+    """Whether a staged optimum w (multipliers lam_x, CasADi's signs) whose step
+    periods were bounded to T_range [s] is also the optimum of the final problem,
+    whose lower bound is T_lo < T_range[0] and whose upper bound is the same.
+
+    Every KKT condition is the stage's, except the complementarity of the lower T_k
+    bounds, whose slack grows by (T_range[0] - T_lo) / N. If no lower bound binds
+    (its multiplier is the barrier's mu / slack), that complementarity z (dt - T_lo
+    / N) is computed here: returned if at most tol (IPOPT's own test, unscaled and
+    so stricter), else None (the final solve runs). On the default problem this
+    saves the final solve's 4 iterations, which moved the state by 1e-11.
+    """
+    dt = np.array([w[ix["dt"]] for ix in prob.idx])
+    z_lo = np.maximum(0.0, -np.array([lam_x[ix["dt"]] for ix in prob.idx]))
+    lo = T_range[0] / prob.N
+    if np.any(dt <= lo * (1 + 1e-6)):
+        return None  # a lower bound binds: its multiplier is real
+    complementarity = float(np.max(z_lo * (dt - T_lo / prob.N)))
+    return complementarity if complementarity <= tol else None
 
 
 # ----------------------------------------------------------------- the "auto" strategy
@@ -2438,7 +2516,8 @@ def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: in
     cap = so.max_multiplier if so.max_multiplier is not None else 10.0
     from_stable = warm_stable and len(initial.warm["x"]) == prob.n_w
     if from_stable:
-        w0, lam_x, lam_g = initial.warm["x"], initial.warm["lam_x"], initial.warm["lam_g"]
+        w0, lam_x = initial.warm["x"], initial.warm["lam_x"]
+        lam_g = _warm_lam_g(prob.groups, prob.n_g, initial.warm)
         start_rho = initial.stability.rho
         seed = f"warm start from a stability solution (rho {start_rho:.4g})"
     else:
@@ -2451,9 +2530,9 @@ def _optimize_stable(params, slope: float, opts: GaitOptions, initial, steps: in
         start_rho = max(rho0, RHO_MIN)
         if "L" in prob.stab:
             w0[prob.stab["L"]], w0[prob.stab["M"]] = stein_seed(J, min(cap, start_rho))
-        lam_x, lam_g = np.zeros(prob.n_w), np.zeros(prob.n_g)
+        lam_x = np.zeros(prob.n_w)
         lam_x[:n_base] = base.warm["lam_x"]
-        lam_g[: len(base.warm["lam_g"])] = base.warm["lam_g"]
+        lam_g = _warm_lam_g(prob.groups, prob.n_g, base.warm)
         seed = f"the gait without the bound (max |multiplier| {rho0:.4g})"
     T_lo, T_hi = _period_bounds(walker, opts)
     stages = [*base.stages, f"stability seed: {seed}"]
@@ -2737,7 +2816,8 @@ def _solution(prob, walker, slope, opts, stance, P, res, stats, bnds, iterations
         violations=viol,
         active=active,
         stages=tuple(stages),
-        warm={"x": w, "lam_x": np.array(res["lam_x"]).ravel(), "lam_g": np.array(res["lam_g"]).ravel()},
+        warm={"x": w, "lam_x": np.array(res["lam_x"]).ravel(), "lam_g": np.array(res["lam_g"]).ravel(),
+              "layout": group_layout(prob.groups)},
     )
 
 
