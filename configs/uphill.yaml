@@ -4,7 +4,7 @@
 # multipliers) and replayed in MuJoCo open loop and with tracking feedback.
 # Measured: with its feedforward torques alone the optimized cycle is unstable (max
 # |multiplier| 1.65, validate/max_multiplier), so the open-loop replay falls before 50
-# steps (after 21 here; the step is chaotic, a 1e-15 change in the torques moves
+# steps (after 17 here; the step is chaotic, a 1e-15 change in the torques moves
 # it): a true finding, declared in `expect`. Tracking walks all 50.
 description: "2 deg uphill, eq. 14 (paper Fig. 3): optimize, validate, MuJoCo open-loop and tracking replay"
 slope_deg: -2.0

@@ -8,7 +8,7 @@
 # (central differences of forward integration) 0.8000001, a gap of 1.4e-7; effort
 # 46.79 against 45.83 without the bound, effort ratio 1.021 (the price of stability).
 # MuJoCo open loop walks all 100 steps (the unconstrained gait of uphill.yaml falls
-# after 21); tracking walks 100. Started 0.5 deg off the cycle (mujoco.perturbation_deg),
+# after 17); tracking walks 100. Started 0.5 deg off the cycle (mujoco.perturbation_deg),
 # MuJoCo's open-loop deviation decays by 0.772 per step (mujoco/open_loop/decay_rate),
 # the analytic model's by 0.798 (validate/decay_rate), against rho = 0.7999.
 description: "2 deg uphill, eq. 14, open-loop stable (rho <= 0.8): optimize, validate, MuJoCo open loop and tracking (100 steps)"

@@ -446,3 +446,59 @@ def test_four_steps_from_the_period_one_gait_reach_the_period_four_gait(params: 
         exact = np.array([flow(params, PERIOD_4_SLOPE, cycle_state, float(t)) for t in sol.t[k]])
         # 0.01 deg (and deg/s), issue 13; measured 9e-4 at N = 20, the HS discretization error.
         assert np.max(np.abs(exact - sol.x[k])) < 0.01 * DEG, k
+
+
+def test_the_skipped_final_solve_is_the_final_problems_optimum(params, slope, monkeypatch) -> None:
+    """The homotopy skips its final solve when the last stage's lower step-period
+    bounds do not bind (walker.spacetime._released_optimum). Run anyway, IPOPT must
+    accept that point: it takes at most a few iterations and moves the gait by no
+    more than the two KKT tolerances allow. 1e-8 in the state is the issue-16 measure
+    of "the same gait"; both points satisfy the KKT conditions to tol = 1e-10, so
+    they differ by about tol times the KKT system's condition (measured 1e-11)."""
+    import walker.spacetime as st
+
+    for slope_rad, opts in ((slope, GaitOptions(seed="paper_large")),
+                            (-2 * DEG, GaitOptions(objective="effort_per_length", seed="paper_small"))):
+        skipped = optimize_gait(params, slope_rad, opts)
+        assert skipped.success, skipped.reason
+        assert "the last stage's optimum" in skipped.stages[-1], skipped.stages
+        with monkeypatch.context() as m:
+            m.setattr(st, "_released_optimum", lambda *args: None)
+            solved = optimize_gait(params, slope_rad, opts)
+        assert solved.success and solved.stages[-1].startswith("final: "), solved.stages
+        assert np.max(np.abs(skipped.x - solved.x)) < 1e-8
+        assert np.max(np.abs(skipped.u - solved.u)) < 1e-8 * params.torque_scale
+        assert abs(skipped.objective - solved.objective) <= 1e-8 * max(1.0, abs(solved.objective))
+
+
+def test_unset_limits_have_no_rows_and_warm_multipliers_follow_their_groups(params, slope) -> None:
+    """A path group without a limit is left out of the NLP (_Key.limits); a warm
+    start from a problem with other rows takes each group's multipliers by name."""
+    import walker.spacetime as st
+
+    free = optimize_gait(params, slope, GaitOptions(seed="paper_large"))
+    limited = optimize_gait(params, slope, GaitOptions(seed="paper_large", swing_rate_limit=80 * DEG))
+    assert free.success and limited.success, (free.reason, limited.reason)
+    layout_free = dict(zip(st.GROUP_ORDER, free.warm["layout"]))
+    layout_limited = dict(zip(st.GROUP_ORDER, limited.warm["layout"]))
+    samples = 2 * free.intervals + 1  # Hermite-Simpson: nodes and midpoints
+    assert all(layout_free[g] == 0 for g in st.PATH_GROUPS)
+    assert layout_limited["swing_rate"] == samples
+    assert all(layout_limited[g] == 0 for g in st.PATH_GROUPS if g != "swing_rate")
+    # The limited problem's multipliers, placed in the free problem's rows.
+    groups, n_g = {}, 0
+    for name, size in layout_free.items():
+        groups[name] = slice(n_g, n_g + int(size))
+        n_g += int(size)
+    lam = st._warm_lam_g(groups, n_g, limited.warm)
+    start = 0
+    for name, size in layout_limited.items():
+        size = int(size)
+        if layout_free[name] == size:
+            np.testing.assert_array_equal(lam[groups[name]], limited.warm["lam_g"][start:start + size])
+        start += size
+    assert n_g == len(free.warm["lam_g"])
+    # The warm start solves the free problem (to a local optimum: from the limited
+    # gait that is another one, 0.0112, not the passive gait).
+    again = optimize_gait(params, slope, GaitOptions(seed="paper_large"), initial=limited)
+    assert again.success, again.reason
