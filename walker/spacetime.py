@@ -68,9 +68,11 @@ The solve is staged (a homotopy on the step periods; the paper notes that a free
 makes the search nonlinear): every step period fixed at 1.2 swing half periods (near
 a long step's natural period), then bounded below by the half period (a long step
 ends after the swing leg has peaked), then released, each stage warm-started from
-the last one that converged. The same rule serves every n (measured on the test
-cases and the committed baselines, the report of issue 13); the stage with fixed
-step periods is skipped when the total period is fixed (the two could conflict).
+the last one that converged (the release is skipped when no lower bound binds at the
+last stage's optimum, which is then the final problem's: _released_optimum). The
+same rule serves every n (measured on the test cases and the committed baselines,
+the report of issue 13); the stage with fixed step periods is skipped when the total
+period is fixed (the two could conflict).
 ``validate`` re-checks every solution by forward integration and rejects one that
 strikes before the last node of a phase.
 
@@ -1277,9 +1279,10 @@ class _Key:
     stability: str | None = None  # the bound's form (walker.stability.FORMS), or None: no stability rows
     gain: bool = False  # the transient-gain row (StabilityOptions.max_gain)
     crossing: bool = False  # the legs-cross-once rows (a pathologic limit is set: _crossing_row)
-    # The PATH_GROUPS whose rows are there: those with a limit on some side. Unbounded,
-    # the 6 (2N + 1) rows of the default problem took a third of its solve time (IPOPT
-    # carries a free row in its KKT system all the same).
+    # The PATH_GROUPS whose rows are there: those with a limit on some side. IPOPT
+    # carries a free row in its KKT system all the same: without the 6 (2N + 1) free
+    # rows, MUMPS takes half the time on the default problem (14 -> 7 ms in its first
+    # stage; benchmarks/bench_compiled.py).
     limits: tuple[str, ...] = ()
 
 
@@ -2174,9 +2177,10 @@ def _solve_single(params, slope: float, opts: GaitOptions, initial, steps: int, 
 
 def _released_optimum(prob: _Problem, w: np.ndarray, lam_x: np.ndarray, T_range: tuple[float, float],
                       T_lo: float, tol: float) -> float | None:
-    """Whether a staged optimum w (multipliers lam_x, CasADi's signs) whose step
-    periods were bounded to T_range [s] is also the optimum of the final problem,
-    whose lower bound is T_lo < T_range[0] and whose upper bound is the same.
+    """The complementarity that decides whether a staged optimum w (multipliers
+    lam_x, CasADi's signs) whose step periods were bounded to T_range [s] is also the
+    optimum of the final problem, whose lower bound is T_lo < T_range[0] and whose
+    upper bound is the same; None if it is not.
 
     Every KKT condition is the stage's, except the complementarity of the lower T_k
     bounds, whose slack grows by (T_range[0] - T_lo) / N. If no lower bound binds
