@@ -2140,19 +2140,22 @@ def _solve_single(params, slope: float, opts: GaitOptions, initial, steps: int, 
             if stats.get("success"):
                 w0 = np.array(res["x"]).ravel()
                 lam_x0, lam_g0 = np.array(res["lam_x"]).ravel(), np.array(res["lam_g"]).ravel()
-                # The stage's bounds on the T_k are released: the multiplier of one that
-                # binds must not carry over. That of one that does not is the barrier's
-                # mu / slack, and it is kept: zeroed, it left a dual residual (3e-9 on the
-                # default problem) that cost the final solve 4 iterations and 87 line-search
+                # A multiplier of a T_k bound that the next problem moves must not carry
+                # over where that bound binds (CasADi's sign: < 0 the lower bound, > 0 the
+                # upper). Every other one is kept: a bound the final problem shares (T_hi)
+                # keeps its real multiplier, and one that does not bind has the barrier's
+                # mu / slack, which zeroed left a dual residual (3e-9 on the default
+                # problem) that cost the final solve 4 iterations and 87 line-search
                 # evaluations to remove, for a step of 1e-11.
                 for ix in prob.idx:
-                    if np.isclose(w0[ix["dt"]], T_range[0] / N, rtol=1e-6, atol=0.0) or \
-                            np.isclose(w0[ix["dt"]], T_range[1] / N, rtol=1e-6, atol=0.0):
+                    dt_k, lam_k = w0[ix["dt"]], lam_x0[ix["dt"]]
+                    moved_lo = lam_k < 0 and T_range[0] != T_lo and np.isclose(dt_k, T_range[0] / N, rtol=1e-6)
+                    moved_hi = lam_k > 0 and T_range[1] != T_hi and np.isclose(dt_k, T_range[1] / N, rtol=1e-6)
+                    if moved_lo or moved_hi:
                         lam_x0[ix["dt"]] = 0.0
                 if T_range[0] < T_range[1]:
+                    # (its lam_x is then res's: only a lower bound moves, and none binds)
                     released = _released_optimum(prob, w0, lam_x0, T_range, T_lo, opts.tol)
-                    if released is not None:
-                        res = {**res, "lam_x": lam_x0}
     if released is not None:
         stats, bnds = {**stats, "iter_count": 0}, _bounds(prob, walker, opts, stance, (T_lo, T_hi))
         stages.append(f"final: T_k in [{T_lo:.4g}, {T_hi:.4g}] s, the last stage's optimum (its lower T_k bounds "
